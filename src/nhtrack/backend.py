@@ -1,0 +1,66 @@
+"""Evaluate the one source of hot math on other number types.
+
+The hot math (``nhtrack.model.auv``, ``nhtrack.control.geometric``) is written
+as plain Python over floats, calling only the module-level names ``sin``,
+``cos``, ``sqrt`` and ``atan2``. :func:`rebind` returns a copy of such a
+function whose globals point those names at another namespace, recursively for
+the nhtrack functions it calls. The same code then runs on NumPy arrays
+(element-wise), SymPy symbols or CasADi expressions, and numba compiles the
+original. No second copy of the model exists.
+
+Examples
+--------
+>>> import sympy as sp
+>>> from nhtrack.model.auv import thrust_allocation
+>>> a, b = sp.symbols("a b", positive=True)
+>>> rebind(thrust_allocation, "sympy")(a, b)[0]
+sqrt(a**2 + b**2)
+"""
+from __future__ import annotations
+
+import math
+import types
+from collections.abc import Callable, Mapping
+from typing import Any
+
+__all__ = ["rebind", "namespace", "MATH_NAMES"]
+
+MATH_NAMES = ("sin", "cos", "sqrt", "atan2")
+
+
+def namespace(name: str) -> dict[str, Any]:
+    """The math functions of backend ``name``: math, numpy, sympy or casadi."""
+    if name == "math":
+        mod: Any = math
+    elif name == "numpy":
+        import numpy as mod  # type: ignore[no-redef]
+        return {"sin": mod.sin, "cos": mod.cos, "sqrt": mod.sqrt, "atan2": mod.arctan2}
+    elif name == "sympy":
+        import sympy as mod  # type: ignore[no-redef]
+    elif name == "casadi":
+        import casadi as mod  # type: ignore[no-redef]
+    else:
+        raise ValueError(f"unknown backend {name!r}; choose math, numpy, sympy or casadi")
+    return {k: getattr(mod, k) for k in MATH_NAMES}
+
+
+_CACHE: dict[tuple[int, str], Callable[..., Any]] = {}
+
+
+def rebind(func: Callable[..., Any], backend: str | Mapping[str, Any]) -> Callable[..., Any]:
+    """Return ``func`` with its math names (and its nhtrack callees) rebound."""
+    key_name = backend if isinstance(backend, str) else str(id(backend))
+    key = (id(func), key_name)
+    if key in _CACHE:
+        return _CACHE[key]
+    ns = namespace(backend) if isinstance(backend, str) else dict(backend)
+    g = dict(func.__globals__)
+    g.update(ns)
+    for name in func.__code__.co_names:
+        obj = func.__globals__.get(name)
+        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack."):
+            g[name] = rebind(obj, backend)
+    new = types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
+    new.__doc__ = func.__doc__
+    _CACHE[key] = new
+    return new

@@ -1,0 +1,218 @@
+"""Reference output trajectories with three time derivatives.
+
+Every reference gives ``y_r, y_r', y_r'', y_r'''`` at time t. The closed-form
+families (point, circle, lemniscate) are hot scalar functions of a parameter
+vector, ``ref_*(prm, t) -> 8 floats``, so a batch engine can draw a whole
+family from parameter arrays. Any user callable can be wrapped too.
+
+Examples
+--------
+>>> c = CircleReference(radius=5.0, omega=1.0)
+>>> y, yd, ydd, yddd = c(0.0)
+>>> y.tolist(), yd.tolist()
+([5.0, 0.0], [0.0, 5.0])
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from math import cos, sin
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidReferenceError, ParameterError
+
+__all__ = ["Reference", "PointReference", "CircleReference", "LemniscateReference",
+           "CallableReference", "ref_point", "ref_circle", "ref_lemniscate", "as_reference"]
+
+
+def ref_point(prm, t):
+    """Constant point ``prm = (x, y)``."""
+    z = 0.0 * t
+    return prm[0] + z, prm[1] + z, z, z, z, z, z, z
+
+
+def ref_circle(prm, t):
+    """Circle ``prm = (cx, cy, r, omega, phase)``: ``c + r (cos s, sin s)``, ``s = omega t + phase``."""
+    cx, cy, r, om, ph = prm[0], prm[1], prm[2], prm[3], prm[4]
+    sa, ca = sin(om * t + ph), cos(om * t + ph)
+    ro, ro2, ro3 = r * om, r * om * om, r * om * om * om
+    return (cx + r * ca, cy + r * sa, -ro * sa, ro * ca,
+            -ro2 * ca, -ro2 * sa, ro3 * sa, -ro3 * ca)
+
+
+def ref_lemniscate(prm, t):
+    """Lemniscate of Gerono ``prm = (cx, cy, a, omega, phase)``: ``c + a (sin s, sin(2s)/2)``.
+
+    Its velocity never vanishes (``cos s`` and ``cos 2s`` are never both zero),
+    so every point of it is consistent in the sense of Assumption 2.
+    """
+    cx, cy, a, om, ph = prm[0], prm[1], prm[2], prm[3], prm[4]
+    s = om * t + ph
+    s1, c1, s2, c2 = sin(s), cos(s), sin(2.0 * s), cos(2.0 * s)
+    o1, o2, o3 = a * om, a * om * om, a * om * om * om
+    return (cx + a * s1, cy + 0.5 * a * s2, o1 * c1, o1 * c2,
+            -o2 * s1, -2.0 * o2 * s2, -o3 * c1, -4.0 * o3 * c2)
+
+
+class Reference:
+    """Base class: ``evaluate(t)`` gives 8 floats, ``__call__(t)`` four 2-arrays."""
+
+    is_constant: bool = False
+    name: str = "reference"
+
+    def evaluate(self, t: float) -> tuple[float, ...]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        r = np.asarray(self.evaluate(t), dtype=float).reshape(4, 2)
+        return r[0], r[1], r[2], r[3]
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        """Values on a grid: array of shape (len(t), 4, 2)."""
+        return np.array([np.reshape(self.evaluate(float(ti)), (4, 2)) for ti in np.ravel(t)])
+
+
+def _vec(name: str, v: Any, n: int) -> tuple[float, ...]:
+    a = np.asarray(v, dtype=float).ravel()
+    if a.size != n or not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be {n} finite numbers (got {v!r})")
+    return tuple(float(x) for x in a)
+
+
+def _pos(name: str, v: float) -> float:
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"{name} must be positive and finite (got {v})")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class _Family(Reference):
+    @property
+    def params(self) -> np.ndarray:
+        return np.asarray(self._prm(), dtype=float)
+
+    def _prm(self) -> tuple[float, ...]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class PointReference(_Family):
+    """Constant reference, the paper's stabilization case ``(5, -5)``."""
+
+    point: tuple[float, float] = (5.0, -5.0)
+    is_constant = True
+    name = "point"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "point", _vec("PointReference.point", self.point, 2))
+
+    def _prm(self):
+        return self.point
+
+    def evaluate(self, t):
+        return ref_point(self.point, t)
+
+
+@dataclass(frozen=True)
+class CircleReference(_Family):
+    """Circle, the paper's tracking case ``(5 cos t, 5 sin t)`` by default."""
+
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = 5.0
+    omega: float = 1.0
+    phase: float = 0.0
+    name = "circle"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vec("CircleReference.center", self.center, 2))
+        _pos("CircleReference.radius", self.radius)
+        if not math.isfinite(self.omega) or self.omega == 0:
+            raise ParameterError(f"CircleReference.omega must be finite and non-zero (got {self.omega}); "
+                                 "use PointReference for a constant reference")
+        if not math.isfinite(self.phase):
+            raise ParameterError("CircleReference.phase must be finite")
+
+    def _prm(self):
+        return (*self.center, self.radius, self.omega, self.phase)
+
+    def evaluate(self, t):
+        return ref_circle(self._prm(), t)
+
+
+@dataclass(frozen=True)
+class LemniscateReference(_Family):
+    """Figure-eight (lemniscate of Gerono) of half-width ``a``."""
+
+    center: tuple[float, float] = (0.0, 0.0)
+    a: float = 5.0
+    omega: float = 0.5
+    phase: float = 0.0
+    name = "lemniscate"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vec("LemniscateReference.center", self.center, 2))
+        _pos("LemniscateReference.a", self.a)
+        if not math.isfinite(self.omega) or self.omega == 0:
+            raise ParameterError(f"LemniscateReference.omega must be finite and non-zero (got {self.omega})")
+        if not math.isfinite(self.phase):
+            raise ParameterError("LemniscateReference.phase must be finite")
+
+    def _prm(self):
+        return (*self.center, self.a, self.omega, self.phase)
+
+    def evaluate(self, t):
+        return ref_lemniscate(self._prm(), t)
+
+
+class CallableReference(Reference):
+    """Wrap a user callable ``t -> (y, y', y'', y''')``, each of length 2.
+
+    Every value is checked: a wrong shape or a non-finite entry raises
+    :class:`~nhtrack.errors.InvalidReferenceError` naming t.
+
+    Examples
+    --------
+    >>> ref = CallableReference(lambda t: ((t, 0), (1, 0), (0, 0), (0, 0)))
+    >>> ref.evaluate(2.0)[:3]
+    (2.0, 0.0, 1.0)
+    >>> CallableReference(lambda t: ((float("nan"), 0), (1, 0), (0, 0), (0, 0))).evaluate(0.5)
+    Traceback (most recent call last):
+    ...
+    nhtrack.errors.InvalidReferenceError: reference 'lambda' returned a non-finite value at t=0.5; it must give finite y, y', y'', y'''
+    """
+
+    def __init__(self, func: Callable[[float], Sequence[Sequence[float]]], *,
+                 is_constant: bool = False, name: str | None = None) -> None:
+        if not callable(func):
+            raise ParameterError(f"reference must be callable (got {type(func).__name__})")
+        self.func = func
+        self.is_constant = bool(is_constant)
+        self.name = name or getattr(func, "__name__", "callable").strip("<>")
+
+    def evaluate(self, t: float) -> tuple[float, ...]:
+        try:
+            a = np.asarray(self.func(t), dtype=float)
+        except InvalidReferenceError:
+            raise
+        except Exception as exc:  # a user callable may raise anything
+            raise InvalidReferenceError(
+                f"reference {self.name!r} raised {type(exc).__name__} at t={t}: {exc}") from exc
+        if a.shape != (4, 2):
+            raise InvalidReferenceError(
+                f"reference {self.name!r} must return four length-2 sequences y, y', y'', y''' "
+                f"(got shape {a.shape} at t={t})")
+        if not np.all(np.isfinite(a)):
+            raise InvalidReferenceError(
+                f"reference {self.name!r} returned a non-finite value at t={t}; "
+                "it must give finite y, y', y'', y'''")
+        return tuple(a.ravel().tolist())
+
+
+def as_reference(obj: Any) -> Reference:
+    """Accept a :class:`Reference` or a callable."""
+    if isinstance(obj, Reference):
+        return obj
+    return CallableReference(obj)

@@ -1,0 +1,117 @@
+"""The planar AUV of Sections 3-4 and 6 as plain scalar functions.
+
+This module is the single source of truth for the vehicle's math. Every
+function takes and returns floats (or tuples of floats) and reads the model
+from a packed parameter vector ``p`` (see :meth:`nhtrack.params.AUVParams.to_array`,
+layout ``P_*``). Only ``+ - * /`` and the module-level ``sin``, ``cos``, ``sqrt``
+and ``atan2`` are used, so numba can compile the functions as they stand and the
+symbolic backends can evaluate them on SymPy or CasADi symbols.
+
+State conventions
+-----------------
+* configuration ``q = (q1, q2, q3)``: centre-of-mass position and heading;
+* body velocity ``eta = (eta1, eta2, eta3)``: surge, sway, yaw rate, Eq. (6);
+* reduced velocity ``v = (v1, v2)`` of Eq. (18); on the constraint
+  ``eta = (v1, 0, v2)``.
+
+Examples
+--------
+>>> from nhtrack.params import AUVParams
+>>> p = AUVParams().to_array()
+>>> body_force(1.0, 0.0, 0.0, p)[0] < 0   # physical drag opposes surge
+True
+"""
+from __future__ import annotations
+
+from math import atan2, cos, sin, sqrt  # noqa: F401  (rebound by the symbolic backends)
+
+from ..params import P_A1, P_A2, P_A3, P_CSW, P_DR, P_DU, P_DV, P_M11, P_M22, P_M33
+
+__all__ = [
+    "body_force",
+    "reaction_force",
+    "constrained_rhs",
+    "reduced_rhs",
+    "projected_drift",
+    "feedback_linearization",
+    "thrust_allocation",
+]
+
+
+def body_force(eta1, eta2, eta3, p):
+    """Drift forces f(q, eta) in the body frame, Eq. (42).
+
+    With ``p[P_CSW] = +1`` the sway row is as printed, ``-1`` the standard form.
+    """
+    m11, m22, m33 = p[P_M11], p[P_M22], p[P_M33]
+    f1 = (m22 * eta2 * eta3 - p[P_DU] * eta1) / m11            # (42) row 1
+    f2 = (p[P_CSW] * m11 * eta1 * eta3 - p[P_DV] * eta2) / m22  # (42) row 2
+    f3 = ((m11 - m22) * eta1 * eta2 - p[P_DR] * eta3) / m33     # (42) row 3
+    return f1, f2, f3
+
+
+def reaction_force(eta1, eta2, eta3, ubar2, p):
+    """Constraint force lambda that keeps ``eta2' = 0`` (NOTES 12).
+
+    ``R^T A^T = (0, 1, 0)``, so lambda enters only the sway row of (6), and
+    differentiating ``eta2 = 0`` once gives ``lambda = -(f2 + alpha2 ubar2)``.
+    """
+    f2 = body_force(eta1, eta2, eta3, p)[1]
+    return -(f2 + p[P_A2] * ubar2)
+
+
+def constrained_rhs(q3, eta1, eta2, eta3, ubar1, ubar2, p):
+    """Right-hand side of the constrained model (6) in ``(q, eta)``.
+
+    Returns ``(q1', q2', q3', eta1', eta2', eta3')`` with lambda eliminated.
+    """
+    c, s = cos(q3), sin(q3)
+    f1, f2, f3 = body_force(eta1, eta2, eta3, p)
+    lam = -(f2 + p[P_A2] * ubar2)                    # NOTES 12
+    return (c * eta1 - s * eta2,                     # q' = R eta, (6)-(7)
+            s * eta1 + c * eta2,
+            eta3,
+            f1 + p[P_A1] * ubar1,                    # eta' = f + lam R^T A^T + B ubar
+            f2 + lam + p[P_A2] * ubar2,
+            f3 + p[P_A3] * ubar2)
+
+
+def projected_drift(v1, eta2, v2, p):
+    """``G^T F(q, q')`` of Eq. (20) for the AUV, with ``q' = R eta``.
+
+    ``G^T R f = (f1, f3)`` and ``G^T R w^ R^T q' = (-eta2 eta3, 0)``; on the
+    constraint (``eta2 = 0``) every gyroscopic product drops out (NOTES 11).
+    ``G^T G' = 0`` for the G of (16) (NOTES 1).
+    """
+    f1, _f2, f3 = body_force(v1, eta2, v2, p)
+    return f1 - eta2 * v2, f3
+
+
+def reduced_rhs(q3, v1, v2, ubar1, ubar2, p):
+    """Reduced state equations (18) and (20) driven by the physical ``ubar``.
+
+    ``v' = G^T F + G^T C ubar`` with ``G^T C = diag(alpha1, alpha3)`` (21). Under
+    the feedback (22) with the same parameters this is exactly (24)-(25):
+    ``v' = uhat``.
+    """
+    d1, d2 = projected_drift(v1, 0.0, v2, p)
+    return (v1 * cos(q3),                            # (24)
+            v1 * sin(q3),
+            v2,                                      # (25)
+            d1 + p[P_A1] * ubar1,                    # (20)-(21)
+            d2 + p[P_A3] * ubar2)
+
+
+def feedback_linearization(v1, eta2, v2, uhat1, uhat2, p):
+    """Static feedback (22): the ``ubar`` that gives ``v' = uhat`` under model ``p``."""
+    d1, d2 = projected_drift(v1, eta2, v2, p)
+    return (uhat1 - d1) / p[P_A1], (uhat2 - d2) / p[P_A3]   # (22), G^T G' v = 0
+
+
+def thrust_allocation(ubar1, ubar2):
+    """Physical thrust (8): magnitude ``u1 = |ubar| >= 0`` and angle ``u2``.
+
+    ``u2 = atan2(ubar2, ubar1)``; it is undefined where ``ubar = 0`` and returned
+    as 0 there (NOTES 13).
+    """
+    return sqrt(ubar1 * ubar1 + ubar2 * ubar2), atan2(ubar2, ubar1)
