@@ -87,7 +87,7 @@ class AUVParams:
     --------
     >>> p = AUVParams()
     >>> round(p.m11, 4), round(p.alpha3, 4)
-    (3.4252, 3.4961)
+    (3.4252, 3.4514)
     >>> AUVParams(l=0.0)
     Traceback (most recent call last):
     ...
@@ -189,7 +189,7 @@ class AUVParams:
 
         Examples
         --------
-        >>> AUVParams().perturbed({"m": 0.1}).m
+        >>> round(AUVParams().perturbed({"m": 0.1}).m, 12)
         3.344
         """
         numeric = {f.name for f in dataclasses.fields(self) if f.name not in

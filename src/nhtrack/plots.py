@@ -71,7 +71,8 @@ def fig_control(res: SimResult, title: str) -> Figure:
     ax.grid(alpha=0.3)
     ax.set_title(title)
     axu.plot(res.t, res.u[:, 0], label="$u_1$ (thrust) [N]")
-    axu.plot(res.t, res.u[:, 1], label="$u_2$ (angle) [rad]")
+    # u2 = atan2(ubar2, ubar1) jumps by 2 pi when braking (ubar1 < 0, ubar2 ~ 0): unwrap to show it
+    axu.plot(res.t, np.unwrap(res.u[:, 1]), label="$u_2$ (angle, unwrapped) [rad]")
     axu.set_xlabel("t [s]")
     axu.legend()
     axu.grid(alpha=0.3)

@@ -162,7 +162,7 @@ class GeometricController:
     >>> out = ctrl.evaluate(0.0, (0, 0, 0), (0, 0), 0.0,
     ...                     (5, -5, 0, 0, 0, 0, 0, 0), ControllerState())
     >>> [round(x, 3) for x in out.e1], round(out.v1r, 4), round(out.q3r, 4)
-    ([-5.0, 5.0], 7.0711, -0.7854)
+    ([-5, 5], 7.0711, -0.7854)
     """
 
     gains: Gains = DEFAULT_GAINS

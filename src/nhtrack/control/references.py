@@ -10,7 +10,7 @@ Examples
 >>> c = CircleReference(radius=5.0, omega=1.0)
 >>> y, yd, ydd, yddd = c(0.0)
 >>> y.tolist(), yd.tolist()
-([5.0, 0.0], [0.0, 5.0])
+([5.0, 0.0], [-0.0, 5.0])
 """
 from __future__ import annotations
 

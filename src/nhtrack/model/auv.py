@@ -18,7 +18,7 @@ Examples
 --------
 >>> from nhtrack.params import AUVParams
 >>> p = AUVParams().to_array()
->>> body_force(1.0, 0.0, 0.0, p)[0] < 0   # physical drag opposes surge
+>>> bool(body_force(1.0, 0.0, 0.0, p)[0] < 0)   # physical drag opposes surge
 True
 """
 from __future__ import annotations

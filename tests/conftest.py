@@ -1,0 +1,20 @@
+import numpy as np
+import pytest
+
+from nhtrack import AUVParams, GeometricController, ReducedPlant, ConstrainedPlant, ScipyIntegrator
+from nhtrack.scenarios import get_scenario
+from nhtrack.sim.simulate import simulate
+
+TIGHT = ScipyIntegrator("DOP853", rtol=1e-11, atol=1e-12)
+
+
+@pytest.fixture(scope="session")
+def circle_runs():
+    """Circle scenario on both plants at tight tolerance (shared by several tests)."""
+    sc = get_scenario("circle")
+    ctrl = GeometricController()
+    out = {}
+    for plant in (ReducedPlant(), ConstrainedPlant()):
+        out[plant.name] = simulate(plant, ctrl, sc.reference, sc.x0, 20.0, dt_out=0.01,
+                                   integrator=TIGHT)
+    return out
