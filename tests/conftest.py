@@ -18,3 +18,17 @@ def circle_runs():
         out[plant.name] = simulate(plant, ctrl, sc.reference, sc.x0, 20.0, dt_out=0.01,
                                    integrator=TIGHT)
     return out
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _codegen_cache(tmp_path_factory):
+    """Generated modules go to a per-session folder, not the user's cache."""
+    import os
+    os.environ["NHTRACK_CACHE_DIR"] = str(tmp_path_factory.mktemp("codegen"))
+    yield
+
+
+@pytest.fixture(scope="session")
+def compiled(_codegen_cache):
+    from nhtrack.model.codegen import compiled_example
+    return {name: compiled_example(name)[0] for name in ("auv", "unicycle", "knife_edge")}

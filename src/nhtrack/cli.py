@@ -1,4 +1,4 @@
-"""Command-line interface: ``nhtrack simulate`` and ``nhtrack reproduce``.
+"""Command-line interface: ``nhtrack simulate``, ``nhtrack reproduce``, ``nhtrack derive``.
 
 Every bad argument gives one line on stderr, ``nhtrack: error: ...``, and exit
 code 2. A simulation that ends early (diverged, singular, step budget) still
@@ -71,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--atol", type=_positive("--atol"), default=1e-12, metavar="A")
     s.add_argument("--out", type=Path, required=True, metavar="FILE.csv")
 
+    d = sub.add_parser("derive", help="derive a system's reduction symbolically and print it")
+    d.add_argument("system", choices=["auv", "unicycle", "knife_edge", "rolling_disc", "x_dy", "exact"])
+    d.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode")
+
     r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6 and summary.md")
     r.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR")
     r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4")
@@ -136,11 +140,21 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_derive(a: argparse.Namespace) -> int:
+    from .model.examples import EXAMPLES
+    from .model.reduction import reduce
+    t0 = time.perf_counter()
+    red = reduce(EXAMPLES[a.system]())
+    print(red.latex() if a.latex else red.pretty())
+    print(f"{'% ' if a.latex else ''}derived in {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         a = parser.parse_args(argv)
-        return {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce}[a.command](a)
+        return {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "derive": _cmd_derive}[a.command](a)
     except _UsageError as exc:
         print(f"nhtrack: error: {exc}", file=sys.stderr)
     except (NhtrackError, InvalidReferenceError, ValueError, OSError) as exc:

@@ -25,10 +25,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from math import atan2, cos, sin, sqrt  # noqa: F401  (rebound by the symbolic backends)
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..model.auv import feedback_linearization, thrust_allocation
 from ..params import (DEFAULT_GAINS, G_K2, G_K3, G_K4, G_K11, G_K12, G_K21, G_K22, AUVParams,
                       Gains)
@@ -149,9 +150,12 @@ class GeometricController:
     ----------
     gains : Gains
         k1 (scalar or 2x2), k2, k3, k4.
-    model : AUVParams
+    model : AUVParams or BoundModel
         The controller's model of the vehicle, used by the feedback (22). It may
-        differ from the plant's parameters (robustness studies).
+        differ from the plant's parameters (robustness studies). A generated
+        model (:meth:`nhtrack.model.codegen.CompiledModel.bind`) of a system whose
+        reduced kinematics are the unicycle's works too; its ``u`` is then the
+        system's own input, with no thrust allocation (8).
     terminal : TerminalPolicy
         What to do at a constant reference: :class:`NoTerminal` (the law as
         printed) or :class:`TerminalHold`.
@@ -166,17 +170,28 @@ class GeometricController:
     """
 
     gains: Gains = DEFAULT_GAINS
-    model: AUVParams = field(default_factory=AUVParams)
+    model: Any = field(default_factory=AUVParams)
     terminal: TerminalPolicy = field(default_factory=NoTerminal)
 
     def __post_init__(self) -> None:
         if not isinstance(self.gains, Gains):
-            raise TypeError("GeometricController.gains must be a Gains")
-        if not isinstance(self.model, AUVParams):
-            raise TypeError("GeometricController.model must be an AUVParams")
+            raise ParameterError("GeometricController.gains must be a Gains; build one with Gains(k1, k2, k3, k4)")
         # tuples of Python floats: fast indexing, and 1/0 raises instead of giving nan
         object.__setattr__(self, "_g", tuple(self.gains.to_array().tolist()))
-        object.__setattr__(self, "_p", tuple(self.model.to_array().tolist()))
+        if isinstance(self.model, AUVParams):
+            p = tuple(self.model.to_array().tolist())
+            object.__setattr__(self, "_p", p)
+            object.__setattr__(self, "_fl", lambda q, v, e2, a, b: feedback_linearization(v[0], e2, v[1], a, b, p))
+            object.__setattr__(self, "_phys", thrust_allocation)
+        elif hasattr(self.model, "feedback_ubar"):
+            if not self.model.model.fits_unicycle:
+                raise ParameterError(f"model {self.model.model.name!r}: its reduced kinematics are not "
+                                     "(v1 cos q3, v1 sin q3, v2), so the geometric controller does not apply")
+            object.__setattr__(self, "_p", self.model.p)
+            object.__setattr__(self, "_fl", self.model.feedback_ubar)
+            object.__setattr__(self, "_phys", lambda a, b: (a, b))
+        else:
+            raise ParameterError("GeometricController.model must be an AUVParams or a bound generated model")
 
     @property
     def packed_gains(self) -> np.ndarray:
@@ -199,15 +214,15 @@ class GeometricController:
     def ubar(self, q, v, eta2, ref, state: ControllerState) -> tuple[float, float]:
         """Allocation (22): the physical control ``ubar`` (hot path of simulate)."""
         r = self.law(q, v, ref, state)
-        return feedback_linearization(v[0], eta2, v[1], r[L_UH1], r[L_UH2], self._p)  # type: ignore[attr-defined]
+        return self._fl(q, v, eta2, r[L_UH1], r[L_UH2])  # type: ignore[attr-defined]
 
     def evaluate(self, t, q, v, eta2, ref, state: ControllerState) -> ControlOutput:
         """Full output with diagnostics (e1, v1r, q3r, theta, V, W, thrust (8))."""
         r = self.law(q, v, ref, state)
-        ub = feedback_linearization(v[0], eta2, v[1], r[L_UH1], r[L_UH2], self._p)  # type: ignore[attr-defined]
+        ub = self._fl(q, v, eta2, r[L_UH1], r[L_UH2])  # type: ignore[attr-defined]
         k3, k4 = self.gains.k3, self.gains.k4
         return ControlOutput(
-            uhat=(r[L_UH1], r[L_UH2]), ubar=ub, u=thrust_allocation(*ub),
+            uhat=(r[L_UH1], r[L_UH2]), ubar=ub, u=self._phys(*ub),  # type: ignore[attr-defined]
             e1=(r[L_E11], r[L_E12]), v1r=r[L_V1R], q3r=atan2(r[L_S3R], r[L_C3R]),
             theta=atan2(r[L_SINTH], r[L_COSTH]), theta_dot=r[L_THD],
             V=lyapunov_V(r[L_SINTH], r[L_COSTH], r[L_THD], k3),

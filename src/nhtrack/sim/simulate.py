@@ -22,7 +22,7 @@ from scipy import integrate, optimize
 from ..control.geometric import ControllerState, GeometricController
 from ..control.references import Reference, as_reference
 from ..errors import ParameterError, SimulationError
-from .plants import ConstrainedPlant, ReducedPlant
+from .plants import ConstrainedPlant, ReducedPlant, SymbolicPlant
 from .result import SimResult, Status
 
 __all__ = ["simulate", "ScipyIntegrator", "output_grid"]
@@ -94,12 +94,7 @@ class _Loop:
         self.state = controller.initial_state()
         self.n_rhs = 0
         self._p = plant.p
-        self._v_idx = (3, 5) if isinstance(plant, ConstrainedPlant) else (3, 4)
-        self._eta2 = isinstance(plant, ConstrainedPlant)
-
-    def qv(self, x):
-        i, j = self._v_idx
-        return (x[0], x[1], x[2]), (x[i], x[j]), (x[4] if self._eta2 else 0.0)
+        self.qv = plant.qv
 
     def __call__(self, t, x):
         self.n_rhs += 1
@@ -115,7 +110,7 @@ class _Loop:
         return self.ctrl.terminal.guard(x[0] - r[0], x[1] - r[1], state)
 
 
-def simulate(plant: ReducedPlant | ConstrainedPlant, controller: GeometricController,
+def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller: GeometricController,
              reference: Any, x0: Any, t_final: float, *, dt_out: float = 0.01,
              t_eval: np.ndarray | None = None, integrator: ScipyIntegrator | None = None,
              divergence_bound: float = 1e6, raise_on_failure: bool = False,

@@ -1,0 +1,180 @@
+"""Kinematic reduction of Section 4 for any :class:`NonholonomicSystem`.
+
+With ``q' = G(q) v`` and ``G`` a basis of ``ker A``:
+
+* reduced dynamics (20), general G and mass matrix M::
+
+      v' = (G^T M G)^-1 [ G^T (F + C u) - G^T M G' v ]
+
+  (the paper's ``G^T G = I`` and ``M = I`` give (20) itself; NOTES 1-2);
+* reaction force, from ``A q'' + A' q' = 0``::
+
+      lambda = -(A M^-1 A^T)^-1 [ A M^-1 (F + C u) + A' q' ]
+
+* Assumption 3, Eq. (5): ``rank(G^T C) = rank G``;
+* the feedback (22): ``u = (G^T C)^+ [ G^T M G uhat + G^T M G' v - G^T F ]``,
+  which gives ``v' = uhat`` (23).
+
+Examples
+--------
+>>> from nhtrack.model.examples import unicycle
+>>> red = reduce(unicycle())
+>>> red.vdot_closed_loop_is_uhat(), red.assumption3
+(True, True)
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import sympy as sp
+
+from .integrability import IntegrabilityReport, integrability, kernel_basis_symbolic
+from .symbolic import NonholonomicSystem, SystemError_, is_zero
+
+__all__ = ["ReducedModel", "reduce", "orthonormalize", "tidy"]
+
+
+def tidy(e):
+    """Cheap canonical form: cancel the rational structure, trigsimp numerator and denominator.
+
+    Full :func:`sympy.simplify` is ~20x slower on these expressions and gives the
+    same forms. Very large numerators skip trigsimp.
+    """
+    n, d = sp.fraction(sp.cancel(sp.expand(sp.sympify(e))))
+    if n.has(sp.sin, sp.cos) and sp.count_ops(n) < 400:
+        n = sp.trigsimp(n)
+    if d.has(sp.sin, sp.cos) and sp.count_ops(d) < 400:
+        d = sp.trigsimp(d)
+    return sp.factor_terms(n / d)
+
+
+def orthonormalize(G: sp.Matrix, q) -> tuple[sp.Matrix, bool]:
+    """Orthonormalise the columns of G when that needs no q-dependent square roots.
+
+    If the Gram matrix ``G^T G`` is constant, ``G L^-T`` with ``L L^T = G^T G`` is
+    orthonormal and spans the same distribution. Otherwise G is returned as is,
+    and the reduction carries ``(G^T G)^-1``. Returns ``(G, orthonormal)``.
+    """
+    gram = (G.T * G).applyfunc(lambda e: sp.simplify(sp.trigsimp(e)))
+    if is_zero(gram - sp.eye(G.cols)):
+        return G, True
+    if gram.free_symbols & set(q):
+        return G, False
+    L = gram.cholesky(hermitian=False)
+    return (G * L.T.inv()).applyfunc(sp.simplify), True
+
+
+@dataclass
+class ReducedModel:
+    """Everything Section 4 derives, for one system. Build with :func:`reduce`."""
+
+    system: NonholonomicSystem
+    G: sp.Matrix
+    v: tuple[sp.Symbol, ...]
+    uhat: tuple[sp.Symbol, ...]
+    orthonormal: bool
+    kinematics: sp.Matrix          # q' = G v, (18)
+    vdot: sp.Matrix                # (20), in q, v, u
+    lam: sp.Matrix                 # lambda(q, q', u)
+    GtC: sp.Matrix                 # (21)
+    assumption3: bool              # (5)
+    feedback: sp.Matrix | None     # (22), u(q, v, uhat)
+    report: IntegrabilityReport = field(repr=False, default=None)  # type: ignore[assignment]
+
+    def vdot_closed_loop(self) -> sp.Matrix:
+        """(20) under the feedback (22); equals ``uhat`` (23)."""
+        if self.feedback is None:
+            raise SystemError_("Assumption 3 fails (rank G^T C < rank G): no feedback (22) exists")
+        sub = dict(zip(self.system.u, self.feedback))
+        return self.vdot.subs(sub, simultaneous=True).applyfunc(sp.simplify)
+
+    def vdot_closed_loop_is_uhat(self) -> bool:
+        return is_zero(self.vdot_closed_loop() - sp.Matrix(self.uhat))
+
+    def objects(self) -> OrderedDict[str, Any]:
+        """The derived objects by name, in the paper's order."""
+        s = self.system
+        out: OrderedDict[str, Any] = OrderedDict()
+        if s.p == 1:
+            out["dA/dq (15)"] = s.A.T.jacobian(sp.Matrix(s.q))
+        out["integrability"] = str(self.report) if self.report is not None else "not checked"
+        out["G (16)"] = self.G
+        out["A G (17)"] = (s.A * self.G).applyfunc(sp.simplify)
+        out["q' = G v (18)"] = sp.Eq(sp.Matrix(s.qd), self.kinematics, evaluate=False)
+        out["v' (20)"] = sp.Eq(sp.Matrix([sp.Symbol(f"{x.name}'") for x in self.v]), self.vdot,
+                               evaluate=False)
+        out["G^T C (21)"] = self.GtC
+        out["lambda"] = sp.Eq(sp.Symbol("lambda"), self.lam[0] if self.lam.rows == 1 else self.lam,
+                              evaluate=False)
+        if self.feedback is not None:
+            out["u (22)"] = sp.Eq(sp.Matrix(s.u), self.feedback, evaluate=False)
+            out["v' under (22) (23)"] = self.vdot_closed_loop()
+        return out
+
+    def pretty(self) -> str:
+        """Unicode rendering of :meth:`objects`."""
+        return "\n\n".join(f"{k}:\n{v if isinstance(v, str) else sp.pretty(v, use_unicode=True)}"
+                           for k, v in self.objects().items())
+
+    def latex(self) -> str:
+        """LaTeX rendering of :meth:`objects` (one ``% name`` line before each)."""
+        return "\n".join(f"% {k}\n{v if isinstance(v, str) else sp.latex(v)}"
+                         for k, v in self.objects().items())
+
+
+def reduce(system: NonholonomicSystem, G: Any = None, *, orthonormal: bool = True,
+           check_integrability: bool = True) -> ReducedModel:
+    """Derive the reduced model of ``system`` (Section 4, general G).
+
+    Parameters
+    ----------
+    system : NonholonomicSystem
+    G : n x (n-p) matrix, optional
+        A basis of ``ker A`` to use (checked); by default one is computed.
+    orthonormal : bool
+        Orthonormalise G when possible (:func:`orthonormalize`).
+    """
+    s = system
+    n, p, k = s.n, s.p, s.n - s.p
+    if G is None:
+        G = sp.Matrix.hstack(*kernel_basis_symbolic(s.A))
+    G = sp.Matrix(G)
+    if G.shape != (n, k):
+        raise SystemError_(f"G must be {n}x{k} (got {G.rows}x{G.cols})")
+    if not is_zero(s.A * G):
+        raise SystemError_("G does not span ker A: A G != 0")
+    if G.rank(simplify=True) != k:
+        raise SystemError_(f"G must have rank {k} (its columns must be independent)")
+    is_on = False
+    if orthonormal:
+        G, is_on = orthonormalize(G, s.q)
+    v = tuple(sp.Symbol(f"v{j + 1}", real=True) for j in range(k))
+    uhat = tuple(sp.Symbol(f"uhat{j + 1}", real=True) for j in range(k))
+    qv = sp.Matrix(s.q)
+    vv = sp.Matrix(v)
+    qd_of_v = G * vv
+    sub_qd = dict(zip(s.qd, qd_of_v))
+    Gdot = sum((G.diff(qi) * qdi for qi, qdi in zip(s.q, qd_of_v)), sp.zeros(n, k))
+    F_v = s.F.subs(sub_qd, simultaneous=True)
+    u = sp.Matrix(s.u)
+    M = s.M
+    GtMG = (G.T * M * G).applyfunc(sp.simplify)
+    GtMG_inv = sp.eye(k) if is_zero(GtMG - sp.eye(k)) else GtMG.inv()
+    simp = tidy
+    vdot = (GtMG_inv * (G.T * (F_v + s.C * u) - G.T * M * Gdot * vv)).applyfunc(simp)   # (20)
+    Minv = M.inv() if not is_zero(M - sp.eye(n)) else sp.eye(n)
+    qdv = sp.Matrix(s.qd)
+    Adot = sum((s.A.diff(qi) * qdi for qi, qdi in zip(s.q, s.qd)), sp.zeros(p, n))
+    lam = (-(s.A * Minv * s.A.T).inv() * (s.A * Minv * (s.F + s.C * u) + Adot * qdv)).applyfunc(simp)
+    GtC = (G.T * s.C).applyfunc(simp)                                                     # (21)
+    assumption3 = GtC.rank(simplify=True) == G.rank(simplify=True)                        # (5)
+    feedback = None
+    if assumption3:
+        pinv = GtC.inv() if GtC.rows == GtC.cols else GtC.T * (GtC * GtC.T).inv()
+        rhs = GtMG * sp.Matrix(uhat) + G.T * M * Gdot * vv - G.T * F_v
+        feedback = (pinv * rhs).applyfunc(simp)                                           # (22)
+    report = integrability(s.A, s.q, G) if check_integrability else None
+    return ReducedModel(s, G, v, uhat, is_on, qd_of_v.applyfunc(simp), vdot, lam, GtC, assumption3,
+                        feedback, report)
