@@ -17,12 +17,13 @@ from .control import (CallableReference, CircleReference, GeometricController,
 from .errors import (ConfigError, InvalidReferenceError, NhtrackError, ParameterError,
                      SimulationError)
 from .params import DEFAULT_GAINS, AUVParams, Gains
-from .sim import ConstrainedPlant, ReducedPlant, ScipyIntegrator, SimResult, Status, simulate
+from .sim import (ConstrainedPlant, DAEPlant, IdasIntegrator, ReducedPlant, ScipyIntegrator, SimResult,
+                  Status, simulate)
 
 __version__ = "0.1.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal",
            "TerminalHold", "PointReference", "CircleReference", "LemniscateReference",
-           "CallableReference", "ReducedPlant", "ConstrainedPlant", "ScipyIntegrator", "simulate",
+           "CallableReference", "ReducedPlant", "ConstrainedPlant", "DAEPlant", "IdasIntegrator", "ScipyIntegrator", "simulate",
            "SimResult", "Status", "NhtrackError", "ParameterError", "ConfigError",
            "InvalidReferenceError", "SimulationError", "__version__"]

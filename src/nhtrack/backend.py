@@ -25,7 +25,7 @@ from typing import Any
 
 __all__ = ["rebind", "namespace", "MATH_NAMES"]
 
-MATH_NAMES = ("sin", "cos", "sqrt", "atan2")
+MATH_NAMES = ("sin", "cos", "tan", "sqrt", "atan2", "exp", "log")
 
 
 def namespace(name: str) -> dict[str, Any]:
@@ -34,7 +34,8 @@ def namespace(name: str) -> dict[str, Any]:
         mod: Any = math
     elif name == "numpy":
         import numpy as mod  # type: ignore[no-redef]
-        return {"sin": mod.sin, "cos": mod.cos, "sqrt": mod.sqrt, "atan2": mod.arctan2}
+        return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt, "atan2": mod.arctan2,
+                "exp": mod.exp, "log": mod.log}
     elif name == "sympy":
         import sympy as mod  # type: ignore[no-redef]
     elif name == "casadi":
@@ -58,7 +59,7 @@ def rebind(func: Callable[..., Any], backend: str | Mapping[str, Any]) -> Callab
     g.update(ns)
     for name in func.__code__.co_names:
         obj = func.__globals__.get(name)
-        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack."):
+        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack"):
             g[name] = rebind(obj, backend)
     new = types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
     new.__doc__ = func.__doc__

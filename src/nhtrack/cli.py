@@ -19,8 +19,7 @@ from .control.terminal import TERMINAL_POLICIES
 from .errors import InvalidReferenceError, NhtrackError
 from .params import AUVParams, Gains, load_params_toml, parse_floats
 from .scenarios import SCENARIOS, get_scenario
-from .sim.plants import PLANTS
-from .sim.simulate import ScipyIntegrator, simulate
+from .sim import PLANTS, DAEPlant, IdasIntegrator, ScipyIntegrator, simulate
 
 __all__ = ["main", "build_parser"]
 
@@ -61,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--x0", default=None, metavar="q1,q2,q3,v1,v2", help="default: all zero")
     s.add_argument("--t-final", type=_positive("--t-final"), default=None, metavar="T")
     s.add_argument("--dt-out", type=_positive("--dt-out"), default=0.01, metavar="DT")
-    s.add_argument("--plant", choices=sorted(PLANTS), default="reduced")
+    s.add_argument("--plant", choices=sorted(PLANTS), default="reduced",
+                   help="reduced (24)-(25); constrained (6) as an ODE; dae: (6) by IDAS (needs nhtrack[dae])")
     s.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
                    help="AUV parameters (plant and controller model)")
     s.add_argument("--terminal", choices=sorted(TERMINAL_POLICIES), default="none",
@@ -115,7 +115,8 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
                 else TERMINAL_POLICIES[a.terminal]())
     ctrl = GeometricController(gains, params, terminal)
     plant = PLANTS[a.plant](params)
-    integ = ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol)
+    integ = (IdasIntegrator(rtol=a.rtol, atol=a.atol) if PLANTS[a.plant] is DAEPlant
+             else ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol))
     if a.out.parent and not a.out.parent.exists():
         raise NhtrackError(f"--out: directory {str(a.out.parent)!r} does not exist")
     res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ)

@@ -119,6 +119,14 @@ def lyapunov_W(sin_th, thd, k3, k4):
     return k3 * sin_th * sin_th + k4 * r * r
 
 
+def _auv_feedback_args(q, v, eta2, uh1, uh2, p):
+    return v[0], eta2, v[1], uh1, uh2, p
+
+
+def _generated_feedback_args(q, v, eta2, uh1, uh2, p):
+    return q, v, (uh1, uh2), p
+
+
 class ControllerState(NamedTuple):
     """Discrete controller state, passed explicitly (hybrid terminal logic)."""
 
@@ -181,17 +189,30 @@ class GeometricController:
         if isinstance(self.model, AUVParams):
             p = tuple(self.model.to_array().tolist())
             object.__setattr__(self, "_p", p)
-            object.__setattr__(self, "_fl", lambda q, v, e2, a, b: feedback_linearization(v[0], e2, v[1], a, b, p))
+            object.__setattr__(self, "_fl_pure", (feedback_linearization, _auv_feedback_args))
             object.__setattr__(self, "_phys", thrust_allocation)
         elif hasattr(self.model, "feedback_ubar"):
             if not self.model.model.fits_unicycle:
                 raise ParameterError(f"model {self.model.model.name!r}: its reduced kinematics are not "
                                      "(v1 cos q3, v1 sin q3, v2), so the geometric controller does not apply")
             object.__setattr__(self, "_p", self.model.p)
-            object.__setattr__(self, "_fl", self.model.feedback_ubar)
+            object.__setattr__(self, "_fl_pure", (self.model.model.feedback, _generated_feedback_args))
             object.__setattr__(self, "_phys", lambda a, b: (a, b))
         else:
             raise ParameterError("GeometricController.model must be an AUVParams or a bound generated model")
+        fn, args = self._fl_pure  # type: ignore[attr-defined]
+        p = self._p  # type: ignore[attr-defined]
+        object.__setattr__(self, "_fl", lambda q, v, e2, a, b: fn(*args(q, v, e2, a, b, p)))
+
+    def ubar_symbolic(self, q, v, eta2, ref, mode: int, q3h, backend: str = "casadi"):
+        """The law and the feedback (22) evaluated on symbols of ``backend``.
+
+        The same source as the numeric path, rebound by :func:`nhtrack.backend.rebind`.
+        """
+        from ..backend import rebind
+        r = rebind(geometric_law, backend)(q[0], q[1], q[2], v[0], v[1], *ref, self._g, mode, q3h)  # type: ignore[attr-defined]
+        fn, args = self._fl_pure  # type: ignore[attr-defined]
+        return rebind(fn, backend)(*args(q, v, eta2, r[L_UH1], r[L_UH2], self._p))  # type: ignore[attr-defined]
 
     @property
     def packed_gains(self) -> np.ndarray:

@@ -90,9 +90,16 @@ def _pos(name: str, v: float) -> float:
 
 @dataclass(frozen=True)
 class _Family(Reference):
+    """A closed-form family: ``hot(params, t)`` is its scalar source function."""
+
     @property
     def params(self) -> np.ndarray:
         return np.asarray(self._prm(), dtype=float)
+
+    @property
+    def hot(self):
+        """The hot function ``ref_*(prm, t)`` of this family (rebindable, compilable)."""
+        return type(self)._hot
 
     def _prm(self) -> tuple[float, ...]:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -105,6 +112,7 @@ class PointReference(_Family):
     point: tuple[float, float] = (5.0, -5.0)
     is_constant = True
     name = "point"
+    _hot = staticmethod(ref_point)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", _vec("PointReference.point", self.point, 2))
@@ -125,6 +133,7 @@ class CircleReference(_Family):
     omega: float = 1.0
     phase: float = 0.0
     name = "circle"
+    _hot = staticmethod(ref_circle)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec("CircleReference.center", self.center, 2))
@@ -151,6 +160,7 @@ class LemniscateReference(_Family):
     omega: float = 0.5
     phase: float = 0.0
     name = "lemniscate"
+    _hot = staticmethod(ref_lemniscate)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec("LemniscateReference.center", self.center, 2))

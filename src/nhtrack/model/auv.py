@@ -31,6 +31,8 @@ __all__ = [
     "body_force",
     "reaction_force",
     "constrained_rhs",
+    "dae_rhs",
+    "dae_residual",
     "reduced_rhs",
     "projected_drift",
     "feedback_linearization",
@@ -60,20 +62,39 @@ def reaction_force(eta1, eta2, eta3, ubar2, p):
     return -(f2 + p[P_A2] * ubar2)
 
 
-def constrained_rhs(q3, eta1, eta2, eta3, ubar1, ubar2, p):
-    """Right-hand side of the constrained model (6) in ``(q, eta)``.
+def dae_rhs(q3, eta1, eta2, eta3, lam, ubar1, ubar2, p):
+    """The differential part of the DAE (6) with the reaction force lambda given.
 
-    Returns ``(q1', q2', q3', eta1', eta2', eta3')`` with lambda eliminated.
+    Returns ``(q1', q2', q3', eta1', eta2', eta3')``: ``q' = R eta`` and
+    ``eta' = f + lambda R^T A^T + B ubar`` with ``R^T A^T = (0, 1, 0)``.
     """
     c, s = cos(q3), sin(q3)
     f1, f2, f3 = body_force(eta1, eta2, eta3, p)
-    lam = -(f2 + p[P_A2] * ubar2)                    # NOTES 12
     return (c * eta1 - s * eta2,                     # q' = R eta, (6)-(7)
             s * eta1 + c * eta2,
             eta3,
             f1 + p[P_A1] * ubar1,                    # eta' = f + lam R^T A^T + B ubar
             f2 + lam + p[P_A2] * ubar2,
             f3 + p[P_A3] * ubar2)
+
+
+def dae_residual(eta1, eta2, eta3, lam, ubar2, p):
+    """Index-1 algebraic equation of the DAE: ``d/dt (A q') = eta2' = 0`` (NOTES 12).
+
+    The velocity constraint ``eta2 = 0`` has index 2; differentiated once it
+    becomes ``f2 + lambda + alpha2 ubar2 = 0``, solvable for lambda.
+    """
+    return body_force(eta1, eta2, eta3, p)[1] + lam + p[P_A2] * ubar2
+
+
+def constrained_rhs(q3, eta1, eta2, eta3, ubar1, ubar2, p, gamma=0.0):
+    """Right-hand side of the constrained model (6) in ``(q, eta)``, lambda eliminated.
+
+    ``gamma > 0`` adds Baumgarte stabilization: ``lambda - gamma eta2`` makes
+    the constraint error obey ``eta2' = -gamma eta2`` instead of ``eta2' = 0``.
+    """
+    lam = reaction_force(eta1, eta2, eta3, ubar2, p) - gamma * eta2      # NOTES 12
+    return dae_rhs(q3, eta1, eta2, eta3, lam, ubar1, ubar2, p)
 
 
 def projected_drift(v1, eta2, v2, p):

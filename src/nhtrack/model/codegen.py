@@ -83,6 +83,18 @@ def _source(red: ReducedModel, params: tuple[sp.Symbol, ...]) -> str:
                   list(red.kinematics) + list(red.vdot), "(q', v') of the reduced model"),
         _function("lam", [("q", s.q), ("qd", s.qd), ("u", s.u), P], list(red.lam), "reaction forces"),
     ]
+    if red.accel is not None:
+        L = ("lam", red.lam_syms)
+        funcs += [
+            _function("accel", [("q", s.q), ("qd", s.qd), L, ("u", s.u), P], list(red.accel),
+                      "q'' = M^-1 (F + A^T lambda + C u), form (1)"),
+            _function("constraint", [("q", s.q), ("qd", s.qd), P], list(red.constraint_vel), "A(q) q'"),
+            _function("constraint_acc", [("q", s.q), ("qd", s.qd), ("qdd", red.qdd_syms), P],
+                      list(red.constraint_acc), "A q'' + A' q' (index-1 algebraic equation)"),
+            _function("v_of_qd", [("q", s.q), ("qd", s.qd), P], list(red.v_of_qd), "v = (G^T G)^-1 G^T q'"),
+            _function("lam_stab", [("q", s.q), ("qd", s.qd), P], list(red.lam_stab),
+                      "(A M^-1 A^T)^-1 A q': Baumgarte direction"),
+        ]
     if red.feedback is not None:
         funcs.append(_function("feedback", [("q", s.q), ("v", red.v), ("uhat", red.uhat), P],
                                list(red.feedback), "feedback (22): v' = uhat"))

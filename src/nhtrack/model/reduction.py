@@ -82,6 +82,14 @@ class ReducedModel:
     assumption3: bool              # (5)
     feedback: sp.Matrix | None     # (22), u(q, v, uhat)
     report: IntegrabilityReport = field(repr=False, default=None)  # type: ignore[assignment]
+    # the unreduced pieces, for the constrained ODE and the DAE on (q, q')
+    lam_syms: tuple[sp.Symbol, ...] = ()
+    qdd_syms: tuple[sp.Symbol, ...] = ()
+    accel: sp.Matrix | None = None          # q'' = M^-1 (F + A^T lambda + C u), in (q, q', lambda, u)
+    constraint_vel: sp.Matrix | None = None  # A q'
+    constraint_acc: sp.Matrix | None = None  # A q'' + A' q'  (index-1 algebraic equation)
+    v_of_qd: sp.Matrix | None = None         # (G^T G)^-1 G^T q'
+    lam_stab: sp.Matrix | None = None        # (A M^-1 A^T)^-1 A q'  (Baumgarte direction)
 
     def vdot_closed_loop(self) -> sp.Matrix:
         """(20) under the feedback (22); equals ``uhat`` (23)."""
@@ -176,5 +184,13 @@ def reduce(system: NonholonomicSystem, G: Any = None, *, orthonormal: bool = Tru
         rhs = GtMG * sp.Matrix(uhat) + G.T * M * Gdot * vv - G.T * F_v
         feedback = (pinv * rhs).applyfunc(simp)                                           # (22)
     report = integrability(s.A, s.q, G) if check_integrability else None
+    lam_syms = tuple(sp.Symbol(f"lambda{j + 1}", real=True) for j in range(p))
+    qdd_syms = tuple(sp.Symbol(f"{x.name}_ddot", real=True) for x in s.q)
+    accel = (Minv * (s.F + s.A.T * sp.Matrix(lam_syms) + s.C * u)).applyfunc(simp)
+    cvel = (s.A * qdv).applyfunc(simp)
+    cacc = (s.A * sp.Matrix(qdd_syms) + Adot * qdv).applyfunc(simp)
+    GtG = (G.T * G).applyfunc(simp)
+    v_of_qd = ((sp.eye(k) if is_zero(GtG - sp.eye(k)) else GtG.inv()) * G.T * qdv).applyfunc(simp)
+    lam_stab = ((s.A * Minv * s.A.T).inv() * s.A * qdv).applyfunc(simp)
     return ReducedModel(s, G, v, uhat, is_on, qd_of_v.applyfunc(simp), vdot, lam, GtC, assumption3,
-                        feedback, report)
+                        feedback, report, lam_syms, qdd_syms, accel, cvel, cacc, v_of_qd, lam_stab)

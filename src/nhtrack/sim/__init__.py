@@ -1,7 +1,12 @@
-"""Plants, the reference integrator and ``simulate``."""
-from .plants import PLANTS, ConstrainedPlant, ReducedPlant
+"""Plants, the reference integrator, the DAE path and ``simulate``."""
+from .dae import DAEPlant, IdasIntegrator, SymbolicDAEPlant
+from .plants import ConstrainedPlant, ReducedPlant, SymbolicConstrainedPlant, SymbolicPlant
 from .result import CSV_COLUMNS, SimResult, Status
 from .simulate import ScipyIntegrator, output_grid, simulate
 
-__all__ = ["PLANTS", "ConstrainedPlant", "ReducedPlant", "CSV_COLUMNS", "SimResult", "Status",
+#: CLI names of the AUV plants
+PLANTS: dict[str, type] = {"reduced": ReducedPlant, "constrained": ConstrainedPlant, "dae": DAEPlant}
+
+__all__ = ["PLANTS", "ConstrainedPlant", "ReducedPlant", "SymbolicPlant", "SymbolicConstrainedPlant",
+           "DAEPlant", "SymbolicDAEPlant", "IdasIntegrator", "CSV_COLUMNS", "SimResult", "Status",
            "ScipyIntegrator", "output_grid", "simulate"]

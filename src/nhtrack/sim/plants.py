@@ -21,7 +21,7 @@ from ..errors import ParameterError
 from ..model.auv import constrained_rhs, reaction_force, reduced_rhs
 from ..params import AUVParams
 
-__all__ = ["ReducedPlant", "ConstrainedPlant", "SymbolicPlant", "PLANTS", "Plant"]
+__all__ = ["ReducedPlant", "ConstrainedPlant", "SymbolicPlant", "SymbolicConstrainedPlant", "Plant"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,11 @@ class ReducedPlant(_PlantBase):
         """``(q, v, eta2)`` of one state, as the controller reads it."""
         return (x[0], x[1], x[2]), (x[3], x[4]), 0.0
 
+    @staticmethod
+    def constraint_error(X) -> np.ndarray:
+        """Zero: the reduced coordinates satisfy the constraint by construction."""
+        return np.zeros(np.asarray(X).shape[:-1])
+
     def reaction(self, x, ubar) -> float:
         """lambda the constrained plant would need at this state (``eta2 = 0``)."""
         return reaction_force(x[3], 0.0, x[4], ubar[1], self.p)  # type: ignore[attr-defined]
@@ -80,18 +85,37 @@ class ReducedPlant(_PlantBase):
 
 @dataclass(frozen=True)
 class ConstrainedPlant(_PlantBase):
-    """Full constrained model (6), lambda from the constraint (NOTES 12).
+    """Full constrained model (6) as an ODE in ``(q, eta)``, lambda eliminated (NOTES 12).
 
     A 5-vector x0 ``(q1, q2, q3, v1, v2)`` starts on the constraint,
     ``eta = (v1, 0, v2)``; a 6-vector gives ``eta`` directly.
+
+    Parameters
+    ----------
+    params : AUVParams
+    baumgarte : float
+        Baumgarte gain gamma >= 0: the reaction force becomes
+        ``lambda - gamma eta2``, so a constraint error decays as
+        ``eta2' = -gamma eta2``. With 0 (default) the constraint error of an
+        exactly consistent start stays at rounding level, since ``eta2' = 0``
+        holds identically.
     """
 
+    baumgarte: float = 0.0
     name: ClassVar[str] = "constrained"
     n_state: ClassVar[int] = 6
 
-    @staticmethod
-    def rhs(t, x, ubar, p) -> np.ndarray:
-        return np.array(constrained_rhs(x[2], x[3], x[4], x[5], ubar[0], ubar[1], p))
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (np.isfinite(self.baumgarte) and self.baumgarte >= 0):
+            raise ParameterError(f"ConstrainedPlant.baumgarte must be >= 0 (got {self.baumgarte})")
+
+    def rhs(self, t, x, ubar, p) -> np.ndarray:
+        return np.array(constrained_rhs(x[2], x[3], x[4], x[5], ubar[0], ubar[1], p, self.baumgarte))
+
+    def constraint_error(self, X) -> np.ndarray:
+        """``A(q) q' = eta2`` per sample (the velocity constraint (10))."""
+        return np.asarray(X)[..., 4]
 
     @staticmethod
     def split(x):
@@ -151,6 +175,9 @@ class SymbolicPlant:
         n = self.model.n
         return X[..., :n], X[..., n:], np.zeros(X.shape[:-1])
 
+    def constraint_error(self, X) -> np.ndarray:
+        return np.zeros(np.asarray(X).shape[:-1])
+
     def reaction(self, x, ubar) -> float:
         n = self.model.n
         q, v = list(x[:n]), list(x[n:])
@@ -159,6 +186,75 @@ class SymbolicPlant:
 
     def initial_state(self, x0) -> np.ndarray:
         return _as_state(x0, (self.n_state,), f"x0 for the {self.model.name} plant (q, v)")
+
+
+@dataclass(frozen=True)
+class SymbolicConstrainedPlant:
+    """A symbolic system's form (1) as an ODE in ``x = (q, q')``, lambda eliminated.
+
+    ``lambda(q, q', u)`` comes from the differentiated constraint; ``baumgarte``
+    gamma >= 0 subtracts ``gamma (A M^-1 A^T)^-1 A q'``, so that the constraint
+    error obeys ``(A q')' = -gamma A q'``. A start ``(q, v)`` (n + k numbers)
+    is lifted to ``q' = G(q) v``.
+    """
+
+    model: Any
+    params: Any = None
+    baumgarte: float = 0.0
+    name: ClassVar[str] = "symbolic-constrained"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p", self.model.bind(self.params).p)
+        if not (np.isfinite(self.baumgarte) and self.baumgarte >= 0):
+            raise ParameterError(f"{type(self).__name__}.baumgarte must be >= 0 (got {self.baumgarte})")
+
+    @property
+    def n_state(self) -> int:
+        return 2 * self.model.n
+
+    def _lam(self, q, qd, ubar):
+        lam = self.model.lam(q, qd, ubar, self.p)
+        if self.baumgarte:
+            st = self.model.lam_stab(q, qd, self.p)
+            lam = tuple(a - self.baumgarte * b for a, b in zip(lam, st))
+        return lam
+
+    def rhs(self, t, x, ubar, p) -> np.ndarray:
+        n = self.model.n
+        q, qd = x[:n], x[n:]
+        return np.concatenate([qd, self.model.accel(q, qd, self._lam(q, qd, ubar), ubar, p)])
+
+    def qv(self, x):
+        n = self.model.n
+        v = self.model.v_of_qd(x[:n], x[n:], self.p)
+        return (x[0], x[1], x[2]), (v[0], v[1]), 0.0
+
+    def split(self, X):
+        X = np.asarray(X)
+        n = self.model.n
+        V = np.array([self.model.v_of_qd(r[:n], r[n:], self.p) for r in X.reshape(-1, 2 * n)])
+        return X[..., :n], V.reshape(X.shape[:-1] + (self.model.k,)), np.zeros(X.shape[:-1])
+
+    def reaction_vector(self, x, ubar):
+        n = self.model.n
+        return list(self._lam(list(x[:n]), list(x[n:]), ubar))
+
+    def reaction(self, x, ubar) -> float:
+        return self.reaction_vector(x, ubar)[0]
+
+    def constraint_error(self, X) -> np.ndarray:
+        """``|A(q) q'|`` per sample."""
+        n = self.model.n
+        X = np.asarray(X).reshape(-1, 2 * n)
+        return np.array([np.linalg.norm(self.model.constraint(r[:n], r[n:], self.p)) for r in X])
+
+    def initial_state(self, x0) -> np.ndarray:
+        n, k = self.model.n, self.model.k
+        a = np.asarray(x0, dtype=float).ravel()
+        if a.size == n + k:
+            qd = np.asarray(self.model.kinematics(a[:n], a[n:], self.p), dtype=float)
+            a = np.concatenate([a[:n], qd])
+        return _as_state(a, (2 * n,), f"x0 for the {self.model.name} plant (q, v) or (q, q')")
 
 
 def _as_state(x0, shape, what: str) -> np.ndarray:
@@ -173,5 +269,4 @@ def _as_state(x0, shape, what: str) -> np.ndarray:
     return a
 
 
-Plant = ReducedPlant | ConstrainedPlant
-PLANTS: dict[str, type] = {"reduced": ReducedPlant, "constrained": ConstrainedPlant}
+Plant = ReducedPlant | ConstrainedPlant | SymbolicPlant | SymbolicConstrainedPlant

@@ -55,6 +55,7 @@ class SimResult:
     W: np.ndarray
     w_norm: np.ndarray
     mode: np.ndarray
+    constraint_error: np.ndarray | None = None   # A(q) q' per sample
     status: Status = Status.OK
     message: str = ""
     t_stop: float = float("nan")
@@ -66,6 +67,12 @@ class SimResult:
     @property
     def ok(self) -> bool:
         return self.status == Status.OK
+
+    @property
+    def drift(self) -> float:
+        """``max_t |A(q) q'|``: how far the run left the constraint (0 for reduced plants)."""
+        ce = self.constraint_error
+        return float(np.max(np.abs(ce))) if ce is not None and ce.size else 0.0
 
     @property
     def e1_norm(self) -> np.ndarray:

@@ -129,8 +129,9 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
         ``(q1, q2, q3, v1, v2)``; the constrained plant also accepts ``(q, eta)``.
     t_final, dt_out : float
         Horizon and output spacing; or give ``t_eval`` (increasing, from 0).
-    integrator : ScipyIntegrator
-        Method and tolerances (default DOP853, rtol 1e-9, atol 1e-12).
+    integrator : ScipyIntegrator or IdasIntegrator
+        Method and tolerances (default DOP853, rtol 1e-9, atol 1e-12; for a DAE
+        plant, IDAS at rtol 1e-8, atol 1e-10).
     divergence_bound : float
         A state with ``max |x_i|`` above this ends the run as ``DIVERGED``.
     raise_on_failure : bool
@@ -145,12 +146,20 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
     >>> res.status.name, bool(res.e1_norm[-1] < 1e-6)
     ('OK', True)
     """
-    integrator = integrator or ScipyIntegrator()
+    if integrator is None and not getattr(plant, "is_dae", False):
+        integrator = ScipyIntegrator()
     ref = as_reference(reference)
     if controller.terminal.requires_constant_reference and not ref.is_constant:
         raise ParameterError(f"terminal policy {type(controller.terminal).__name__} needs a constant "
                              "reference (a point); use NoTerminal for moving references")
     grid = output_grid(t_final, dt_out) if t_eval is None else _check_grid(t_eval)
+    if getattr(plant, "is_dae", False):
+        from .dae import simulate_dae
+        return simulate_dae(plant, controller, ref, x0, grid, integrator=integrator,
+                            divergence_bound=divergence_bound, raise_on_failure=raise_on_failure, meta=meta)
+    if not isinstance(integrator, ScipyIntegrator):
+        raise ParameterError(f"plant {plant.name!r} is an ODE: pass a ScipyIntegrator "
+                             f"(got {type(integrator).__name__})")
     x = plant.initial_state(x0)
     loop = _Loop(plant, controller, ref)
     X = np.empty((grid.size, x.size))
@@ -229,7 +238,12 @@ def _fill(grid, k, t_hi, dense, X, modes, holds, state) -> int:
 
 
 def _finish(t, X, modes, holds, plant, controller, ref, status, message, t_stop, events, n_steps,
-            loop, raise_on_failure, meta) -> SimResult:
+            loop, raise_on_failure, meta, lam=None) -> SimResult:
+    """Evaluate the controller's series on the stored states and build the result.
+
+    ``lam`` overrides the reaction force (the DAE path passes the solver's
+    algebraic variable instead of the eliminated formula).
+    """
     if status != Status.OK and raise_on_failure:
         raise SimulationError(f"{status.name}: {message}")
     n = t.size
@@ -252,8 +266,10 @@ def _finish(t, X, modes, holds, plant, controller, ref, status, message, t_stop,
             cols[key][i] = getattr(out, key)
         for key in ("v1r", "q3r", "theta", "theta_dot", "V", "W", "w_norm"):
             sc[key][i] = getattr(out, key)
-        sc["lam"][i] = plant.reaction(X[i], out.ubar)
+        sc["lam"][i] = plant.reaction(X[i], out.ubar) if lam is None else np.nan
+    if lam is not None:
+        sc["lam"] = np.asarray(lam, dtype=float)[:n].copy()
     return SimResult(t=t.copy(), q=q.copy(), v=v.copy(), eta2=np.array(eta2, dtype=float).copy(),
-                     **cols, **sc, mode=modes.copy(), status=status, message=message,
-                     t_stop=t_stop, events=events, n_steps=n_steps, n_rhs=loop.n_rhs,
+                     **cols, **sc, mode=modes.copy(), constraint_error=np.array(plant.constraint_error(X), dtype=float), status=status, message=message,
+                     t_stop=t_stop, events=events, n_steps=n_steps, n_rhs=getattr(loop, "n_rhs", 0),
                      meta=dict(meta or {}, plant=plant.name))
