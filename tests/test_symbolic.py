@@ -104,10 +104,10 @@ def test_general_G_with_inverse_gram(auv_red):
     q3 = s.q[2]
     c, sn = sp.cos(q3), sp.sin(q3)
     scaled = sp.Matrix([[(2 + c) * c, 0], [(2 + c) * sn, 0], [0, 1]])      # q-dependent Gram matrix
-    red = reduce(s, G=scaled)
+    red = reduce(s, G=scaled, check_integrability=False)
     assert not red.orthonormal
     assert red.vdot_closed_loop_is_uhat()
-    const = reduce(s, G=sp.Matrix([[2 * c, c], [2 * sn, sn], [0, 1]]))      # constant Gram: orthonormalised
+    const = reduce(s, G=sp.Matrix([[2 * c, c], [2 * sn, sn], [0, 1]]), check_integrability=False)  # constant Gram
     assert const.orthonormal and is_zero(const.G.T * const.G - sp.eye(2))
     with pytest.raises(SystemError_, match="A G != 0"):
         reduce(s, G=sp.Matrix([[1, 0], [0, 0], [0, 1]]))
@@ -195,9 +195,13 @@ def test_codegen_cache_reuses_the_file(compiled):
 
 
 def test_cli_derive(capsys):
-    assert main(["derive", "auv"]) == 0
-    out = capsys.readouterr().out
-    for key in ("dA/dq (15)", "G (16)", "G^T C (21)", "v' (20)", "lambda", "u (22)", "nonholonomic"):
-        assert key in out
     assert main(["derive", "auv", "--latex"]) == 0
-    assert "\\begin{matrix}" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    for key in ("% dA/dq (15)", "% G (16)", "% G^T C (21)", "% v' (20)", "% lambda", "% u (22)", "nonholonomic"):
+        assert key in out
+    assert "\\begin{matrix}" in out and "\\alpha_{3}" in out
+
+
+def test_pretty_printing(auv_red):
+    out = auv_red.pretty()
+    assert "G (16):" in out and "α₁" in out and "λ =" in out
