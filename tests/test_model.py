@@ -10,7 +10,8 @@ from nhtrack.model import auv, se2
 
 q1, q2, q3 = sp.symbols("q1 q2 q3", real=True)
 e1, e2, e3, ub1, ub2 = sp.symbols("eta1 eta2 eta3 ubar1 ubar2", real=True)
-P = sp.symbols("m11 m22 m33 a1 a2 a3 du dv dr csw", real=True)
+P10 = sp.symbols("m11 m22 m33 a1 a2 a3 du dv dr csw", real=True)
+P = P10 + (1 / P10[0], 1 / P10[1], 1 / P10[2], 1 / P10[3], 1 / P10[5])   # packed reciprocals
 
 
 def zero(expr) -> bool:

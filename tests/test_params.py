@@ -23,7 +23,7 @@ def test_drag_sign_readings():
     phys, printed = AUVParams(), AUVParams(drag_sign="printed")
     assert phys.damping() == (0.18, 19.9, 1.8)
     assert printed.damping() == (-0.18, -19.9, -1.8)
-    assert AUVParams(sway_coriolis="standard").to_array()[-1] == -1.0
+    assert AUVParams(sway_coriolis="standard").to_array()[9] == -1.0
 
 
 @pytest.mark.parametrize("kw, field", [

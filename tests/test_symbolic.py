@@ -158,7 +158,7 @@ def test_generated_auv_equals_hand_written(compiled, x, drag, csw):
 
 def test_generated_auv_closed_loop_equals_hand_written(compiled):
     m = compiled["auv"]
-    p = AUVParams().to_array()
+    p = AUVParams().to_array()[:10]           # the symbolic AUV reads the first ten (no reciprocals)
     integ = ScipyIntegrator(rtol=1e-11, atol=1e-12)
     a = simulate(SymbolicPlant(m, p), GeometricController(model=m.bind(p)), CircleReference(), [0] * 5, 20.0,
                  integrator=integ)

@@ -23,7 +23,7 @@ import types
 from collections.abc import Callable, Mapping
 from typing import Any
 
-__all__ = ["rebind", "namespace", "MATH_NAMES"]
+__all__ = ["rebind", "namespace", "MATH_NAMES", "jit"]
 
 MATH_NAMES = ("sin", "cos", "tan", "sqrt", "atan2", "exp", "log")
 
@@ -65,3 +65,67 @@ def rebind(func: Callable[..., Any], backend: str | Mapping[str, Any]) -> Callab
     new.__doc__ = func.__doc__
     _CACHE[key] = new
     return new
+
+
+_JIT: dict[tuple[int, bool, bool], Any] = {}
+_DIGEST: list[str] = []
+
+
+def source_digest() -> str:
+    """Hash of nhtrack's hot-math sources.
+
+    numba's cache tracks only the file of the function it compiles, not the
+    files of its callees. Every function compiled by :func:`jit` carries this
+    digest in its qualified name, so editing any hot source recompiles all.
+    """
+    if not _DIGEST:
+        import hashlib
+        from pathlib import Path
+        root = Path(__file__).resolve().parent
+        h = hashlib.sha1()
+        for rel in ("backend.py", "model/auv.py", "control/geometric.py", "control/references.py",
+                    "sim/engine.py"):
+            f = root / rel
+            if f.exists():
+                h.update(f.read_bytes())
+        _DIGEST.append(h.hexdigest()[:12])
+    return _DIGEST[0]
+
+
+_HOT_MODULES = ("nhtrack.model.auv", "nhtrack.control.geometric", "nhtrack.control.references",
+                "nhtrack.control.terminal")
+
+
+def _inlinable(f: Callable[..., Any]) -> bool:
+    """Hot math and the helpers a module lists in ``INLINE`` are inlined; kernels are not."""
+    import sys
+    mod = sys.modules.get(f.__module__)
+    return f.__module__ in _HOT_MODULES or f.__name__ in getattr(mod, "INLINE", ())
+
+
+def jit(func: Callable[..., Any], parallel: bool = False, inline: bool = False) -> Any:
+    """numba-compile a hot function and, recursively, the nhtrack functions it calls.
+
+    The callees are replaced in a copy of the globals by their compiled
+    versions, inlined at numba-IR level (``inline="always"``: one LLVM function
+    per kernel, no per-call reference counting of array views), so the source
+    stays plain Python. Compiled with
+    ``error_model="numpy"`` (1/0 gives inf, which the engines report as a
+    status) and ``cache=True`` (a second process loads the machine code).
+    """
+    key = (id(func), parallel, inline)
+    if key in _JIT:
+        return _JIT[key]
+    import numba
+    g = dict(func.__globals__)
+    for name in func.__code__.co_names:
+        obj = func.__globals__.get(name)
+        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack"):
+            g[name] = jit(obj, inline=_inlinable(obj))
+    new = types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
+    new.__module__ = func.__module__
+    new.__qualname__ = f"{func.__qualname__}_{source_digest()}"
+    out = numba.njit(cache=True, error_model="numpy", parallel=parallel,
+                     inline="always" if inline else "never")(new)
+    _JIT[key] = out
+    return out

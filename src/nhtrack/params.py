@@ -30,8 +30,10 @@ DragSign = Literal["physical", "printed"]
 SwayCoriolis = Literal["printed", "standard"]
 
 # Layout of the packed parameter vector consumed by the hot math (model/auv.py).
-P_M11, P_M22, P_M33, P_A1, P_A2, P_A3, P_DU, P_DV, P_DR, P_CSW = range(10)
-N_PACKED_PARAMS = 10
+# The last five are reciprocals, so that the hot math multiplies instead of dividing.
+(P_M11, P_M22, P_M33, P_A1, P_A2, P_A3, P_DU, P_DV, P_DR, P_CSW,
+ P_IM11, P_IM22, P_IM33, P_IA1, P_IA3) = range(15)
+N_PACKED_PARAMS = 15
 
 # Layout of the packed gain vector consumed by control/geometric.py.
 G_K11, G_K12, G_K21, G_K22, G_K2, G_K3, G_K4 = range(7)
@@ -177,7 +179,8 @@ class AUVParams:
         du, dv, dr = self.damping()
         csw = 1.0 if self.sway_coriolis == "printed" else -1.0
         return np.array([self.m11, self.m22, self.m33, self.alpha1, self.alpha2, self.alpha3,
-                         du, dv, dr, csw], dtype=float)
+                         du, dv, dr, csw, 1.0 / self.m11, 1.0 / self.m22, 1.0 / self.m33,
+                         1.0 / self.alpha1, 1.0 / self.alpha3], dtype=float)
 
     # --- construction helpers ---------------------------------------------------------
     def replace(self, **changes: Any) -> AUVParams:

@@ -88,18 +88,20 @@ def geometric_law(q1, q2, q3, v1, v2, yr1, yr2, yd1, yd2, ydd1, ydd2, yddd1, ydd
         q3rd = 0.0 * v1
         q3rdd = 0.0 * v1
     else:
-        c3r, s3r = w1 / wn, w2 / wn                            # q3r = angle(w), (30)
+        iw = 1.0 / wn                                          # one division, reused
+        iw2 = iw * iw
+        c3r, s3r = w1 * iw, w2 * iw                            # q3r = angle(w), (30)
         v1r = wn                                               # (30)
         dot = w1 * wd1 + w2 * wd2
         crs = w1 * wd2 - w2 * wd1
-        v1rd = dot / wn
-        q3rd = crs / wn2
+        v1rd = dot * iw
+        q3rd = crs * iw2
         uh1 = -k2 * (v1 - v1r) + v1rd                          # (34)
         edd1 = uh1 * c - v1 * v2 * s - ydd1                    # y'' - y_r'' (NOTES 4)
         edd2 = uh1 * s + v1 * v2 * c - ydd2
         wdd1 = yddd1 - (K11 * edd1 + K12 * edd2)
         wdd2 = yddd2 - (K21 * edd1 + K22 * edd2)
-        q3rdd = (w1 * wdd2 - w2 * wdd1) / wn2 - 2.0 * crs * dot / (wn2 * wn2)
+        q3rdd = ((w1 * wdd2 - w2 * wdd1) - 2.0 * crs * dot * iw2) * iw2
     sin_th = s * c3r - c * s3r                                 # sin(q3 - q3r)
     cos_th = c * c3r + s * s3r                                 # cos(q3 - q3r)
     thd = v2 - q3rd

@@ -24,8 +24,8 @@ import numpy as np
 
 from ..errors import InvalidReferenceError, ParameterError
 
-__all__ = ["Reference", "PointReference", "CircleReference", "LemniscateReference",
-           "CallableReference", "ref_point", "ref_circle", "ref_lemniscate", "as_reference"]
+__all__ = ["Reference", "PointReference", "CircleReference", "LemniscateReference", "SplineReference",
+           "CallableReference", "ref_point", "ref_circle", "ref_lemniscate", "ref_spline", "as_reference"]
 
 
 def ref_point(prm, t):
@@ -55,6 +55,40 @@ def ref_lemniscate(prm, t):
     o1, o2, o3 = a * om, a * om * om, a * om * om * om
     return (cx + a * s1, cy + 0.5 * a * s2, o1 * c1, o1 * c2,
             -o2 * s1, -2.0 * o2 * s2, -o3 * c1, -4.0 * o3 * c2)
+
+
+def _horner3(prm, base, d, dt):
+    """Value and first three derivatives of one quintic piece (coefficients highest first)."""
+    p = prm[base + d]
+    d1 = 0.0 * dt
+    d2 = 0.0 * dt
+    d3 = 0.0 * dt
+    for j in range(1, 6):
+        d3 = d3 * dt + d2
+        d2 = d2 * dt + d1
+        d1 = d1 * dt + p
+        p = p * dt + prm[base + 2 * j + d]
+    return p, d1, 2.0 * d2, 6.0 * d3
+
+
+def ref_spline(prm, t):
+    """Piecewise-quintic reference; ``prm = [n, t_0..t_n, coefficients]`` (see :class:`SplineReference`).
+
+    Outside ``[t_0, t_n]`` the end pieces are extrapolated.
+    """
+    n = int(prm[0])
+    lo, hi = 0, n - 1
+    while lo < hi:                       # last break <= t
+        mid = (lo + hi + 1) // 2
+        if prm[1 + mid] <= t:
+            lo = mid
+        else:
+            hi = mid - 1
+    dt = t - prm[1 + lo]
+    base = 2 + n + 12 * lo
+    a0, a1, a2, a3 = _horner3(prm, base, 0, dt)
+    b0, b1, b2, b3 = _horner3(prm, base, 1, dt)
+    return a0, b0, a1, b1, a2, b2, a3, b3
 
 
 class Reference:
@@ -175,6 +209,51 @@ class LemniscateReference(_Family):
 
     def evaluate(self, t):
         return ref_lemniscate(self._prm(), t)
+
+
+@dataclass(frozen=True, eq=False)
+class SplineReference(_Family):
+    """A smooth reference through sampled points: a quintic interpolating spline.
+
+    Quintic (C^4) so that the third derivative is continuous, as the law needs
+    it. Built with :func:`scipy.interpolate.make_interp_spline` (k = 5,
+    not-a-knot) and stored as a piecewise polynomial in one flat parameter
+    vector, so the compiled engine evaluates it like the closed-form families.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ts = np.linspace(0, 10, 41)
+    >>> ref = SplineReference(ts, np.c_[5 * np.cos(0.5 * ts), 5 * np.sin(0.5 * ts)])
+    >>> bool(abs(ref.evaluate(3.3)[0] - 5 * np.cos(1.65)) < 1e-5)
+    True
+    """
+
+    t: Any = None
+    y: Any = None
+    name = "spline"
+    _hot = staticmethod(ref_spline)
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import PPoly, make_interp_spline
+        t = np.asarray(self.t, dtype=float).ravel()
+        y = np.asarray(self.y, dtype=float)
+        if t.ndim != 1 or t.size < 6 or y.shape != (t.size, 2):
+            raise ParameterError("SplineReference needs t of length >= 6 and y of shape (len(t), 2)")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y)) and np.all(np.diff(t) > 0)):
+            raise ParameterError("SplineReference: t must be strictly increasing and t, y finite")
+        pps = [PPoly.from_spline(make_interp_spline(t, y[:, d], k=5)) for d in (0, 1)]
+        keep = np.flatnonzero(np.diff(pps[0].x) > 0)      # pieces between distinct breaks
+        x = np.r_[pps[0].x[keep], pps[0].x[keep[-1] + 1]]
+        c = np.stack([pp.c[:, keep] for pp in pps], axis=-1)        # (6, n, 2), highest power first
+        coef = np.transpose(c, (1, 0, 2)).ravel()                   # segment, power, dim
+        object.__setattr__(self, "_flat", tuple(np.r_[float(x.size - 1), x, coef].tolist()))
+
+    def _prm(self):
+        return self._flat
+
+    def evaluate(self, t):
+        return ref_spline(self._flat, t)
 
 
 class CallableReference(Reference):

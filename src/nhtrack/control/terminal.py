@@ -41,7 +41,19 @@ from ..errors import ParameterError
 if TYPE_CHECKING:  # pragma: no cover
     from .geometric import ControllerState
 
-__all__ = ["TerminalPolicy", "NoTerminal", "TerminalHold", "TERMINAL_POLICIES"]
+__all__ = ["TerminalPolicy", "NoTerminal", "TerminalHold", "TERMINAL_POLICIES", "hold_guard"]
+
+
+def hold_guard(e1x, e1y, mode, q3h, tol, release):
+    """Guard of :class:`TerminalHold` as a hot function (shared with the compiled engine).
+
+    In tracking mode (0): ``|e1| - tol``; in hold mode (1): ``release tol - |e_cross|``
+    with ``e_cross`` the error across the held axis. An event fires where it
+    crosses zero from above.
+    """
+    if mode == 1:
+        return release * tol - abs(-math.sin(q3h) * e1x + math.cos(q3h) * e1y)
+    return math.sqrt(e1x * e1x + e1y * e1y) - tol
 
 
 class TerminalPolicy(Protocol):
@@ -109,11 +121,7 @@ class TerminalHold:
             raise ParameterError(f"TerminalHold.release must be > 1 (got {self.release})")
 
     def guard(self, e1x: float, e1y: float, state: ControllerState) -> float:
-        from .geometric import MODE_HOLD
-        if state.mode == MODE_HOLD:   # error across the held axis
-            e_cross = -math.sin(state.q3_hold) * e1x + math.cos(state.q3_hold) * e1y
-            return self.release * self.tol - abs(e_cross)
-        return math.hypot(e1x, e1y) - self.tol
+        return hold_guard(e1x, e1y, state.mode, state.q3_hold, self.tol, self.release)
 
     def on_event(self, q3: float, state: ControllerState) -> ControllerState:
         from .geometric import MODE_HOLD, MODE_TRACK, ControllerState

@@ -25,7 +25,8 @@ from __future__ import annotations
 
 from math import atan2, cos, sin, sqrt  # noqa: F401  (rebound by the symbolic backends)
 
-from ..params import P_A1, P_A2, P_A3, P_CSW, P_DR, P_DU, P_DV, P_M11, P_M22, P_M33
+from ..params import (P_A1, P_A2, P_A3, P_CSW, P_DR, P_DU, P_DV, P_IA1, P_IA3, P_IM11, P_IM22, P_IM33,
+                      P_M11, P_M22)
 
 __all__ = [
     "body_force",
@@ -45,10 +46,10 @@ def body_force(eta1, eta2, eta3, p):
 
     With ``p[P_CSW] = +1`` the sway row is as printed, ``-1`` the standard form.
     """
-    m11, m22, m33 = p[P_M11], p[P_M22], p[P_M33]
-    f1 = (m22 * eta2 * eta3 - p[P_DU] * eta1) / m11            # (42) row 1
-    f2 = (p[P_CSW] * m11 * eta1 * eta3 - p[P_DV] * eta2) / m22  # (42) row 2
-    f3 = ((m11 - m22) * eta1 * eta2 - p[P_DR] * eta3) / m33     # (42) row 3
+    m11, m22 = p[P_M11], p[P_M22]
+    f1 = (m22 * eta2 * eta3 - p[P_DU] * eta1) * p[P_IM11]            # (42) row 1
+    f2 = (p[P_CSW] * m11 * eta1 * eta3 - p[P_DV] * eta2) * p[P_IM22]  # (42) row 2
+    f3 = ((m11 - m22) * eta1 * eta2 - p[P_DR] * eta3) * p[P_IM33]     # (42) row 3
     return f1, f2, f3
 
 
@@ -126,7 +127,7 @@ def reduced_rhs(q3, v1, v2, ubar1, ubar2, p):
 def feedback_linearization(v1, eta2, v2, uhat1, uhat2, p):
     """Static feedback (22): the ``ubar`` that gives ``v' = uhat`` under model ``p``."""
     d1, d2 = projected_drift(v1, eta2, v2, p)
-    return (uhat1 - d1) / p[P_A1], (uhat2 - d2) / p[P_A3]   # (22), G^T G' v = 0
+    return (uhat1 - d1) * p[P_IA1], (uhat2 - d2) * p[P_IA3]   # (22), G^T G' v = 0
 
 
 def thrust_allocation(ubar1, ubar2):

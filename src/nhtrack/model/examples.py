@@ -20,7 +20,8 @@ __all__ = ["auv_system", "AUV_PARAM_SYMBOLS", "AUV_ETA", "unicycle", "knife_edge
 
 #: Parameter symbols of the symbolic AUV, in the packed order of
 #: :meth:`nhtrack.params.AUVParams.to_array` (``P_*``), so compiled functions
-#: take ``AUVParams().to_array()`` as their parameter vector.
+#: take ``AUVParams().to_array()`` as their parameter vector (they read its
+#: first ten entries; the rest are reciprocals for the hot math).
 AUV_PARAM_SYMBOLS = sp.symbols("m11 m22 m33 alpha1 alpha2 alpha3 d_u d_v d_r c_sw", real=True)
 AUV_ETA = sp.symbols("eta1 eta2 eta3", real=True)
 

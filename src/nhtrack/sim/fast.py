@@ -1,0 +1,344 @@
+"""Python API of the compiled engine: ``simulate_fast`` (one run) and ``simulate_batch`` (N runs).
+
+Examples
+--------
+>>> from nhtrack import CircleReference, GeometricController, ReducedPlant
+>>> res = simulate_fast(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 20.0)
+>>> res.status.name, bool(res.e1_norm[-1] < 1e-6)
+('OK', True)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..backend import jit
+from ..control.geometric import GeometricController, lyapunov_V, lyapunov_W
+from ..control.references import Reference
+from ..control.terminal import NoTerminal, TerminalHold
+from ..errors import ParameterError
+from ..params import N_PACKED_GAINS, N_PACKED_PARAMS, AUVParams, Gains
+from . import engine
+from .plants import ConstrainedPlant, ReducedPlant
+from .result import SimResult, Status
+from .simulate import output_grid
+
+__all__ = ["EngineOptions", "simulate_fast", "run_arrays", "simulate_batch", "BatchResult", "warm_up",
+           "reference_kind"]
+
+_K: dict[str, Any] = {}
+
+
+def _kernels() -> dict[str, Any]:
+    if not _K:
+        _K["one"] = jit(engine.run_one)
+        _K["batch"] = jit(engine.run_batch, parallel=True)
+        _K["diag"] = jit(engine.diagnostics)
+    return _K
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) every kernel; returns the seconds it took."""
+    import time
+    t0 = time.perf_counter()
+    k = _kernels()
+    for method in (0, 1):
+        grid = np.array([0.0, 0.05, 0.1])
+        X = np.empty((1, 3, 5))
+        M = np.zeros((1, 3), np.int8)
+        Q = np.zeros((1, 3))
+        info = np.zeros((1, 6))
+        nd = np.zeros(1, np.int64)
+        args = (method, np.zeros((1, 5)), 0, AUVParams().to_array()[None], AUVParams().to_array()[None],
+                Gains().to_array()[None], 1, np.array([[0, 0, 5, 1, 0.0]]), np.zeros(1), np.full(1, 10.0),
+                grid, 1e-6, 1e-8, 0.01, 1000, 1e6, X, M, Q, info, nd)
+        k["batch"](*args)
+        k["one"](method, args[1][0], 0, args[3][0], args[4][0], args[5][0], 1, args[7][0], 0.0, 10.0,
+                 grid, 1e-6, 1e-8, 0.01, 1000, 1e6, X[0], M[0], Q[0], info[0])
+    D = np.empty((3, len(engine.DIAG_COLUMNS)))
+    k["diag"](X[0], grid, M[0], Q[0], 0, args[3][0], args[4][0], args[5][0], 1, args[7][0], D)
+    return time.perf_counter() - t0
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Integrator of the compiled engine.
+
+    Parameters
+    ----------
+    method : {"dp5", "rk4"}
+        Adaptive Dormand-Prince 5(4) (SciPy RK45's error control) or fixed-step RK4.
+    rtol, atol : float
+        DP5 tolerances.
+    h : float
+        RK4 step (largest; shortened so that every output time is hit).
+    max_steps : int
+    bound : float
+        Divergence bound on ``max |x_i|``.
+    """
+
+    method: str = "dp5"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    h: float = 0.01
+    max_steps: int = 2_000_000
+    bound: float = 1e6
+
+    def __post_init__(self) -> None:
+        if self.method not in engine.METHODS:
+            raise ParameterError(f"EngineOptions.method must be one of {sorted(engine.METHODS)} (got {self.method!r})")
+        for k in ("rtol", "atol", "h", "bound"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"EngineOptions.{k} must be a positive finite number (got {v!r})")
+        if int(self.max_steps) < 1:
+            raise ParameterError("EngineOptions.max_steps must be >= 1")
+
+    @property
+    def method_id(self) -> int:
+        return engine.METHODS[self.method]
+
+
+def reference_kind(ref: Reference) -> tuple[int, np.ndarray]:
+    """Engine code and parameter vector of a closed-form reference."""
+    for name, code in engine.REF_KINDS.items():
+        if getattr(ref, "name", None) == name and hasattr(ref, "params"):
+            return code, np.asarray(ref.params, dtype=float)
+    raise ParameterError("the compiled engine takes PointReference, CircleReference, LemniscateReference "
+                         f"or SplineReference (got {type(ref).__name__})")
+
+
+def _terminal(ctrl: GeometricController) -> tuple[float, float]:
+    term = ctrl.terminal
+    if isinstance(term, TerminalHold):
+        return term.tol, term.release
+    if isinstance(term, NoTerminal):
+        return 0.0, 10.0
+    raise ParameterError(f"the compiled engine supports NoTerminal and TerminalHold (got {type(term).__name__})")
+
+
+def _plant_kind(plant) -> int:
+    if type(plant) is ReducedPlant:
+        return 0
+    if type(plant) is ConstrainedPlant:
+        if plant.baumgarte:
+            raise ParameterError("the compiled engine integrates the constrained plant without Baumgarte")
+        return 1
+    raise ParameterError(f"the compiled engine takes ReducedPlant or ConstrainedPlant (got {type(plant).__name__})")
+
+
+def _grid(t_final, dt_out, t_eval):
+    return output_grid(t_final, dt_out) if t_eval is None else np.asarray(t_eval, dtype=float)
+
+
+def run_arrays(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
+               dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions()):
+    """The bare compiled run: ``(t, X, MODE, Q3H, info, n_done)``, no diagnostics."""
+    if not isinstance(controller.model, AUVParams):
+        raise ParameterError("the compiled engine runs the AUV; generated models use simulate()")
+    pk = _plant_kind(plant)
+    rk, rp = reference_kind(reference)
+    tol, rel = _terminal(controller)
+    if tol > 0 and not reference.is_constant:
+        raise ParameterError("TerminalHold needs a constant reference (a point)")
+    grid = _grid(t_final, dt_out, t_eval)
+    x = plant.initial_state(x0)
+    M = grid.size
+    X = np.empty((M, x.size))
+    MODE = np.zeros(M, np.int8)
+    Q3H = np.zeros(M)
+    info = np.zeros(len(engine.INFO_FIELDS))
+    n = _kernels()["one"](options.method_id, x, pk, np.asarray(plant.p), controller.packed_model,
+                          controller.packed_gains, rk, rp, tol, rel, grid, options.rtol, options.atol, options.h,
+                          int(options.max_steps), options.bound, X, MODE, Q3H, info)
+    return grid, X, MODE, Q3H, info, int(n)
+
+
+def simulate_fast(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
+                  dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions()) -> SimResult:
+    """Like :func:`nhtrack.sim.simulate`, on the compiled engine (AUV plants, closed-form references)."""
+    grid, X, MODE, Q3H, info, n = run_arrays(plant, controller, reference, x0, t_final, dt_out=dt_out,
+                                             t_eval=t_eval, options=options)
+    rk, rp = reference_kind(reference)
+    return _to_result(grid[:n], X[:n], MODE[:n], Q3H[:n], info, _plant_kind(plant), np.asarray(plant.p),
+                      controller.packed_model, controller.packed_gains, rk, rp, plant.name)
+
+
+_STATUS_TEXT = {Status.DIVERGED: "state diverged", Status.SINGULAR: "control law undefined (|w| = 0)",
+                Status.MAX_STEPS: "step budget exhausted", Status.FAILED: "step size underflow"}
+
+
+def _to_result(t, X, MODE, Q3H, info, pk, pp, pc, g, rk, rp, plant_name) -> SimResult:
+    D = np.empty((t.size, len(engine.DIAG_COLUMNS)))
+    _kernels()["diag"](X, t, MODE, Q3H, pk, pp, pc, g, rk, rp, D)
+    q = X[:, :3]
+    v = X[:, [3, 4]] if pk == 0 else X[:, [3, 5]]
+    eta2 = np.zeros(t.size) if pk == 0 else X[:, 4]
+    status = Status(int(info[engine.I_STATUS]))
+    k3, k4 = g[5], g[6]
+    sin_th, cos_th, thd = D[:, 9], D[:, 10], D[:, 11]
+    ubar = D[:, 2:4]
+    msg = "" if status == Status.OK else f"{_STATUS_TEXT[status]} at t={info[engine.I_TSTOP]:.6g}"
+    return SimResult(
+        t=t.copy(), q=q.copy(), v=v.copy(), eta2=eta2.copy(), lam=D[:, 13].copy(), e1=D[:, 4:6].copy(),
+        uhat=D[:, 0:2].copy(), ubar=ubar.copy(),
+        u=np.column_stack([np.hypot(ubar[:, 0], ubar[:, 1]), np.arctan2(ubar[:, 1], ubar[:, 0])]),
+        v1r=D[:, 6].copy(), q3r=np.arctan2(D[:, 8], D[:, 7]), theta=np.arctan2(sin_th, cos_th),
+        theta_dot=thd.copy(), V=lyapunov_V(sin_th, cos_th, thd, k3), W=lyapunov_W(sin_th, thd, k3, k4),
+        w_norm=D[:, 12].copy(), mode=MODE.astype(np.int64), constraint_error=eta2.copy(), status=status,
+        message=msg, t_stop=float(info[engine.I_TSTOP]), n_steps=int(info[engine.I_NSTEPS]),
+        n_rhs=int(info[engine.I_NRHS]), meta={"plant": plant_name, "engine": "numba"})
+
+
+def _rows(name: str, a: Any, N: int | None, width: int) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ParameterError(f"{name} must have {width} columns (got shape {np.shape(a)})")
+    if N is not None and arr.shape[0] not in (1, N):
+        raise ParameterError(f"{name} has {arr.shape[0]} rows; give 1 (shared) or N = {N}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name} must be finite")
+    return arr
+
+
+def _pack(obj: Any, cls: type, width: int) -> Any:
+    if isinstance(obj, cls):
+        return obj.to_array()
+    if isinstance(obj, (list, tuple)) and obj and isinstance(obj[0], cls):
+        return np.array([o.to_array() for o in obj])
+    return obj
+
+
+@dataclass
+class BatchResult:
+    """N runs on one output grid. Arrays have the run as first axis.
+
+    ``X`` (N, M, nx) states; ``status`` (N,) :class:`~nhtrack.sim.result.Status`
+    values; ``t_stop``, ``n_steps``, ``n_rhs``, ``n_events``, ``t_event`` (N,);
+    ``n_done`` (N,) samples written (the rest of a failed run's rows are unset).
+    """
+
+    t: np.ndarray
+    X: np.ndarray
+    mode: np.ndarray
+    q3h: np.ndarray
+    info: np.ndarray
+    n_done: np.ndarray
+    plant_kind: int
+    inputs: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+
+    @property
+    def N(self) -> int:
+        return self.X.shape[0]
+
+    @property
+    def status(self) -> np.ndarray:
+        return self.info[:, engine.I_STATUS].astype(np.int64)
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == Status.OK
+
+    @property
+    def t_stop(self) -> np.ndarray:
+        return self.info[:, engine.I_TSTOP]
+
+    @property
+    def n_steps(self) -> np.ndarray:
+        return self.info[:, engine.I_NSTEPS].astype(np.int64)
+
+    @property
+    def n_events(self) -> np.ndarray:
+        return self.info[:, engine.I_NEV].astype(np.int64)
+
+    def e1_norm(self) -> np.ndarray:
+        """``|e1|`` (N, M) from the stored states and the references."""
+        from ..control.references import ref_circle, ref_lemniscate, ref_point, ref_spline
+        hot = (ref_point, ref_circle, ref_lemniscate, ref_spline)[self.inputs["ref_kind"]]
+        RP = self.inputs["ref_params"]
+        out = np.empty(self.X.shape[:2])
+        for i in range(self.N):
+            rp = RP[i if RP.shape[0] > 1 else 0]
+            yr = np.array([hot(rp, float(s))[:2] for s in self.t])
+            out[i] = np.hypot(self.X[i, :, 0] - yr[:, 0], self.X[i, :, 1] - yr[:, 1])
+        return out
+
+    def run(self, i: int) -> SimResult:
+        """Run ``i`` as a :class:`~nhtrack.sim.result.SimResult` (with all diagnostics)."""
+        n = int(self.n_done[i])
+        pick = lambda k: self.inputs[k][i if self.inputs[k].shape[0] > 1 else 0]  # noqa: E731
+        return _to_result(self.t[:n], self.X[i, :n], self.mode[i, :n], self.q3h[i, :n], self.info[i],
+                          self.plant_kind, pick("plant_params"), pick("controller_params"), pick("gains"),
+                          self.inputs["ref_kind"], pick("ref_params"),
+                          ("reduced", "constrained")[self.plant_kind])
+
+
+def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_params: Any = None,
+                   gains: Any = None, reference: Reference | None = None, ref_params: Any = None,
+                   terminal_tol: Any = 0.0, release: float = 10.0, plant: str = "reduced",
+                   dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions()) -> BatchResult:
+    """N closed-loop runs in parallel on the compiled engine.
+
+    Parameters
+    ----------
+    x0 : array (N, 5)
+        Initial states ``(q1, q2, q3, v1, v2)`` (on the constraint for the constrained plant).
+    plant_params, controller_params : AUVParams, list of AUVParams, or array (1 or N, 10)
+        Packed parameters (``AUVParams.to_array()``) of the plant and of the
+        controller's model; default the paper's values for both.
+    gains : Gains, list of Gains, or array (1 or N, 7)
+    reference : Reference
+        Fixes the family (point, circle, lemniscate, spline) and default parameters;
+        ``ref_params`` (1 or N rows) overrides them per run.
+    terminal_tol : float or array (N,)
+        ``> 0`` enables TerminalHold with that tolerance (per run); 0 disables.
+    plant : {"reduced", "constrained"}
+
+    Returns
+    -------
+    BatchResult
+        Never raises per run: each run has its status.
+    """
+    X0 = _rows("x0", x0, None, 5)
+    N = X0.shape[0]
+    if plant not in engine.PLANT_KINDS:
+        raise ParameterError(f"plant must be one of {sorted(engine.PLANT_KINDS)} (got {plant!r})")
+    pk = engine.PLANT_KINDS[plant]
+    default = AUVParams().to_array()
+    PP = _rows("plant_params", _pack(plant_params if plant_params is not None else default, AUVParams,
+                                     N_PACKED_PARAMS), N, N_PACKED_PARAMS)
+    PC = _rows("controller_params", _pack(controller_params if controller_params is not None else default,
+                                          AUVParams, N_PACKED_PARAMS), N, N_PACKED_PARAMS)
+    GG = _rows("gains", _pack(gains if gains is not None else Gains(), Gains, N_PACKED_GAINS), N, N_PACKED_GAINS)
+    if reference is None:
+        raise ParameterError("simulate_batch needs a reference (it fixes the family)")
+    rk, rp0 = reference_kind(reference)
+    RP = _rows("ref_params", ref_params if ref_params is not None else rp0, N, rp0.size)
+    TOL = np.broadcast_to(np.asarray(terminal_tol, dtype=float), (N,)).copy()
+    if np.any(TOL < 0) or not np.all(np.isfinite(TOL)):
+        raise ParameterError("terminal_tol must be finite and >= 0")
+    if np.any(TOL > 0) and rk != 0:
+        raise ParameterError("terminal_tol > 0 needs a point reference")
+    REL = np.full(N, float(release))
+    grid = _grid(t_final, dt_out, t_eval)
+    nx = 5 if pk == 0 else 6
+    if pk == 1:
+        X0 = np.column_stack([X0[:, :4], np.zeros(N), X0[:, 4]])
+    full = lambda a: np.ascontiguousarray(np.broadcast_to(a, (N, a.shape[1])))  # noqa: E731
+    M = grid.size
+    X = np.empty((N, M, nx))
+    MODE = np.zeros((N, M), np.int8)
+    Q3H = np.zeros((N, M))
+    INFO = np.zeros((N, len(engine.INFO_FIELDS)))
+    NDONE = np.zeros(N, np.int64)
+    _kernels()["batch"](options.method_id, X0, pk, full(PP), full(PC), full(GG), rk, full(RP), TOL, REL, grid,
+                        options.rtol, options.atol, options.h, int(options.max_steps), options.bound,
+                        X, MODE, Q3H, INFO, NDONE)
+    inputs = {"x0": X0, "plant_params": PP, "controller_params": PC, "gains": GG, "ref_kind": rk,
+              "ref_params": RP, "terminal_tol": TOL}
+    return BatchResult(grid, X, MODE, Q3H, INFO, NDONE, pk, inputs)
