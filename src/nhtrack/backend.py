@@ -92,6 +92,10 @@ def source_digest() -> str:
     return _DIGEST[0]
 
 
+#: LLVM fast-math flags of the compiled code: fused multiply-add, reciprocals and
+#: reassociation, but *not* nnan/ninf, so the engines still see non-finite values.
+FASTMATH = {"contract", "arcp", "reassoc", "nsz"}
+
 _HOT_MODULES = ("nhtrack.model.auv", "nhtrack.control.geometric", "nhtrack.control.references",
                 "nhtrack.control.terminal")
 
@@ -125,7 +129,7 @@ def jit(func: Callable[..., Any], parallel: bool = False, inline: bool = False) 
     new = types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
     new.__module__ = func.__module__
     new.__qualname__ = f"{func.__qualname__}_{source_digest()}"
-    out = numba.njit(cache=True, error_model="numpy", parallel=parallel,
+    out = numba.njit(cache=True, error_model="numpy", parallel=parallel, fastmath=FASTMATH,
                      inline="always" if inline else "never")(new)
     _JIT[key] = out
     return out

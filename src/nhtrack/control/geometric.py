@@ -218,13 +218,17 @@ class GeometricController:
 
     @property
     def packed_gains(self) -> np.ndarray:
-        """Gains packed for the hot math (layout ``G_*``)."""
-        return np.array(self._g)  # type: ignore[attr-defined]
+        """Gains packed for the hot math (layout ``G_*``); a cached array, do not modify."""
+        if "_ga" not in self.__dict__:
+            object.__setattr__(self, "_ga", np.array(self._g))  # type: ignore[attr-defined]
+        return self.__dict__["_ga"]
 
     @property
     def packed_model(self) -> np.ndarray:
-        """Controller model packed for the hot math (layout ``P_*``)."""
-        return np.array(self._p)  # type: ignore[attr-defined]
+        """Controller model packed for the hot math (layout ``P_*``); a cached array, do not modify."""
+        if "_pa" not in self.__dict__:
+            object.__setattr__(self, "_pa", np.array(self._p))  # type: ignore[attr-defined]
+        return self.__dict__["_pa"]
 
     def initial_state(self) -> ControllerState:
         return ControllerState()

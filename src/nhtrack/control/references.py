@@ -128,7 +128,10 @@ class _Family(Reference):
 
     @property
     def params(self) -> np.ndarray:
-        return np.asarray(self._prm(), dtype=float)
+        """Parameter vector of the family (a cached array, do not modify)."""
+        if "_params" not in self.__dict__:
+            object.__setattr__(self, "_params", np.asarray(self._prm(), dtype=float))
+        return self.__dict__["_params"]
 
     @property
     def hot(self):

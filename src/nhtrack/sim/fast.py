@@ -9,6 +9,7 @@ Examples
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -130,8 +131,19 @@ def _plant_kind(plant) -> int:
     raise ParameterError(f"the compiled engine takes ReducedPlant or ConstrainedPlant (got {type(plant).__name__})")
 
 
+@functools.lru_cache(maxsize=64)
+def _cached_grid(t_final: float, dt_out: float) -> np.ndarray:
+    return output_grid(t_final, dt_out)
+
+
 def _grid(t_final, dt_out, t_eval):
-    return output_grid(t_final, dt_out) if t_eval is None else np.asarray(t_eval, dtype=float)
+    return _cached_grid(float(t_final), float(dt_out)) if t_eval is None else np.asarray(t_eval, dtype=float)
+
+
+def _plant_array(plant) -> np.ndarray:
+    if "_pa" not in plant.__dict__:
+        object.__setattr__(plant, "_pa", np.asarray(plant.p, dtype=float))
+    return plant.__dict__["_pa"]
 
 
 def run_arrays(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
@@ -151,7 +163,7 @@ def run_arrays(plant, controller: GeometricController, reference: Reference, x0,
     MODE = np.zeros(M, np.int8)
     Q3H = np.zeros(M)
     info = np.zeros(len(engine.INFO_FIELDS))
-    n = _kernels()["one"](options.method_id, x, pk, np.asarray(plant.p), controller.packed_model,
+    n = _kernels()["one"](options.method_id, x, pk, _plant_array(plant), controller.packed_model,
                           controller.packed_gains, rk, rp, tol, rel, grid, options.rtol, options.atol, options.h,
                           int(options.max_steps), options.bound, X, MODE, Q3H, info)
     return grid, X, MODE, Q3H, info, int(n)
@@ -163,7 +175,7 @@ def simulate_fast(plant, controller: GeometricController, reference: Reference, 
     grid, X, MODE, Q3H, info, n = run_arrays(plant, controller, reference, x0, t_final, dt_out=dt_out,
                                              t_eval=t_eval, options=options)
     rk, rp = reference_kind(reference)
-    return _to_result(grid[:n], X[:n], MODE[:n], Q3H[:n], info, _plant_kind(plant), np.asarray(plant.p),
+    return _to_result(grid[:n], X[:n], MODE[:n], Q3H[:n], info, _plant_kind(plant), _plant_array(plant),
                       controller.packed_model, controller.packed_gains, rk, rp, plant.name)
 
 
