@@ -35,7 +35,7 @@ from nhtrack.sim.simulate import _Loop
 T, DT = 20.0, 0.01
 GRID = np.linspace(0.0, T, int(round(T / DT)) + 1)
 RTOL, ATOL = 1e-6, 1e-8                     # every runner at the same tolerances
-BATCH_OPT = EngineOptions(rtol=5e-7, atol=1e-8)   # chosen by measured error <= 1e-6 on random headings
+BATCH_OPT = EngineOptions(rtol=5e-7, atol=1e-7)   # chosen by measured error <= 1e-6 on random headings
 
 
 def median_time(fn, repeat):
@@ -157,8 +157,8 @@ def main() -> None:
         print(f"| {N} | {tm:.4f} | {tm / N * 1e6:.1f} | {bool(b.ok.all())} |")
         last = (b, x0, G)
     b, x0, G = last
-    print(f"\nmax error of the N={b.N} batch on 50 sampled runs vs DOP853 rtol 1e-12: "
-          f"{batch_error(b, x0, G, 50):.2e} m")
+    print(f"\nmax error of the N={b.N} batch on 100 sampled runs vs DOP853 rtol 1e-12: "
+          f"{batch_error(b, x0, G, 100):.2e} m")
     print("\n| horizon T [s] (N = 1000) | median time [s] |")
     print("|---|---|")
     x0, G = perturbed(1000)
