@@ -38,6 +38,8 @@ __all__ = [
     "projected_drift",
     "feedback_linearization",
     "thrust_allocation",
+    "unconstrained_rhs",
+    "saturate_thrust",
 ]
 
 
@@ -137,3 +139,37 @@ def thrust_allocation(ubar1, ubar2):
     as 0 there (NOTES 13).
     """
     return sqrt(ubar1 * ubar1 + ubar2 * ubar2), atan2(ubar2, ubar1)
+
+
+def unconstrained_rhs(q3, eta1, eta2, eta3, ubar1, ubar2, p, cx, cy):
+    """3-DOF vehicle without the sway constraint, in a constant ocean current.
+
+    ``x = (q, eta_r)`` with ``eta_r`` the velocity relative to the water (body
+    frame): ``q' = R eta_r + (cx, cy, 0)`` and ``eta_r' = f(eta_r) + B ubar``
+    (irrotational constant current, the relative-velocity form of the
+    marine-craft equations). Sway is only damped, by ``d_v``: no lambda.
+    """
+    c, s = cos(q3), sin(q3)
+    f1, f2, f3 = body_force(eta1, eta2, eta3, p)
+    return (c * eta1 - s * eta2 + cx,
+            s * eta1 + c * eta2 + cy,
+            eta3,
+            f1 + p[P_A1] * ubar1,
+            f2 + p[P_A2] * ubar2,
+            f3 + p[P_A3] * ubar2)
+
+
+def saturate_thrust(ubar1, ubar2, u_max, delta_max):
+    """Actuator limits on the physical thrust (8): ``u1 <= u_max``, ``|u2| <= delta_max``.
+
+    The magnitude is clipped first, then the deflection angle; returns the
+    applied ``ubar``. ``u_max = inf`` and ``delta_max >= pi`` mean no limit.
+    """
+    u1, u2 = thrust_allocation(ubar1, ubar2)
+    if u1 > u_max:
+        u1 = u_max
+    if u2 > delta_max:
+        u2 = delta_max
+    elif u2 < -delta_max:
+        u2 = -delta_max
+    return u1 * cos(u2), u1 * sin(u2)

@@ -18,10 +18,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import ParameterError
-from ..model.auv import constrained_rhs, reaction_force, reduced_rhs
+from ..model.auv import (constrained_rhs, reaction_force, reduced_rhs, saturate_thrust,
+                         unconstrained_rhs)
 from ..params import AUVParams
 
-__all__ = ["ReducedPlant", "ConstrainedPlant", "SymbolicPlant", "SymbolicConstrainedPlant", "Plant"]
+__all__ = ["ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "SymbolicPlant", "SymbolicConstrainedPlant", "Plant"]
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,70 @@ class ConstrainedPlant(_PlantBase):
         if a.size == 5:
             a = np.array([a[0], a[1], a[2], a[3], 0.0, a[4]])
         return _as_state(a, (6,), "x0 for the constrained plant (q1,q2,q3,v1,v2[,...])")
+
+
+@dataclass(frozen=True)
+class UnconstrainedPlant(_PlantBase):
+    """The AUV without the ideal constraint: sway is only damped, in a constant current.
+
+    State ``(q, eta_r)``, ``eta_r`` relative to the water; see
+    :func:`nhtrack.model.auv.unconstrained_rhs`. The controller is the one
+    designed on the constrained model; it reads ``v = (eta1, eta3)`` and the
+    measured sway ``eta2``. ``constraint_error`` is the sway speed ``eta2``,
+    how far the vehicle is from the paper's constraint; ``lambda`` is 0.
+
+    Parameters
+    ----------
+    params : AUVParams
+        Use the physical drag reading (the default): with the printed one the
+        sway is *undamped*.
+    current : (float, float)
+        Constant ocean current in the inertial frame [m/s].
+    u_max, delta_max : float
+        Thrust limit ``u1 <= u_max`` [N] and deflection limit ``|u2| <= delta_max``
+        [rad] of (8); the result's ``ubar`` is the *commanded* value.
+    """
+
+    current: tuple[float, float] = (0.0, 0.0)
+    u_max: float = float("inf")
+    delta_max: float = float(np.pi)
+    name: ClassVar[str] = "unconstrained"
+    n_state: ClassVar[int] = 6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        c = np.asarray(self.current, dtype=float).ravel()
+        if c.size != 2 or not np.all(np.isfinite(c)):
+            raise ParameterError(f"UnconstrainedPlant.current must be 2 finite numbers (got {self.current!r})")
+        object.__setattr__(self, "current", (float(c[0]), float(c[1])))
+        if not (self.u_max > 0):
+            raise ParameterError(f"UnconstrainedPlant.u_max must be > 0 (got {self.u_max})")
+        if not (0 < self.delta_max <= np.pi):
+            raise ParameterError(f"UnconstrainedPlant.delta_max must be in (0, pi] (got {self.delta_max})")
+
+    def rhs(self, t, x, ubar, p) -> np.ndarray:
+        ub = saturate_thrust(ubar[0], ubar[1], self.u_max, self.delta_max)
+        return np.array(unconstrained_rhs(x[2], x[3], x[4], x[5], ub[0], ub[1], p, *self.current))
+
+    @staticmethod
+    def qv(x):
+        return (x[0], x[1], x[2]), (x[3], x[5]), x[4]
+
+    @staticmethod
+    def split(x):
+        x = np.asarray(x)
+        return x[..., 0:3], x[..., [3, 5]], x[..., 4]
+
+    @staticmethod
+    def constraint_error(X) -> np.ndarray:
+        """The sway speed ``eta2`` (zero under the paper's constraint)."""
+        return np.asarray(X)[..., 4]
+
+    def reaction(self, x, ubar) -> float:
+        return 0.0
+
+    def initial_state(self, x0) -> np.ndarray:
+        return ConstrainedPlant.initial_state(self, x0)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
