@@ -1,7 +1,6 @@
-import numpy as np
 import pytest
 
-from nhtrack import AUVParams, GeometricController, ReducedPlant, ConstrainedPlant, ScipyIntegrator
+from nhtrack import GeometricController, ReducedPlant, ConstrainedPlant, ScipyIntegrator
 from nhtrack.scenarios import get_scenario
 from nhtrack.sim.simulate import simulate
 

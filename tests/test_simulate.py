@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from nhtrack import (CircleReference, ConstrainedPlant, GeometricController, NoTerminal, PointReference,
+from nhtrack import (CircleReference, GeometricController, NoTerminal, PointReference,
                      ReducedPlant, ScipyIntegrator, SimulationError, Status, TerminalHold, simulate)
 from nhtrack.analysis.metrics import fit_exponential_rate
 from nhtrack.errors import ParameterError

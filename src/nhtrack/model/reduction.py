@@ -160,7 +160,6 @@ def reduce(system: NonholonomicSystem, G: Any = None, *, orthonormal: bool = Tru
         G, is_on = orthonormalize(G, s.q)
     v = tuple(sp.Symbol(f"v{j + 1}", real=True) for j in range(k))
     uhat = tuple(sp.Symbol(f"uhat{j + 1}", real=True) for j in range(k))
-    qv = sp.Matrix(s.q)
     vv = sp.Matrix(v)
     qd_of_v = G * vv
     sub_qd = dict(zip(s.qd, qd_of_v))
