@@ -132,3 +132,26 @@ def test_engine_input_validation():
     from nhtrack.control.references import CallableReference
     with pytest.raises(ParameterError, match="compiled engine takes"):
         simulate_fast(ReducedPlant(), GeometricController(), CallableReference(lambda t: [[0, 0]] * 4), [0] * 5, 1.0)
+
+
+def test_batch_metrics_match_the_single_run_series():
+    from nhtrack.analysis.metrics import settling_time
+    rng = np.random.default_rng(3)
+    N = 6
+    x0 = np.zeros((N, 5))
+    x0[:, 2] = rng.uniform(-np.pi, np.pi, N)
+    x0[0, 2] = np.pi / 4 + np.pi - 1e-3              # starts near theta = pi
+    b = simulate_batch(x0, 20.0, reference=CircleReference(), dt_out=0.05)
+    m = b.metrics(t_transient=10.0, tol=1e-3)
+    assert m["converged"].all() and m["visited_pi"][0]
+    for i in range(N):
+        r = b.run(i)
+        e = r.e1_norm
+        assert m["final_e1"][i] == pytest.approx(e[-1], rel=1e-12)
+        assert m["rms_e1"][i] == pytest.approx(np.sqrt(np.mean(e[r.t >= 10.0] ** 2)), rel=1e-12)
+        assert m["max_u1"][i] == pytest.approx(r.u[:, 0].max(), rel=1e-12)
+        assert m["settling_time"][i] == pytest.approx(settling_time(r.t, e, 1e-3))
+        assert m["visited_pi"][i] == bool((np.abs(r.theta) > np.pi - 0.1).any())
+    bad = simulate_batch(np.zeros((1, 5)), 20.0, reference=CircleReference(), options=EngineOptions(bound=3.0))
+    mb = bad.metrics()
+    assert not mb["converged"][0] and mb["status"][0] == Status.DIVERGED

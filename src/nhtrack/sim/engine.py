@@ -476,21 +476,25 @@ def run_batch(method, X0, pk, PP, PC, GG, rk, RP, TOL, REL, grid, rtol, atol, h_
                            rtol, atol, h_max, max_steps, bound, X[i], MODE[i], Q3H[i], INFO[i])
 
 
+def sample_outputs(t, x, pk, pp, pc, g, rk, rp, mode, q3h):
+    """Law outputs and the feedback (22) at one stored sample: ``(o, u, v2, e2)``."""
+    r = ref_eval(rk, rp, t)
+    v1 = x[3]
+    if pk == 0:
+        v2, e2 = x[4], 0.0
+    else:
+        v2, e2 = x[5], x[4]
+    o = geometric_law(x[0], x[1], x[2], v1, v2, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], g, mode, q3h)
+    u = feedback_linearization(v1, e2, v2, o[0], o[1], pc)
+    return o, u, v2, e2
+
+
 def diagnostics(X, grid, MODE, Q3H, pk, pp, pc, g, rk, rp, D):
     """Controller series on stored states: columns of :data:`DIAG_COLUMNS`."""
     pp, pc, g = t15(pp), t15(pc), t7(g)
     for k in range(grid.size):
         x = X[k]
-        t = grid[k]
-        r = ref_eval(rk, rp, t)
-        v1 = x[3]
-        if pk == 0:
-            v2, e2 = x[4], 0.0
-        else:
-            v2, e2 = x[5], x[4]
-        o = geometric_law(x[0], x[1], x[2], v1, v2, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
-                          g, MODE[k], Q3H[k])
-        u = feedback_linearization(v1, e2, v2, o[0], o[1], pc)
+        o, u, v2, e2 = sample_outputs(grid[k], x, pk, pp, pc, g, rk, rp, MODE[k], Q3H[k])
         D[k, 0], D[k, 1] = o[0], o[1]           # uhat
         D[k, 2], D[k, 3] = u[0], u[1]           # ubar
         D[k, 4], D[k, 5] = o[2], o[3]           # e1
@@ -499,7 +503,50 @@ def diagnostics(X, grid, MODE, Q3H, pk, pp, pc, g, rk, rp, D):
         D[k, 9], D[k, 10] = o[7], o[8]          # sin theta, cos theta
         D[k, 11] = o[9]                         # theta'
         D[k, 12] = o[10]                        # |w|
-        D[k, 13] = reaction_force(v1, e2, v2, u[1], pp)   # lambda, NOTES 12
+        D[k, 13] = reaction_force(x[3], e2, v2, u[1], pp)   # lambda, NOTES 12
+
+
+#: columns of :func:`batch_metrics`
+METRIC_COLUMNS = ("final_e1", "rms_e1", "max_u1", "visited_pi", "settling_time", "converged")
+
+
+def batch_metrics(X, NDONE, STATUS, grid, MODE, Q3H, pk, PP, PC, GG, rk, RP, t_transient, tol, OUT):
+    """Per-run metrics from stored samples (in parallel over runs).
+
+    ``final_e1``: |e1| at the last sample; ``rms_e1``: RMS |e1| over samples with
+    ``t >= t_transient``; ``max_u1``: largest commanded thrust (8); ``visited_pi``:
+    1 if ``|theta| > pi - 0.1`` at some sample; ``settling_time``: first time
+    after which |e1| stays below ``tol`` (nan if it never does); ``converged``:
+    status OK, the run reached the horizon and settled.
+    """
+    for i in prange(X.shape[0]):
+        pp, pc, g = t15(PP[i]), t15(PC[i]), t7(GG[i])
+        rp = RP[i].copy()
+        n = NDONE[i]
+        ss = 0.0
+        cnt = 0
+        umax = 0.0
+        vis = 0.0
+        last_above = -1
+        e = np.nan
+        for k in range(n):
+            o, u, v2, e2 = sample_outputs(grid[k], X[i, k], pk, pp, pc, g, rk, rp, MODE[i, k], Q3H[i, k])
+            e = math.sqrt(o[2] * o[2] + o[3] * o[3])
+            if grid[k] >= t_transient:
+                ss += e * e
+                cnt += 1
+            umax = max(umax, math.sqrt(u[0] * u[0] + u[1] * u[1]))
+            if o[8] < -0.9950041652780258:        # cos(pi - 0.1)
+                vis = 1.0
+            if not e < tol:
+                last_above = k
+        OUT[i, 0] = e
+        OUT[i, 1] = math.sqrt(ss / cnt) if cnt > 0 else np.nan
+        OUT[i, 2] = umax
+        OUT[i, 3] = vis
+        settled = n > 0 and last_above < n - 1
+        OUT[i, 4] = grid[last_above + 1] if settled else np.nan
+        OUT[i, 5] = 1.0 if (settled and STATUS[i] == ST_OK and n == grid.size) else 0.0
 
 
 DIAG_COLUMNS = ("uhat1", "uhat2", "ubar1", "ubar2", "e1x", "e1y", "v1r", "c3r", "s3r", "sin_th", "cos_th",

@@ -38,6 +38,7 @@ def _kernels() -> dict[str, Any]:
         _K["one"] = jit(engine.run_one)
         _K["batch"] = jit(engine.run_batch, parallel=True)
         _K["diag"] = jit(engine.diagnostics)
+        _K["metrics"] = jit(engine.batch_metrics, parallel=True)
     return _K
 
 
@@ -278,6 +279,23 @@ class BatchResult:
             rp = RP[i if RP.shape[0] > 1 else 0]
             yr = np.array([hot(rp, float(s))[:2] for s in self.t])
             out[i] = np.hypot(self.X[i, :, 0] - yr[:, 0], self.X[i, :, 1] - yr[:, 1])
+        return out
+
+    def metrics(self, t_transient: float = 10.0, tol: float = 1e-3) -> dict[str, np.ndarray]:
+        """Per-run metrics (:data:`nhtrack.sim.engine.METRIC_COLUMNS`), computed in parallel.
+
+        Adds ``status`` and ``t_stop``; ``converged`` is a bool array.
+        """
+        full = lambda k: np.ascontiguousarray(np.broadcast_to(self.inputs[k], (self.N, self.inputs[k].shape[1])))  # noqa: E731
+        OUT = np.empty((self.N, len(engine.METRIC_COLUMNS)))
+        _kernels()["metrics"](self.X, self.n_done, self.status, self.t, self.mode, self.q3h, self.plant_kind,
+                              full("plant_params"), full("controller_params"), full("gains"),
+                              self.inputs["ref_kind"], full("ref_params"), float(t_transient), float(tol), OUT)
+        out = {name: OUT[:, j].copy() for j, name in enumerate(engine.METRIC_COLUMNS)}
+        out["converged"] = out["converged"] > 0.5
+        out["visited_pi"] = out["visited_pi"] > 0.5
+        out["status"] = self.status.copy()
+        out["t_stop"] = self.t_stop.copy()
         return out
 
     def run(self, i: int) -> SimResult:
