@@ -55,16 +55,22 @@ def rebind(func: Callable[..., Any], backend: str | Mapping[str, Any]) -> Callab
     if key in _CACHE:
         return _CACHE[key]
     ns = namespace(backend) if isinstance(backend, str) else dict(backend)
-    g = dict(func.__globals__)
-    g.update(ns)
-    for name in func.__code__.co_names:
-        obj = func.__globals__.get(name)
-        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack"):
-            g[name] = rebind(obj, backend)
-    new = types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
+    new = _copy_with_globals(func, ns, lambda callee: rebind(callee, backend))
     new.__doc__ = func.__doc__
     _CACHE[key] = new
     return new
+
+
+def _copy_with_globals(func: Callable[..., Any], extra: Mapping[str, Any],
+                       callee: Callable[[Callable[..., Any]], Any]) -> types.FunctionType:
+    """A copy of ``func`` whose globals get ``extra`` and ``callee(f)`` for each nhtrack function it calls."""
+    g = dict(func.__globals__)
+    g.update(extra)
+    for name in func.__code__.co_names:
+        obj = func.__globals__.get(name)
+        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack"):
+            g[name] = callee(obj)
+    return types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
 
 
 _JIT: dict[tuple[int, bool, bool], Any] = {}
@@ -121,12 +127,7 @@ def jit(func: Callable[..., Any], parallel: bool = False, inline: bool = False) 
     if key in _JIT:
         return _JIT[key]
     import numba
-    g = dict(func.__globals__)
-    for name in func.__code__.co_names:
-        obj = func.__globals__.get(name)
-        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack"):
-            g[name] = jit(obj, inline=_inlinable(obj))
-    new = types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
+    new = _copy_with_globals(func, {}, lambda callee: jit(callee, inline=_inlinable(callee)))
     new.__module__ = func.__module__
     new.__qualname__ = f"{func.__qualname__}_{source_digest()}"
     out = numba.njit(cache=True, error_model="numpy", parallel=parallel, fastmath=FASTMATH,

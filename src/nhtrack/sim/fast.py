@@ -227,6 +227,11 @@ def _pack(obj: Any, cls: type, width: int) -> Any:
     return obj
 
 
+def _per_run(a: np.ndarray, N: int) -> np.ndarray:
+    """A (1 or N, k) input as a contiguous (N, k) array, one row per run."""
+    return np.ascontiguousarray(np.broadcast_to(a, (N, a.shape[1])))
+
+
 @dataclass
 class BatchResult:
     """N runs on one output grid. Arrays have the run as first axis.
@@ -286,7 +291,7 @@ class BatchResult:
 
         Adds ``status`` and ``t_stop``; ``converged`` is a bool array.
         """
-        full = lambda k: np.ascontiguousarray(np.broadcast_to(self.inputs[k], (self.N, self.inputs[k].shape[1])))  # noqa: E731
+        full = lambda k: _per_run(self.inputs[k], self.N)  # noqa: E731
         OUT = np.empty((self.N, len(engine.METRIC_COLUMNS)))
         _kernels()["metrics"](self.X, self.n_done, self.status, self.t, self.mode, self.q3h, self.plant_kind,
                               full("plant_params"), full("controller_params"), full("gains"),
@@ -359,7 +364,7 @@ def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_p
     nx = 5 if pk == 0 else 6
     if pk == 1:
         X0 = np.column_stack([X0[:, :4], np.zeros(N), X0[:, 4]])
-    full = lambda a: np.ascontiguousarray(np.broadcast_to(a, (N, a.shape[1])))  # noqa: E731
+    full = lambda a: _per_run(a, N)  # noqa: E731
     M = grid.size
     X = np.empty((N, M, nx))
     MODE = np.zeros((N, M), np.int8)

@@ -85,7 +85,34 @@ class ReducedPlant(_PlantBase):
 
 
 @dataclass(frozen=True)
-class ConstrainedPlant(_PlantBase):
+class _BodyVelocityPlant(_PlantBase):
+    """Shared by the plants with state ``(q, eta)``: the controller reads ``v = (eta1, eta3)``."""
+
+    n_state: ClassVar[int] = 6
+
+    @staticmethod
+    def split(x):
+        x = np.asarray(x)
+        return x[..., 0:3], x[..., [3, 5]], x[..., 4]
+
+    @staticmethod
+    def qv(x):
+        return (x[0], x[1], x[2]), (x[3], x[5]), x[4]
+
+    @staticmethod
+    def constraint_error(X) -> np.ndarray:
+        """``A(q) q' = eta2`` per sample: the sway speed, zero under the constraint (10)."""
+        return np.asarray(X)[..., 4]
+
+    def initial_state(self, x0) -> np.ndarray:
+        a = np.asarray(x0, dtype=float).ravel()
+        if a.size == 5:
+            a = np.array([a[0], a[1], a[2], a[3], 0.0, a[4]])
+        return _as_state(a, (6,), f"x0 for the {self.name} plant (q1,q2,q3,v1,v2[,...])")
+
+
+@dataclass(frozen=True)
+class ConstrainedPlant(_BodyVelocityPlant):
     """Full constrained model (6) as an ODE in ``(q, eta)``, lambda eliminated (NOTES 12).
 
     A 5-vector x0 ``(q1, q2, q3, v1, v2)`` starts on the constraint,
@@ -104,7 +131,6 @@ class ConstrainedPlant(_PlantBase):
 
     baumgarte: float = 0.0
     name: ClassVar[str] = "constrained"
-    n_state: ClassVar[int] = 6
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -114,31 +140,12 @@ class ConstrainedPlant(_PlantBase):
     def rhs(self, t, x, ubar, p) -> np.ndarray:
         return np.array(constrained_rhs(x[2], x[3], x[4], x[5], ubar[0], ubar[1], p, self.baumgarte))
 
-    def constraint_error(self, X) -> np.ndarray:
-        """``A(q) q' = eta2`` per sample (the velocity constraint (10))."""
-        return np.asarray(X)[..., 4]
-
-    @staticmethod
-    def split(x):
-        x = np.asarray(x)
-        return x[..., 0:3], x[..., [3, 5]], x[..., 4]
-
-    @staticmethod
-    def qv(x):
-        return (x[0], x[1], x[2]), (x[3], x[5]), x[4]
-
     def reaction(self, x, ubar) -> float:
         return reaction_force(x[3], x[4], x[5], ubar[1], self.p)  # type: ignore[attr-defined]
 
-    def initial_state(self, x0) -> np.ndarray:
-        a = np.asarray(x0, dtype=float).ravel()
-        if a.size == 5:
-            a = np.array([a[0], a[1], a[2], a[3], 0.0, a[4]])
-        return _as_state(a, (6,), "x0 for the constrained plant (q1,q2,q3,v1,v2[,...])")
-
 
 @dataclass(frozen=True)
-class UnconstrainedPlant(_PlantBase):
+class UnconstrainedPlant(_BodyVelocityPlant):
     """The AUV without the ideal constraint: sway is only damped, in a constant current.
 
     State ``(q, eta_r)``, ``eta_r`` relative to the water; see
@@ -163,7 +170,6 @@ class UnconstrainedPlant(_PlantBase):
     u_max: float = float("inf")
     delta_max: float = float(np.pi)
     name: ClassVar[str] = "unconstrained"
-    n_state: ClassVar[int] = 6
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -180,25 +186,8 @@ class UnconstrainedPlant(_PlantBase):
         ub = saturate_thrust(ubar[0], ubar[1], self.u_max, self.delta_max)
         return np.array(unconstrained_rhs(x[2], x[3], x[4], x[5], ub[0], ub[1], p, *self.current))
 
-    @staticmethod
-    def qv(x):
-        return (x[0], x[1], x[2]), (x[3], x[5]), x[4]
-
-    @staticmethod
-    def split(x):
-        x = np.asarray(x)
-        return x[..., 0:3], x[..., [3, 5]], x[..., 4]
-
-    @staticmethod
-    def constraint_error(X) -> np.ndarray:
-        """The sway speed ``eta2`` (zero under the paper's constraint)."""
-        return np.asarray(X)[..., 4]
-
     def reaction(self, x, ubar) -> float:
         return 0.0
-
-    def initial_state(self, x0) -> np.ndarray:
-        return ConstrainedPlant.initial_state(self, x0)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
