@@ -90,7 +90,7 @@ def source_digest() -> str:
         root = Path(__file__).resolve().parent
         h = hashlib.sha1()
         for rel in ("backend.py", "model/auv.py", "control/geometric.py", "control/references.py",
-                    "sim/engine.py"):
+                    "sim/engine.py", "sim/noise.py", "params.py"):
             f = root / rel
             if f.exists():
                 h.update(f.read_bytes())
@@ -103,7 +103,7 @@ def source_digest() -> str:
 FASTMATH = {"contract", "arcp", "reassoc", "nsz"}
 
 _HOT_MODULES = ("nhtrack.model.auv", "nhtrack.control.geometric", "nhtrack.control.references",
-                "nhtrack.control.terminal")
+                "nhtrack.control.terminal", "nhtrack.sim.noise")
 
 
 def _inlinable(f: Callable[..., Any]) -> bool:

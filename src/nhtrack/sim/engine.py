@@ -31,16 +31,19 @@ from numba import prange
 from ..control.geometric import geometric_law
 from ..control.references import ref_circle, ref_lemniscate, ref_point, ref_spline
 from ..control.terminal import hold_guard
-from ..model.auv import constrained_rhs, feedback_linearization, reaction_force, reduced_rhs
+from ..model.auv import (constrained_rhs, feedback_linearization, reaction_force, reduced_rhs,
+                         saturate_thrust, unconstrained_rhs)
+from ..params import O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR, O_NTH, O_NV, O_SEED, O_TAU, O_UMAX
+from .noise import noise6
 
 __all__ = ["REF_KINDS", "PLANT_KINDS", "METHODS", "INFO_FIELDS"]
 
 #: small helpers that nhtrack.backend.jit inlines (numba IR) into their callers
 INLINE = ("ref_eval", "guard", "all_finite", "too_big", "rms_scaled", "dense_eval", "dense_q", "t15", "t7",
-          "_f", "lc1", "lc2", "lc3", "lc4", "lc5", "lc6", "tuple_add", "store")
+          "_f", "t11", "measure", "limit", "law_outputs", "applied", "base_states", "lc1", "lc2", "lc3", "lc4", "lc5", "lc6", "tuple_add", "store")
 
 REF_KINDS = {"point": 0, "circle": 1, "lemniscate": 2, "spline": 3}
-PLANT_KINDS = {"reduced": 0, "constrained": 1}
+PLANT_KINDS = {"reduced": 0, "constrained": 1, "unconstrained": 2}
 METHODS = {"dp5": 0, "rk4": 1}
 #: columns of the per-run info array
 INFO_FIELDS = ("status", "t_stop", "n_steps", "n_rhs", "n_events", "t_event")
@@ -78,23 +81,69 @@ def ref_eval(rk, rp, t):
     return ref_spline(rp, t)
 
 
-def loop_rhs(t, x0, x1, x2, x3, x4, x5, pk, pp, pc, g, rk, rp, mode, q3h):
-    """Closed loop: reference -> law (27)-(36) -> feedback (22) with model pc -> plant pk with pp.
+def measure(t, q1, q2, q3, v1, e2, v2, pk, po):
+    """What the controller sees: the state plus the seeded noise of :class:`~nhtrack.params.PlantOptions`."""
+    if po[O_NQ] + po[O_NTH] + po[O_NV] + po[O_NR] > 0.0:
+        n = noise6(po[O_SEED], t, po[O_NDT])
+        e2m = e2 + po[O_NV] * n[4] if pk != 0 else 0.0     # the reduced plant has no sway to measure
+        return (q1 + po[O_NQ] * n[0], q2 + po[O_NQ] * n[1], q3 + po[O_NTH] * n[2], v1 + po[O_NV] * n[3],
+                e2m, v2 + po[O_NR] * n[5])
+    return q1, q2, q3, v1, e2, v2
 
-    Scalars in, a 6-tuple out (the 6th is 0 for the reduced plant); pp, pc, g
-    are tuples, so nothing is reference-counted per call.
-    """
+
+def limit(ub1, ub2, po):
+    """Thrust and deflection limits on the commanded ubar (8); untouched when there are none."""
+    if po[O_UMAX] < math.inf or po[O_DMAX] < math.pi:
+        return saturate_thrust(ub1, ub2, po[O_UMAX], po[O_DMAX])
+    return ub1, ub2
+
+
+def law_outputs(t, x, pk, pc, g, rk, rp, mode, q3h, po):
+    """Reference, law (27)-(36) and feedback (22) on the *measured* state: ``(r, o, u)``."""
     r = ref_eval(rk, rp, t)
     if pk == 0:
-        v2, e2 = x4, 0.0
+        v2, e2 = x[4], 0.0
     else:
-        v2, e2 = x5, x4
-    o = geometric_law(x0, x1, x2, x3, v2, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], g, mode, q3h)
-    u = feedback_linearization(x3, e2, v2, o[0], o[1], pc)
+        v2, e2 = x[5], x[4]
+    m = measure(t, x[0], x[1], x[2], x[3], e2, v2, pk, po)
+    o = geometric_law(m[0], m[1], m[2], m[3], m[5], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], g,
+                      mode, q3h)
+    u = feedback_linearization(m[3], m[4], m[5], o[0], o[1], pc)
+    return r, o, u
+
+
+def applied(x, pk, u, po):
+    """The ubar the vehicle gets: limited, then lagged (lag states follow the plant's)."""
+    s = limit(u[0], u[1], po)
+    if po[O_TAU] > 0.0:
+        if pk == 0:
+            return x[5], x[6], s[0], s[1]
+        return x[6], x[7], s[0], s[1]
+    return s[0], s[1], s[0], s[1]
+
+
+def loop_rhs(t, x, pk, pp, pc, g, rk, rp, mode, q3h, po):
+    """Closed loop: reference -> law on measurements -> feedback (22) with model pc -> limits -> lag
+    -> plant pk with pp, in a current.
+
+    Scalars in tuples, an 8-tuple out: ``pk = 0`` reduced ``(q, v, lag, 0)``,
+    ``1`` constrained and ``2`` unconstrained ``(q, eta, lag)``. pp, pc, g, po
+    are tuples, so nothing is reference-counted per call.
+    """
+    _r, o, u = law_outputs(t, x, pk, pc, g, rk, rp, mode, q3h, po)
+    a1, a2, s1, s2 = applied(x, pk, u, po)
+    tau = po[O_TAU]
+    da1 = (s1 - a1) / tau if tau > 0.0 else 0.0
+    da2 = (s2 - a2) / tau if tau > 0.0 else 0.0
+    cx, cy = po[O_CX], po[O_CY]
     if pk == 0:
-        d5 = reduced_rhs(x2, x3, x4, u[0], u[1], pp)
-        return d5[0], d5[1], d5[2], d5[3], d5[4], 0.0
-    return constrained_rhs(x2, x3, x4, x5, u[0], u[1], pp, 0.0)
+        d5 = reduced_rhs(x[2], x[3], x[4], a1, a2, pp)
+        return d5[0] + cx, d5[1] + cy, d5[2], d5[3], d5[4], da1, da2, 0.0
+    if pk == 1:
+        d = constrained_rhs(x[2], x[3], x[4], x[5], a1, a2, pp, 0.0)
+        return d[0] + cx, d[1] + cy, d[2], d[3], d[4], d[5], da1, da2
+    d = unconstrained_rhs(x[2], x[3], x[4], x[5], a1, a2, pp, cx, cy)
+    return d[0], d[1], d[2], d[3], d[4], d[5], da1, da2
 
 
 def t15(a):
@@ -114,75 +163,84 @@ def guard(t, x, rk, rp, mode, q3h, tol, rel):
     return hold_guard(x[0] - r[0], x[1] - r[1], mode, q3h, tol, rel)
 
 
-def _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h):
-    return loop_rhs(t, y[0], y[1], y[2], y[3], y[4], y[5], pk, pp, pc, g, rk, rp, mode, q3h)
+def t11(a):
+    return a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10]
+
+
+def _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h, po):
+    return loop_rhs(t, y, pk, pp, pc, g, rk, rp, mode, q3h, po)
 
 
 def lc1(y, h, a1, k1):
-    return (y[0] + h * (a1 * k1[0]), y[1] + h * (a1 * k1[1]), y[2] + h * (a1 * k1[2]),
-            y[3] + h * (a1 * k1[3]), y[4] + h * (a1 * k1[4]), y[5] + h * (a1 * k1[5]))
+    return (y[0] + h * (a1 * k1[0]), y[1] + h * (a1 * k1[1]), y[2] + h * (a1 * k1[2]), y[3] + h * (a1 * k1[3]), y[4] + h * (a1 * k1[4]), y[5] + h * (a1 * k1[5]), y[6] + h * (a1 * k1[6]), y[7] + h * (a1 * k1[7]))
 
 
 def lc2(y, h, a1, k1, a2, k2):
-    return tuple_add(y, h, (a1 * k1[0] + a2 * k2[0], a1 * k1[1] + a2 * k2[1], a1 * k1[2] + a2 * k2[2],
-                            a1 * k1[3] + a2 * k2[3], a1 * k1[4] + a2 * k2[4], a1 * k1[5] + a2 * k2[5]))
+    return tuple_add(y, h, (a1 * k1[0] + a2 * k2[0],
+                      a1 * k1[1] + a2 * k2[1],
+                      a1 * k1[2] + a2 * k2[2],
+                      a1 * k1[3] + a2 * k2[3],
+                      a1 * k1[4] + a2 * k2[4],
+                      a1 * k1[5] + a2 * k2[5],
+                      a1 * k1[6] + a2 * k2[6],
+                      a1 * k1[7] + a2 * k2[7]))
 
 
 def lc3(y, h, a1, k1, a2, k2, a3, k3):
-    return tuple_add(y, h, (a1 * k1[0] + a2 * k2[0] + a3 * k3[0], a1 * k1[1] + a2 * k2[1] + a3 * k3[1],
-                            a1 * k1[2] + a2 * k2[2] + a3 * k3[2], a1 * k1[3] + a2 * k2[3] + a3 * k3[3],
-                            a1 * k1[4] + a2 * k2[4] + a3 * k3[4], a1 * k1[5] + a2 * k2[5] + a3 * k3[5]))
+    return tuple_add(y, h, (a1 * k1[0] + a2 * k2[0] + a3 * k3[0],
+                      a1 * k1[1] + a2 * k2[1] + a3 * k3[1],
+                      a1 * k1[2] + a2 * k2[2] + a3 * k3[2],
+                      a1 * k1[3] + a2 * k2[3] + a3 * k3[3],
+                      a1 * k1[4] + a2 * k2[4] + a3 * k3[4],
+                      a1 * k1[5] + a2 * k2[5] + a3 * k3[5],
+                      a1 * k1[6] + a2 * k2[6] + a3 * k3[6],
+                      a1 * k1[7] + a2 * k2[7] + a3 * k3[7]))
 
 
 def lc4(y, h, a1, k1, a2, k2, a3, k3, a4, k4):
     return tuple_add(y, h, (a1 * k1[0] + a2 * k2[0] + a3 * k3[0] + a4 * k4[0],
-                            a1 * k1[1] + a2 * k2[1] + a3 * k3[1] + a4 * k4[1],
-                            a1 * k1[2] + a2 * k2[2] + a3 * k3[2] + a4 * k4[2],
-                            a1 * k1[3] + a2 * k2[3] + a3 * k3[3] + a4 * k4[3],
-                            a1 * k1[4] + a2 * k2[4] + a3 * k3[4] + a4 * k4[4],
-                            a1 * k1[5] + a2 * k2[5] + a3 * k3[5] + a4 * k4[5]))
+                      a1 * k1[1] + a2 * k2[1] + a3 * k3[1] + a4 * k4[1],
+                      a1 * k1[2] + a2 * k2[2] + a3 * k3[2] + a4 * k4[2],
+                      a1 * k1[3] + a2 * k2[3] + a3 * k3[3] + a4 * k4[3],
+                      a1 * k1[4] + a2 * k2[4] + a3 * k3[4] + a4 * k4[4],
+                      a1 * k1[5] + a2 * k2[5] + a3 * k3[5] + a4 * k4[5],
+                      a1 * k1[6] + a2 * k2[6] + a3 * k3[6] + a4 * k4[6],
+                      a1 * k1[7] + a2 * k2[7] + a3 * k3[7] + a4 * k4[7]))
 
 
 def lc5(y, h, a1, k1, a2, k2, a3, k3, a4, k4, a5, k5):
     return tuple_add(y, h, (a1 * k1[0] + a2 * k2[0] + a3 * k3[0] + a4 * k4[0] + a5 * k5[0],
-                            a1 * k1[1] + a2 * k2[1] + a3 * k3[1] + a4 * k4[1] + a5 * k5[1],
-                            a1 * k1[2] + a2 * k2[2] + a3 * k3[2] + a4 * k4[2] + a5 * k5[2],
-                            a1 * k1[3] + a2 * k2[3] + a3 * k3[3] + a4 * k4[3] + a5 * k5[3],
-                            a1 * k1[4] + a2 * k2[4] + a3 * k3[4] + a4 * k4[4] + a5 * k5[4],
-                            a1 * k1[5] + a2 * k2[5] + a3 * k3[5] + a4 * k4[5] + a5 * k5[5]))
+                      a1 * k1[1] + a2 * k2[1] + a3 * k3[1] + a4 * k4[1] + a5 * k5[1],
+                      a1 * k1[2] + a2 * k2[2] + a3 * k3[2] + a4 * k4[2] + a5 * k5[2],
+                      a1 * k1[3] + a2 * k2[3] + a3 * k3[3] + a4 * k4[3] + a5 * k5[3],
+                      a1 * k1[4] + a2 * k2[4] + a3 * k3[4] + a4 * k4[4] + a5 * k5[4],
+                      a1 * k1[5] + a2 * k2[5] + a3 * k3[5] + a4 * k4[5] + a5 * k5[5],
+                      a1 * k1[6] + a2 * k2[6] + a3 * k3[6] + a4 * k4[6] + a5 * k5[6],
+                      a1 * k1[7] + a2 * k2[7] + a3 * k3[7] + a4 * k4[7] + a5 * k5[7]))
 
 
 def lc6(a1, k1, a2, k2, a3, k3, a4, k4, a5, k5, a6, k6):
-    """``sum_j a_j k_j`` of six 6-vectors."""
+    """``sum_j a_j k_j`` of six 8-vectors."""
     return (a1 * k1[0] + a2 * k2[0] + a3 * k3[0] + a4 * k4[0] + a5 * k5[0] + a6 * k6[0],
             a1 * k1[1] + a2 * k2[1] + a3 * k3[1] + a4 * k4[1] + a5 * k5[1] + a6 * k6[1],
             a1 * k1[2] + a2 * k2[2] + a3 * k3[2] + a4 * k4[2] + a5 * k5[2] + a6 * k6[2],
             a1 * k1[3] + a2 * k2[3] + a3 * k3[3] + a4 * k4[3] + a5 * k5[3] + a6 * k6[3],
             a1 * k1[4] + a2 * k2[4] + a3 * k3[4] + a4 * k4[4] + a5 * k5[4] + a6 * k6[4],
-            a1 * k1[5] + a2 * k2[5] + a3 * k3[5] + a4 * k4[5] + a5 * k5[5] + a6 * k6[5])
+            a1 * k1[5] + a2 * k2[5] + a3 * k3[5] + a4 * k4[5] + a5 * k5[5] + a6 * k6[5],
+            a1 * k1[6] + a2 * k2[6] + a3 * k3[6] + a4 * k4[6] + a5 * k5[6] + a6 * k6[6],
+            a1 * k1[7] + a2 * k2[7] + a3 * k3[7] + a4 * k4[7] + a5 * k5[7] + a6 * k6[7])
 
 
 def tuple_add(y, h, d):
-    return (y[0] + h * d[0], y[1] + h * d[1], y[2] + h * d[2], y[3] + h * d[3], y[4] + h * d[4],
-            y[5] + h * d[5])
+    return (y[0] + h * d[0], y[1] + h * d[1], y[2] + h * d[2], y[3] + h * d[3], y[4] + h * d[4], y[5] + h * d[5], y[6] + h * d[6], y[7] + h * d[7])
 
 
 def all_finite(x):
-    return (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2]) and math.isfinite(x[3])
-            and math.isfinite(x[4]) and math.isfinite(x[5]))
+    return (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2]) and math.isfinite(x[3]) and math.isfinite(x[4]) and math.isfinite(x[5]) and math.isfinite(x[6]) and math.isfinite(x[7]))
 
 
 def too_big(x, bound):
-    return (abs(x[0]) > bound or abs(x[1]) > bound or abs(x[2]) > bound or abs(x[3]) > bound
-            or abs(x[4]) > bound or abs(x[5]) > bound)
-
-
-def rms_scaled(e, y0, y1, rtol, atol, n):
-    s = 0.0
-    for i in range(n):
-        r = e[i] / (atol + rtol * max(abs(y0[i]), abs(y1[i])))
-        s += r * r
-    return math.sqrt(s / n)
+    return (abs(x[0]) > bound or abs(x[1]) > bound or abs(x[2]) > bound or abs(x[3]) > bound or abs(x[4]) > bound or abs(x[5]) > bound or abs(x[6]) > bound or abs(x[7]) > bound)
 
 
 def dense_eval(y, h, q1, q2, q3, q4, th):
@@ -195,7 +253,17 @@ def dense_eval(y, h, q1, q2, q3, q4, th):
             y[2] + h * (q1[2] * th + q2[2] * p2 + q3[2] * p3 + q4[2] * p4),
             y[3] + h * (q1[3] * th + q2[3] * p2 + q3[3] * p3 + q4[3] * p4),
             y[4] + h * (q1[4] * th + q2[4] * p2 + q3[4] * p3 + q4[4] * p4),
-            y[5] + h * (q1[5] * th + q2[5] * p2 + q3[5] * p3 + q4[5] * p4))
+            y[5] + h * (q1[5] * th + q2[5] * p2 + q3[5] * p3 + q4[5] * p4),
+            y[6] + h * (q1[6] * th + q2[6] * p2 + q3[6] * p3 + q4[6] * p4),
+            y[7] + h * (q1[7] * th + q2[7] * p2 + q3[7] * p3 + q4[7] * p4))
+
+
+def rms_scaled(e, y0, y1, rtol, atol, n):
+    s = 0.0
+    for i in range(n):
+        r = e[i] / (atol + rtol * max(abs(y0[i]), abs(y1[i])))
+        s += r * r
+    return math.sqrt(s / n)
 
 
 def dense_q(k1, k3, k4, k5, k6, k7, j):
@@ -204,11 +272,11 @@ def dense_q(k1, k3, k4, k5, k6, k7, j):
 
 
 def store(X, k, y, n):
-    for i in range(n):
+    for i in range(X.shape[1]):
         X[k, i] = y[i]
 
 
-def initial_step(t0, y0, f0, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h):
+def initial_step(t0, y0, f0, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h, po):
     """scipy.integrate._ivp.common.select_initial_step for an order-4 error estimator."""
     d0 = 0.0
     d1 = 0.0
@@ -220,7 +288,7 @@ def initial_step(t0, y0, f0, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h
     d1 = math.sqrt(d1 / n)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, tb - t0)
-    f1 = _f(t0 + h0, lc1(y0, h0, 1.0, f0), pk, pp, pc, g, rk, rp, mode, q3h)
+    f1 = _f(t0 + h0, lc1(y0, h0, 1.0, f0), pk, pp, pc, g, rk, rp, mode, q3h, po)
     d2 = 0.0
     for i in range(n):
         sc = atol + abs(y0[i]) * rtol
@@ -233,8 +301,9 @@ def initial_step(t0, y0, f0, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h
     return min(100.0 * h0, h1, tb - t0)
 
 
-def run_dp5(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, rtol, atol, max_steps, bound, X, MODE, Q3H, info):
-    """One closed-loop run by adaptive DP5, dense output on ``grid``; the state is a 6-tuple."""
+def run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_steps, bound, X, MODE, Q3H, info):
+    """One closed-loop run by adaptive DP5, dense output on ``grid``; the state is an 8-tuple, the
+    error norm is over its first ``n`` entries."""
     M = grid.size
     t = grid[0]
     tb = grid[M - 1]
@@ -251,13 +320,13 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, rtol, atol, max_steps, 
     store(X, 0, y, n)
     MODE[0], Q3H[0] = mode, q3h
     k = 1
-    k1 = _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h)
+    k1 = _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h, po)
     n_rhs += 1
     if not all_finite(k1):
         status, t_stop, M = ST_SINGULAR, t, 1
     h = 0.0
     if M > 1:
-        h = initial_step(t, y, k1, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h)
+        h = initial_step(t, y, k1, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h, po)
         n_rhs += 1
     g_old = guard(t, y, rk, rp, mode, q3h, tol, rel)
     while k < M:
@@ -277,15 +346,15 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, rtol, atol, max_steps, 
                 break
             if t + h > tb:
                 h = tb - t
-            k2 = _f(t + C2 * h, lc1(y, h, A21, k1), pk, pp, pc, g, rk, rp, mode, q3h)
-            k3 = _f(t + C3 * h, lc2(y, h, A31, k1, A32, k2), pk, pp, pc, g, rk, rp, mode, q3h)
-            k4 = _f(t + C4 * h, lc3(y, h, A41, k1, A42, k2, A43, k3), pk, pp, pc, g, rk, rp, mode, q3h)
+            k2 = _f(t + C2 * h, lc1(y, h, A21, k1), pk, pp, pc, g, rk, rp, mode, q3h, po)
+            k3 = _f(t + C3 * h, lc2(y, h, A31, k1, A32, k2), pk, pp, pc, g, rk, rp, mode, q3h, po)
+            k4 = _f(t + C4 * h, lc3(y, h, A41, k1, A42, k2, A43, k3), pk, pp, pc, g, rk, rp, mode, q3h, po)
             k5 = _f(t + C5 * h, lc4(y, h, A51, k1, A52, k2, A53, k3, A54, k4), pk, pp, pc, g, rk, rp,
-                    mode, q3h)
+                    mode, q3h, po)
             k6 = _f(t + h, lc5(y, h, A61, k1, A62, k2, A63, k3, A64, k4, A65, k5), pk, pp, pc, g, rk, rp,
-                    mode, q3h)
+                    mode, q3h, po)
             ynew = lc5(y, h, B1, k1, B3, k3, B4, k4, B5, k5, B6, k6)
-            k7 = _f(t + h, ynew, pk, pp, pc, g, rk, rp, mode, q3h)
+            k7 = _f(t + h, ynew, pk, pp, pc, g, rk, rp, mode, q3h, po)
             n_rhs += 6
             if not (all_finite(ynew) and all_finite(k7)):
                 bad += 1
@@ -343,10 +412,10 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, rtol, atol, max_steps, 
                 n_ev += 1
                 info[I_TEV] = te
                 t = te
-                k1 = _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h)
+                k1 = _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h, po)
                 n_rhs += 1
                 if t < tb:
-                    h = initial_step(t, y, k1, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h)
+                    h = initial_step(t, y, k1, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h, po)
                     n_rhs += 1
                 g_old = guard(t, y, rk, rp, mode, q3h, tol, rel)
                 continue
@@ -370,16 +439,16 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, rtol, atol, max_steps, 
     return k
 
 
-def rk4_step(t, y, h, pk, pp, pc, g, rk, rp, mode, q3h):
+def rk4_step(t, y, h, pk, pp, pc, g, rk, rp, mode, q3h, po):
     """One classical RK4 step; returns (y_new, k1)."""
-    k1 = _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h)
-    k2 = _f(t + 0.5 * h, lc1(y, h, 0.5, k1), pk, pp, pc, g, rk, rp, mode, q3h)
-    k3 = _f(t + 0.5 * h, lc1(y, h, 0.5, k2), pk, pp, pc, g, rk, rp, mode, q3h)
-    k4 = _f(t + h, lc1(y, h, 1.0, k3), pk, pp, pc, g, rk, rp, mode, q3h)
+    k1 = _f(t, y, pk, pp, pc, g, rk, rp, mode, q3h, po)
+    k2 = _f(t + 0.5 * h, lc1(y, h, 0.5, k1), pk, pp, pc, g, rk, rp, mode, q3h, po)
+    k3 = _f(t + 0.5 * h, lc1(y, h, 0.5, k2), pk, pp, pc, g, rk, rp, mode, q3h, po)
+    k4 = _f(t + h, lc1(y, h, 1.0, k3), pk, pp, pc, g, rk, rp, mode, q3h, po)
     return lc4(y, h, 1.0 / 6.0, k1, 2.0 / 6.0, k2, 2.0 / 6.0, k3, 1.0 / 6.0, k4), k1
 
 
-def run_rk4(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, h_max, max_steps, bound, X, MODE, Q3H, info):
+def run_rk4(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, h_max, max_steps, bound, X, MODE, Q3H, info):
     """One closed-loop run by fixed-step RK4, at most ``h_max``, landing on every grid time."""
     M = grid.size
     mode = 0
@@ -405,7 +474,7 @@ def run_rk4(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, h_max, max_steps, bound
         while j < m:
             t_end = t0 + (j + 1) * hh if j < m - 1 else grid[k]
             h = t_end - t
-            ynew, k1 = rk4_step(t, y, h, pk, pp, pc, g, rk, rp, mode, q3h)
+            ynew, k1 = rk4_step(t, y, h, pk, pp, pc, g, rk, rp, mode, q3h, po)
             n_steps += 1
             if not all_finite(ynew):
                 status, t_stop = (ST_SINGULAR if not all_finite(k1) else ST_DIVERGED), t
@@ -423,12 +492,12 @@ def run_rk4(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, h_max, max_steps, bound
                     if b - a < 1e-13:
                         break
                     mid = 0.5 * (a + b)
-                    ym = rk4_step(t, y, mid, pk, pp, pc, g, rk, rp, mode, q3h)[0]
+                    ym = rk4_step(t, y, mid, pk, pp, pc, g, rk, rp, mode, q3h, po)[0]
                     if guard(t + mid, ym, rk, rp, mode, q3h, tol, rel) > 0.0:
                         a = mid
                     else:
                         b = mid
-                y = rk4_step(t, y, b, pk, pp, pc, g, rk, rp, mode, q3h)[0]
+                y = rk4_step(t, y, b, pk, pp, pc, g, rk, rp, mode, q3h, po)[0]
                 t = t + b
                 if mode == 1:
                     mode, q3h = 0, 0.0
@@ -455,99 +524,137 @@ def run_rk4(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, h_max, max_steps, bound
     return k
 
 
-def run_one(method, x0, pk, pp, pc, g, rk, rp, tol, rel, grid, rtol, atol, h_max, max_steps, bound,
+def base_states(pk):
+    """Number of plant states: 5 for the reduced plant, 6 for the (q, eta) plants."""
+    return 5 if pk == 0 else 6
+
+
+def run_one(method, x0, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, h_max, max_steps, bound,
             X, MODE, Q3H, info):
-    """One run; ``pp``, ``pc`` (15) and ``g`` (7) arrays become tuples, the state a 6-tuple."""
-    pp, pc, g = t15(pp), t15(pc), t7(g)
+    """One run; ``pp``, ``pc`` (15), ``g`` (7) and ``po`` (11) arrays become tuples, the state an 8-tuple.
+
+    ``x0`` holds the plant states, then the lag states when ``po[O_TAU] > 0``.
+    """
+    pp, pc, g, po = t15(pp), t15(pc), t7(g), t11(po)
     rp = rp.copy()        # a private buffer: its reference count is not shared between threads
-    n = x0.size
-    y = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5] if n > 5 else 0.0)
+    n = base_states(pk) + (2 if po[O_TAU] > 0.0 else 0)
+    m = x0.size
+    y = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5] if m > 5 else 0.0, x0[6] if m > 6 else 0.0,
+         x0[7] if m > 7 else 0.0)
     if method == 0:
-        return run_dp5(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, rtol, atol, max_steps, bound,
+        return run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_steps, bound,
                        X, MODE, Q3H, info)
-    return run_rk4(y, n, pk, pp, pc, g, rk, rp, tol, rel, grid, h_max, max_steps, bound, X, MODE, Q3H, info)
+    return run_rk4(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, h_max, max_steps, bound, X, MODE, Q3H,
+                   info)
 
 
-def run_batch(method, X0, pk, PP, PC, GG, rk, RP, TOL, REL, grid, rtol, atol, h_max, max_steps, bound,
+def run_batch(method, X0, pk, PP, PC, GG, rk, RP, PO, TOL, REL, grid, rtol, atol, h_max, max_steps, bound,
               X, MODE, Q3H, INFO, NDONE):
     """All runs, in parallel over runs (``prange``); each run is independent."""
     for i in prange(X0.shape[0]):
-        NDONE[i] = run_one(method, X0[i], pk, PP[i], PC[i], GG[i], rk, RP[i], TOL[i], REL[i], grid,
+        NDONE[i] = run_one(method, X0[i], pk, PP[i], PC[i], GG[i], rk, RP[i], PO[i], TOL[i], REL[i], grid,
                            rtol, atol, h_max, max_steps, bound, X[i], MODE[i], Q3H[i], INFO[i])
 
 
-def sample_outputs(t, x, pk, pp, pc, g, rk, rp, mode, q3h):
-    """Law outputs and the feedback (22) at one stored sample: ``(o, u, v2, e2)``."""
-    r = ref_eval(rk, rp, t)
-    v1 = x[3]
+def sample_outputs(t, x, pk, pp, pc, g, rk, rp, mode, q3h, po):
+    """Law, feedback and actuator at one stored sample: ``(o, u, a, e11, e12, lam)``.
+
+    ``o`` is the law on the measurement, ``u`` the commanded ubar (22), ``a``
+    the applied ubar, ``e1`` the true position error and ``lam`` the reaction
+    force with the applied ubar (0 for the unconstrained plant).
+    """
+    xs = (x[0], x[1], x[2], x[3], x[4], x[5] if x.size > 5 else 0.0, x[6] if x.size > 6 else 0.0,
+          x[7] if x.size > 7 else 0.0)
+    r, o, u = law_outputs(t, xs, pk, pc, g, rk, rp, mode, q3h, po)
+    a = applied(xs, pk, u, po)
     if pk == 0:
-        v2, e2 = x[4], 0.0
+        lam = reaction_force(xs[3], 0.0, xs[4], a[1], pp)             # what the constraint would need
+    elif pk == 1:
+        lam = reaction_force(xs[3], xs[4], xs[5], a[1], pp)           # NOTES 12
     else:
-        v2, e2 = x[5], x[4]
-    o = geometric_law(x[0], x[1], x[2], v1, v2, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], g, mode, q3h)
-    u = feedback_linearization(v1, e2, v2, o[0], o[1], pc)
-    return o, u, v2, e2
+        lam = 0.0
+    return o, u, a, xs[0] - r[0], xs[1] - r[1], lam
 
 
-def diagnostics(X, grid, MODE, Q3H, pk, pp, pc, g, rk, rp, D):
+def diagnostics(X, grid, MODE, Q3H, pk, pp, pc, g, rk, rp, po, D):
     """Controller series on stored states: columns of :data:`DIAG_COLUMNS`."""
-    pp, pc, g = t15(pp), t15(pc), t7(g)
+    pp, pc, g, po = t15(pp), t15(pc), t7(g), t11(po)
     for k in range(grid.size):
-        x = X[k]
-        o, u, v2, e2 = sample_outputs(grid[k], x, pk, pp, pc, g, rk, rp, MODE[k], Q3H[k])
+        o, u, a, e11, e12, lam = sample_outputs(grid[k], X[k], pk, pp, pc, g, rk, rp, MODE[k], Q3H[k], po)
         D[k, 0], D[k, 1] = o[0], o[1]           # uhat
-        D[k, 2], D[k, 3] = u[0], u[1]           # ubar
-        D[k, 4], D[k, 5] = o[2], o[3]           # e1
+        D[k, 2], D[k, 3] = u[0], u[1]           # ubar commanded
+        D[k, 4], D[k, 5] = e11, e12             # e1 (true)
         D[k, 6] = o[4]                          # v1r
         D[k, 7], D[k, 8] = o[5], o[6]           # cos q3r, sin q3r
         D[k, 9], D[k, 10] = o[7], o[8]          # sin theta, cos theta
         D[k, 11] = o[9]                         # theta'
         D[k, 12] = o[10]                        # |w|
-        D[k, 13] = reaction_force(x[3], e2, v2, u[1], pp)   # lambda, NOTES 12
+        D[k, 13] = lam
+        D[k, 14], D[k, 15] = a[0], a[1]         # ubar applied
 
 
 #: columns of :func:`batch_metrics`
-METRIC_COLUMNS = ("final_e1", "rms_e1", "max_u1", "visited_pi", "settling_time", "converged")
+METRIC_COLUMNS = ("final_e1", "rms_e1", "max_e1", "max_u1", "max_u1_cmd", "sat_fraction", "visited_pi",
+                  "settling_time", "converged")
 
 
-def batch_metrics(X, NDONE, STATUS, grid, MODE, Q3H, pk, PP, PC, GG, rk, RP, t_transient, tol, OUT):
-    """Per-run metrics from stored samples (in parallel over runs).
+def batch_metrics(X, NDONE, STATUS, grid, MODE, Q3H, pk, PP, PC, GG, rk, RP, PO, t_transient, tol, OUT):
+    """Per-run metrics from stored samples (in parallel over runs), columns :data:`METRIC_COLUMNS`.
 
-    ``final_e1``: |e1| at the last sample; ``rms_e1``: RMS |e1| over samples with
-    ``t >= t_transient``; ``max_u1``: largest commanded thrust (8); ``visited_pi``:
-    1 if ``|theta| > pi - 0.1`` at some sample; ``settling_time``: first time
-    after which |e1| stays below ``tol`` (nan if it never does); ``converged``:
-    status OK, the run reached the horizon and settled.
+    ``final_e1``: true |e1| at the last sample; ``rms_e1``: RMS |e1| over
+    samples with ``t >= t_transient``; ``max_e1``: largest |e1| after the
+    transient; ``max_u1``: largest applied thrust u1 (8); ``max_u1_cmd``:
+    largest commanded thrust; ``sat_fraction``: share of samples where the
+    command exceeds the thrust limit; ``visited_pi``: 1 if ``|theta| > pi - 0.1``
+    at some sample; ``settling_time``: first time after which |e1| stays below
+    ``tol`` (nan if it never does); ``converged``: status OK, the run reached
+    the horizon and settled.
     """
     for i in prange(X.shape[0]):
-        pp, pc, g = t15(PP[i]), t15(PC[i]), t7(GG[i])
-        rp = RP[i].copy()
-        n = NDONE[i]
-        ss = 0.0
-        cnt = 0
-        umax = 0.0
-        vis = 0.0
-        last_above = -1
-        e = np.nan
-        for k in range(n):
-            o, u, v2, e2 = sample_outputs(grid[k], X[i, k], pk, pp, pc, g, rk, rp, MODE[i, k], Q3H[i, k])
-            e = math.sqrt(o[2] * o[2] + o[3] * o[3])
-            if grid[k] >= t_transient:
-                ss += e * e
-                cnt += 1
-            umax = max(umax, math.sqrt(u[0] * u[0] + u[1] * u[1]))
-            if o[8] < -0.9950041652780258:        # cos(pi - 0.1)
-                vis = 1.0
-            if not e < tol:
-                last_above = k
-        OUT[i, 0] = e
-        OUT[i, 1] = math.sqrt(ss / cnt) if cnt > 0 else np.nan
-        OUT[i, 2] = umax
-        OUT[i, 3] = vis
-        settled = n > 0 and last_above < n - 1
-        OUT[i, 4] = grid[last_above + 1] if settled else np.nan
-        OUT[i, 5] = 1.0 if (settled and STATUS[i] == ST_OK and n == grid.size) else 0.0
+        run_metrics(X[i], NDONE[i], STATUS[i], grid, MODE[i], Q3H[i], pk, PP[i], PC[i], GG[i], rk, RP[i], PO[i],
+                    t_transient, tol, OUT[i])
+
+
+def run_metrics(X, n, status, grid, MODE, Q3H, pk, pp, pc, g, rk, rp, po, t_transient, tol, out):
+    """Metrics of one run (see :func:`batch_metrics`) into ``out``."""
+    pp, pc, g, po = t15(pp), t15(pc), t7(g), t11(po)
+    rp = rp.copy()
+    ss = 0.0
+    cnt = 0
+    emax = 0.0
+    umax = 0.0
+    ucmd = 0.0
+    nsat = 0
+    vis = 0.0
+    last_above = -1
+    e = np.nan
+    for k in range(n):
+        o, u, a, e11, e12, lam = sample_outputs(grid[k], X[k], pk, pp, pc, g, rk, rp, MODE[k], Q3H[k], po)
+        e = math.sqrt(e11 * e11 + e12 * e12)
+        if grid[k] >= t_transient:
+            ss += e * e
+            cnt += 1
+            emax = max(emax, e)
+        uc = math.sqrt(u[0] * u[0] + u[1] * u[1])
+        ucmd = max(ucmd, uc)
+        umax = max(umax, math.sqrt(a[0] * a[0] + a[1] * a[1]))
+        if uc > po[O_UMAX]:
+            nsat += 1
+        if o[8] < -0.9950041652780258:        # cos(pi - 0.1)
+            vis = 1.0
+        if not e < tol:
+            last_above = k
+    out[0] = e
+    out[1] = math.sqrt(ss / cnt) if cnt > 0 else np.nan
+    out[2] = emax if cnt > 0 else np.nan
+    out[3] = umax
+    out[4] = ucmd
+    out[5] = nsat / n if n > 0 else 0.0
+    out[6] = vis
+    settled = n > 0 and last_above < n - 1
+    out[7] = grid[last_above + 1] if settled else np.nan
+    out[8] = 1.0 if (settled and status == ST_OK and n == grid.size) else 0.0
 
 
 DIAG_COLUMNS = ("uhat1", "uhat2", "ubar1", "ubar2", "e1x", "e1y", "v1r", "c3r", "s3r", "sin_th", "cos_th",
-                "theta_dot", "w_norm", "lam")
+                "theta_dot", "w_norm", "lam", "ubar_a1", "ubar_a2")

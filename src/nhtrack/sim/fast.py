@@ -21,9 +21,10 @@ from ..control.geometric import GeometricController, lyapunov_V, lyapunov_W
 from ..control.references import Reference
 from ..control.terminal import NoTerminal, TerminalHold
 from ..errors import ParameterError
-from ..params import N_PACKED_GAINS, N_PACKED_PARAMS, AUVParams, Gains
+from ..params import (MAX_SEED, N_PACKED_GAINS, N_PACKED_OPTIONS, N_PACKED_PARAMS, O_DMAX, O_NDT, O_NQ, O_NR,
+                      O_NTH, O_NV, O_SEED, O_TAU, O_UMAX, AUVParams, Gains, PlantOptions)
 from . import engine
-from .plants import ConstrainedPlant, ReducedPlant
+from .plants import ConstrainedPlant, ReducedPlant, UnconstrainedPlant
 from .result import SimResult, Status
 from .simulate import output_grid
 
@@ -54,14 +55,18 @@ def warm_up() -> float:
         Q = np.zeros((1, 3))
         info = np.zeros((1, 6))
         nd = np.zeros(1, np.int64)
+        PO = PlantOptions().to_array()[None]
         args = (method, np.zeros((1, 5)), 0, AUVParams().to_array()[None], AUVParams().to_array()[None],
-                Gains().to_array()[None], 1, np.array([[0, 0, 5, 1, 0.0]]), np.zeros(1), np.full(1, 10.0),
+                Gains().to_array()[None], 1, np.array([[0, 0, 5, 1, 0.0]]), PO, np.zeros(1), np.full(1, 10.0),
                 grid, 1e-6, 1e-8, 0.01, 1000, 1e6, X, M, Q, info, nd)
         k["batch"](*args)
-        k["one"](method, args[1][0], 0, args[3][0], args[4][0], args[5][0], 1, args[7][0], 0.0, 10.0,
+        k["one"](method, args[1][0], 0, args[3][0], args[4][0], args[5][0], 1, args[7][0], PO[0], 0.0, 10.0,
                  grid, 1e-6, 1e-8, 0.01, 1000, 1e6, X[0], M[0], Q[0], info[0])
     D = np.empty((3, len(engine.DIAG_COLUMNS)))
-    k["diag"](X[0], grid, M[0], Q[0], 0, args[3][0], args[4][0], args[5][0], 1, args[7][0], D)
+    k["diag"](X[0], grid, M[0], Q[0], 0, args[3][0], args[4][0], args[5][0], 1, args[7][0], PO[0], D)
+    OUT = np.empty((1, len(engine.METRIC_COLUMNS)))
+    k["metrics"](X, nd, info[:, 0].astype(np.int64), grid, M, Q, 0, args[3], args[4], args[5], 1, args[7], PO,
+                 1.0, 1e-3, OUT)
     return time.perf_counter() - t0
 
 
@@ -125,11 +130,35 @@ def _terminal(ctrl: GeometricController) -> tuple[float, float]:
 def _plant_kind(plant) -> int:
     if type(plant) is ReducedPlant:
         return 0
+    if type(plant) is UnconstrainedPlant:
+        return 2
     if type(plant) is ConstrainedPlant:
         if plant.baumgarte:
             raise ParameterError("the compiled engine integrates the constrained plant without Baumgarte")
         return 1
-    raise ParameterError(f"the compiled engine takes ReducedPlant or ConstrainedPlant (got {type(plant).__name__})")
+    raise ParameterError("the compiled engine takes ReducedPlant, ConstrainedPlant or UnconstrainedPlant "
+                         f"(got {type(plant).__name__})")
+
+
+def _options(plant, plant_options: PlantOptions | None) -> PlantOptions:
+    """The engine's plant options; an UnconstrainedPlant's current and limits fill them in."""
+    po = plant_options if plant_options is not None else PlantOptions()
+    if not isinstance(po, PlantOptions):
+        raise ParameterError(f"plant_options must be a PlantOptions (got {type(po).__name__})")
+    if type(plant) is UnconstrainedPlant:
+        own = PlantOptions(u_max=plant.u_max, delta_max=plant.delta_max, current=plant.current)
+        if plant_options is not None and own != PlantOptions() and (
+                po.u_max, po.delta_max, po.current) != (own.u_max, own.delta_max, own.current):
+            raise ParameterError("give the current and thrust limits on UnconstrainedPlant or in plant_options, "
+                                 "not both")
+        po = po.replace(u_max=own.u_max, delta_max=own.delta_max, current=own.current) \
+            if own != PlantOptions() else po
+    return po
+
+
+def _initial(plant, x0, po: PlantOptions) -> np.ndarray:
+    x = plant.initial_state(x0)
+    return np.concatenate([x, np.zeros(2)]) if po.tau > 0 else x
 
 
 @functools.lru_cache(maxsize=64)
@@ -148,7 +177,8 @@ def _plant_array(plant) -> np.ndarray:
 
 
 def run_arrays(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
-               dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions()):
+               dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions(),
+               plant_options: PlantOptions | None = None):
     """The bare compiled run: ``(t, X, MODE, Q3H, info, n_done)``, no diagnostics."""
     if not isinstance(controller.model, AUVParams):
         raise ParameterError("the compiled engine runs the AUV; generated models use simulate()")
@@ -158,35 +188,43 @@ def run_arrays(plant, controller: GeometricController, reference: Reference, x0,
     if tol > 0 and not reference.is_constant:
         raise ParameterError("TerminalHold needs a constant reference (a point)")
     grid = _grid(t_final, dt_out, t_eval)
-    x = plant.initial_state(x0)
+    po = _options(plant, plant_options)
+    x = _initial(plant, x0, po)
     M = grid.size
     X = np.empty((M, x.size))
     MODE = np.zeros(M, np.int8)
     Q3H = np.zeros(M)
     info = np.zeros(len(engine.INFO_FIELDS))
     n = _kernels()["one"](options.method_id, x, pk, _plant_array(plant), controller.packed_model,
-                          controller.packed_gains, rk, rp, tol, rel, grid, options.rtol, options.atol, options.h,
+                          controller.packed_gains, rk, rp, po.to_array(), tol, rel, grid, options.rtol, options.atol, options.h,
                           int(options.max_steps), options.bound, X, MODE, Q3H, info)
     return grid, X, MODE, Q3H, info, int(n)
 
 
 def simulate_fast(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
-                  dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions()) -> SimResult:
-    """Like :func:`nhtrack.sim.simulate`, on the compiled engine (AUV plants, closed-form references)."""
+                  dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions(),
+                  plant_options: PlantOptions | None = None) -> SimResult:
+    """Like :func:`nhtrack.sim.simulate`, on the compiled engine (AUV plants, closed-form references).
+
+    ``plant_options`` adds thrust and deflection limits, actuator lag, seeded
+    measurement noise and a current (:class:`~nhtrack.params.PlantOptions`).
+    """
     grid, X, MODE, Q3H, info, n = run_arrays(plant, controller, reference, x0, t_final, dt_out=dt_out,
-                                             t_eval=t_eval, options=options)
+                                             t_eval=t_eval, options=options, plant_options=plant_options)
     rk, rp = reference_kind(reference)
+    po = _options(plant, plant_options)
     return _to_result(grid[:n], X[:n], MODE[:n], Q3H[:n], info, _plant_kind(plant), _plant_array(plant),
-                      controller.packed_model, controller.packed_gains, rk, rp, plant.name)
+                      controller.packed_model, controller.packed_gains, rk, rp, po.to_array(), plant.name)
 
 
 _STATUS_TEXT = {Status.DIVERGED: "state diverged", Status.SINGULAR: "control law undefined (|w| = 0)",
                 Status.MAX_STEPS: "step budget exhausted", Status.FAILED: "step size underflow"}
 
 
-def _to_result(t, X, MODE, Q3H, info, pk, pp, pc, g, rk, rp, plant_name) -> SimResult:
+def _to_result(t, X, MODE, Q3H, info, pk, pp, pc, g, rk, rp, po, plant_name) -> SimResult:
     D = np.empty((t.size, len(engine.DIAG_COLUMNS)))
-    _kernels()["diag"](X, t, MODE, Q3H, pk, pp, pc, g, rk, rp, D)
+    _kernels()["diag"](X, t, MODE, Q3H, pk, pp, pc, g, rk, rp, po, D)
+    shaped = po[O_TAU] > 0 or po[O_UMAX] < math.inf or po[O_DMAX] < math.pi
     q = X[:, :3]
     v = X[:, [3, 4]] if pk == 0 else X[:, [3, 5]]
     eta2 = np.zeros(t.size) if pk == 0 else X[:, 4]
@@ -202,8 +240,36 @@ def _to_result(t, X, MODE, Q3H, info, pk, pp, pc, g, rk, rp, plant_name) -> SimR
         v1r=D[:, 6].copy(), q3r=np.arctan2(D[:, 8], D[:, 7]), theta=np.arctan2(sin_th, cos_th),
         theta_dot=thd.copy(), V=lyapunov_V(sin_th, cos_th, thd, k3), W=lyapunov_W(sin_th, thd, k3, k4),
         w_norm=D[:, 12].copy(), mode=MODE.astype(np.int64), constraint_error=eta2.copy(), status=status,
+        ubar_applied=D[:, 14:16].copy() if shaped else None,
         message=msg, t_stop=float(info[engine.I_TSTOP]), n_steps=int(info[engine.I_NSTEPS]),
         n_rhs=int(info[engine.I_NRHS]), meta={"plant": plant_name, "engine": "numba"})
+
+
+_PLANT_NAMES = {v: k for k, v in engine.PLANT_KINDS.items()}
+
+
+def _option_rows(a: Any, N: int) -> np.ndarray:
+    """Validated plant-option rows (1 or N, 11); infinite thrust limits are allowed."""
+    a = _pack(a if a is not None else PlantOptions(), PlantOptions, N_PACKED_OPTIONS)
+    arr = np.asarray(a, dtype=float)
+    arr = arr[None, :] if arr.ndim == 1 else arr
+    if arr.ndim != 2 or arr.shape[1] != N_PACKED_OPTIONS or arr.shape[0] not in (1, N):
+        raise ParameterError(f"plant_options must have {N_PACKED_OPTIONS} columns and 1 or N = {N} rows "
+                             f"(got shape {np.shape(a)}); build rows with PlantOptions.to_array()")
+    fin = np.delete(arr, O_UMAX, axis=1)
+    checks = (
+        (np.all(np.isfinite(fin)), "must be finite except u_max"),
+        (np.all(arr[:, O_UMAX] > 0), "u_max must be > 0"),
+        (np.all((arr[:, O_DMAX] > 0) & (arr[:, O_DMAX] <= np.pi)), "delta_max must be in (0, pi]"),
+        (np.all(arr[:, [O_TAU, O_NQ, O_NTH, O_NV, O_NR]] >= 0), "tau and the noise levels must be >= 0"),
+        (np.all(arr[:, O_NDT] > 0), "noise_dt must be > 0"),
+        (np.all((arr[:, O_SEED] >= 0) & (arr[:, O_SEED] <= MAX_SEED) & (arr[:, O_SEED] == np.floor(arr[:, O_SEED]))),
+         "seed must be an integer in [0, 2**53)"),
+    )
+    for ok, what in checks:
+        if not ok:
+            raise ParameterError(f"plant_options: {what}")
+    return arr
 
 
 def _rows(name: str, a: Any, N: int | None, width: int) -> np.ndarray:
@@ -295,10 +361,12 @@ class BatchResult:
         OUT = np.empty((self.N, len(engine.METRIC_COLUMNS)))
         _kernels()["metrics"](self.X, self.n_done, self.status, self.t, self.mode, self.q3h, self.plant_kind,
                               full("plant_params"), full("controller_params"), full("gains"),
-                              self.inputs["ref_kind"], full("ref_params"), float(t_transient), float(tol), OUT)
+                              self.inputs["ref_kind"], full("ref_params"), full("plant_options"),
+                              float(t_transient), float(tol), OUT)
         out = {name: OUT[:, j].copy() for j, name in enumerate(engine.METRIC_COLUMNS)}
         out["converged"] = out["converged"] > 0.5
         out["visited_pi"] = out["visited_pi"] > 0.5
+        out["t_event"] = self.info[:, engine.I_TEV].copy()
         out["status"] = self.status.copy()
         out["t_stop"] = self.t_stop.copy()
         return out
@@ -309,14 +377,15 @@ class BatchResult:
         pick = lambda k: self.inputs[k][i if self.inputs[k].shape[0] > 1 else 0]  # noqa: E731
         return _to_result(self.t[:n], self.X[i, :n], self.mode[i, :n], self.q3h[i, :n], self.info[i],
                           self.plant_kind, pick("plant_params"), pick("controller_params"), pick("gains"),
-                          self.inputs["ref_kind"], pick("ref_params"),
-                          ("reduced", "constrained")[self.plant_kind])
+                          self.inputs["ref_kind"], pick("ref_params"), pick("plant_options"),
+                          _PLANT_NAMES[self.plant_kind])
 
 
 def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_params: Any = None,
                    gains: Any = None, reference: Reference | None = None, ref_params: Any = None,
                    terminal_tol: Any = 0.0, release: float = 10.0, plant: str = "reduced",
-                   dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions()) -> BatchResult:
+                   plant_options: Any = None, dt_out: float = 0.01, t_eval=None,
+                   options: EngineOptions = EngineOptions()) -> BatchResult:
     """N closed-loop runs in parallel on the compiled engine.
 
     Parameters
@@ -332,7 +401,10 @@ def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_p
         ``ref_params`` (1 or N rows) overrides them per run.
     terminal_tol : float or array (N,)
         ``> 0`` enables TerminalHold with that tolerance (per run); 0 disables.
-    plant : {"reduced", "constrained"}
+    plant : {"reduced", "constrained", "unconstrained"}
+    plant_options : PlantOptions, list of PlantOptions, or array (1 or N, 11)
+        Thrust limits, actuator lag, measurement noise (with its seed) and
+        current per run (:meth:`PlantOptions.to_array` layout); default none.
 
     Returns
     -------
@@ -360,20 +432,24 @@ def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_p
     if np.any(TOL > 0) and rk != 0:
         raise ParameterError("terminal_tol > 0 needs a point reference")
     REL = np.full(N, float(release))
+    PO = _option_rows(plant_options, N)
     grid = _grid(t_final, dt_out, t_eval)
-    nx = 5 if pk == 0 else 6
-    if pk == 1:
+    if pk >= 1:
         X0 = np.column_stack([X0[:, :4], np.zeros(N), X0[:, 4]])
+    if np.any(PO[:, O_TAU] > 0):
+        X0 = np.column_stack([X0, np.zeros((N, 2))])       # lag states start at rest
+    nx = X0.shape[1]
     full = lambda a: _per_run(a, N)  # noqa: E731
     M = grid.size
-    X = np.empty((N, M, nx))
+    X = np.zeros((N, M, nx))
     MODE = np.zeros((N, M), np.int8)
     Q3H = np.zeros((N, M))
     INFO = np.zeros((N, len(engine.INFO_FIELDS)))
     NDONE = np.zeros(N, np.int64)
-    _kernels()["batch"](options.method_id, X0, pk, full(PP), full(PC), full(GG), rk, full(RP), TOL, REL, grid,
+    _kernels()["batch"](options.method_id, X0, pk, full(PP), full(PC), full(GG), rk, full(RP), full(PO), TOL,
+                        REL, grid,
                         options.rtol, options.atol, options.h, int(options.max_steps), options.bound,
                         X, MODE, Q3H, INFO, NDONE)
     inputs = {"x0": X0, "plant_params": PP, "controller_params": PC, "gains": GG, "ref_kind": rk,
-              "ref_params": RP, "terminal_tol": TOL}
+              "ref_params": RP, "terminal_tol": TOL, "plant_options": PO}
     return BatchResult(grid, X, MODE, Q3H, INFO, NDONE, pk, inputs)

@@ -33,7 +33,9 @@ class SimResult:
     Series (first axis is time): ``t``, ``q`` (N,3), ``v`` (N,2), ``eta2``,
     ``lam`` (reaction force), ``e1`` (N,2), ``uhat``, ``ubar``, ``u`` (N,2;
     ``u = (u1, u2)`` of (8)), ``v1r``, ``q3r``, ``theta``, ``theta_dot``, ``V``,
-    ``W``, ``w_norm`` and ``mode`` (terminal mode per sample). When the run
+    ``W``, ``w_norm`` and ``mode`` (terminal mode per sample); ``ubar`` is the
+    commanded value and ``ubar_applied`` what the actuator delivered (after
+    the thrust limits and lag of :class:`~nhtrack.params.PlantOptions`). When the run
     stopped early the series end at the last good sample, ``status`` says why
     and ``t_stop`` when.
     """
@@ -56,6 +58,7 @@ class SimResult:
     w_norm: np.ndarray
     mode: np.ndarray
     constraint_error: np.ndarray | None = None   # A(q) q' per sample
+    ubar_applied: np.ndarray | None = None       # (N,2) ubar after limits and lag, when they differ
     status: Status = Status.OK
     message: str = ""
     t_stop: float = float("nan")
