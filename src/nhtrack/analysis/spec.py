@@ -1,0 +1,525 @@
+"""Study files: a validated specification and its deterministic design.
+
+A study is a TOML file (or a mapping of the same shape)::
+
+    [study]
+    name = "basin_circle"
+    design = "grid"            # "grid": Cartesian product; "random": n seeded samples
+    # n = 10000                # random designs only
+    seed = 1                   # design sampling and per-run noise seeds
+    chunk = 1000               # runs per chunk (one part file, one Dask task)
+    t_final = 30.0
+    dt_out = 0.05
+    t_transient = 20.0         # RMS / max |e1| from here on
+    tol = 0.01                 # settling tolerance on |e1| [m]
+
+    [scenario]
+    reference = "circle"       # "point", "circle", "lemniscate" (+ their fields)
+    plant = "constrained"      # "reduced", "constrained", "unconstrained"
+
+    [engine]                   # EngineOptions
+    rtol = 1e-7
+
+    [model]                    # the controller's model (AUVParams fields)
+
+    [base]                     # fixed values of what is not varied
+    x0 = [0, 0, 0, 0, 0]
+    gains = [1, 5, 25, 10]
+    plant = { D_u = 0.1 }      # relative errors of the plant against the model
+    plant_value = { D_v = -1990.0 }   # absolute plant values
+    options = { u_max = 20.0 } # PlantOptions fields (current as [cx, cy])
+
+    [vary]                     # one key per dimension
+    "x0.q3" = { range = [-3.141592653589793, 3.141592653589793], n = 101 }
+    "plant.m" = { range = [-0.3, 0.3] }          # random: uniform
+    "options.u_max" = { values = [10.0, 20.0, inf] }
+
+    [[plot]]                   # figures of ``nhtrack study --plot``
+    type = "heatmap"; x = "x0.q3"; y = "x0.q1"; metric = "settling_time"; agg = "max"
+
+Dimension keys are ``x0.{q1,q2,q3,v1,v2}``, ``gains.{k1,k2,k3,k4}``,
+``plant.<AUVParams field>`` (relative error), ``plant_value.<field>``
+(absolute) and ``options.<PlantOptions field>`` (``current_x``, ``current_y``
+for the current). A dimension is ``values = [...]``, ``range = [lo, hi]``
+with ``n`` (grid) or alone (random, uniform), or ``normal = [mean, std]``
+(random); ``log = true`` spaces a range geometrically.
+
+Every error names the offending key.
+
+Examples
+--------
+>>> spec = StudySpec.from_mapping({"study": {"name": "demo", "design": "grid", "t_final": 5.0},
+...                                "vary": {"x0.q3": {"range": [-1.0, 1.0], "n": 3}}})
+>>> spec.n_runs, design(spec)["x0.q3"].tolist()
+(3, [-1.0, 0.0, 1.0])
+>>> StudySpec.from_mapping({"study": {"name": "x", "t_final": 5.0}, "vary": {"x0.q7": {"values": [1]}}})
+Traceback (most recent call last):
+...
+nhtrack.errors.ConfigError: study: [vary] key 'x0.q7': unknown field 'q7'; choose one of q1, q2, q3, v1, v2
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control.references import CircleReference, LemniscateReference, PointReference, Reference
+from ..errors import ConfigError, NhtrackError
+from ..params import (N_PACKED_OPTIONS, O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR, O_NTH, O_NV, O_SEED, O_TAU,
+                      O_UMAX, AUVParams, PlantOptions)
+
+__all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS"]
+
+X0_FIELDS = ("q1", "q2", "q3", "v1", "v2")
+GAIN_FIELDS = ("k1", "k2", "k3", "k4")
+OPTION_COLUMNS = {"u_max": O_UMAX, "delta_max": O_DMAX, "tau": O_TAU, "current_x": O_CX, "current_y": O_CY,
+                  "noise_q": O_NQ, "noise_theta": O_NTH, "noise_v": O_NV, "noise_r": O_NR, "noise_dt": O_NDT}
+_NUMERIC_PARAMS = tuple(f.name for f in dataclasses.fields(AUVParams) if f.name not in ("drag_sign",
+                                                                                        "sway_coriolis"))
+DIM_GROUPS = {"x0": X0_FIELDS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "plant_value": _NUMERIC_PARAMS,
+              "options": tuple(OPTION_COLUMNS)}
+
+_SECTIONS = ("study", "scenario", "engine", "model", "base", "vary", "plot")
+_STUDY_KEYS = {"name": str, "description": str, "design": str, "n": int, "seed": int, "chunk": int,
+               "t_final": float, "dt_out": float, "t_transient": float, "tol": float}
+_REFS = {"point": (PointReference, ("point",)), "circle": (CircleReference, ("center", "radius", "omega", "phase")),
+         "lemniscate": (LemniscateReference, ("center", "a", "omega", "phase"))}
+_PLANTS = ("reduced", "constrained", "unconstrained")
+_ENGINE_KEYS = ("method", "rtol", "atol", "h", "max_steps", "bound")
+_PLOT_TYPES = ("heatmap", "histogram", "line", "scatter")
+_AGGS = ("median", "mean", "max", "min", "fraction")
+
+
+def _err(source: str, where: str, what: str) -> ConfigError:
+    return ConfigError(f"{source}: {where}: {what}")
+
+
+def _number(source: str, where: str, v: Any, kind: type = float) -> Any:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _err(source, where, f"must be a number (got {v!r})")
+    if kind is int:
+        if not math.isfinite(v) or float(v) != int(v):
+            raise _err(source, where, f"must be an integer (got {v!r})")
+        return int(v)
+    return float(v)
+
+
+def _table(source: str, data: Mapping[str, Any], key: str) -> dict[str, Any]:
+    t = data.get(key, {})
+    if not isinstance(t, Mapping):
+        raise _err(source, f"[{key}]", f"must be a table (got {type(t).__name__})")
+    return dict(t)
+
+
+def _unknown(source: str, where: str, given, allowed) -> None:
+    for k in given:
+        if k not in allowed:
+            raise _err(source, where, f"unknown key {k!r}; valid keys are {', '.join(allowed)}")
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One varied input: its key and either values, a range (with n on a grid) or a normal law."""
+
+    key: str
+    values: tuple[float, ...] | None = None
+    range: tuple[float, float] | None = None
+    n: int | None = None
+    normal: tuple[float, float] | None = None
+    log: bool = False
+
+    @property
+    def group(self) -> str:
+        return self.key.split(".", 1)[0]
+
+    @property
+    def field(self) -> str:
+        return self.key.split(".", 1)[1]
+
+    def grid_values(self) -> np.ndarray:
+        if self.values is not None:
+            return np.asarray(self.values, dtype=float)
+        lo, hi = self.range  # type: ignore[misc]
+        return np.geomspace(lo, hi, self.n) if self.log else np.linspace(lo, hi, self.n)  # type: ignore[arg-type]
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if self.values is not None:
+            return rng.choice(np.asarray(self.values, dtype=float), size=n)
+        if self.normal is not None:
+            return rng.normal(self.normal[0], self.normal[1], size=n)
+        lo, hi = self.range  # type: ignore[misc]
+        if self.log:
+            return np.exp(rng.uniform(math.log(lo), math.log(hi), size=n))
+        return rng.uniform(lo, hi, size=n)
+
+
+def _dimension(source: str, key: str, d: Any, design_kind: str) -> Dimension:
+    where = f"[vary] key {key!r}"
+    if "." not in key:
+        raise _err(source, where, f"must be GROUP.FIELD with GROUP one of {', '.join(DIM_GROUPS)}")
+    group, fld = key.split(".", 1)
+    if group not in DIM_GROUPS:
+        raise _err(source, where, f"unknown group {group!r}; choose one of {', '.join(DIM_GROUPS)}")
+    if fld not in DIM_GROUPS[group]:
+        raise _err(source, where, f"unknown field {fld!r}; choose one of {', '.join(DIM_GROUPS[group])}")
+    if not isinstance(d, Mapping):
+        raise _err(source, where, "must be a table such as { values = [...] } or { range = [lo, hi], n = 11 }")
+    _unknown(source, where, d, ("values", "range", "n", "normal", "log"))
+    kinds = [k for k in ("values", "range", "normal") if k in d]
+    if len(kinds) != 1:
+        raise _err(source, where, "give exactly one of values, range, normal")
+    log = d.get("log", False)
+    if not isinstance(log, bool):
+        raise _err(source, f"{where}.log", "must be true or false")
+    if "values" in d:
+        vals = d["values"]
+        if not isinstance(vals, list) or not vals:
+            raise _err(source, f"{where}.values", "must be a non-empty list of numbers")
+        vv = tuple(_number(source, f"{where}.values", v) for v in vals)
+        if any(math.isnan(v) for v in vv):
+            raise _err(source, f"{where}.values", "must not contain nan")
+        return Dimension(key, values=vv, log=log)
+    if "normal" in d:
+        if design_kind != "random":
+            raise _err(source, f"{where}.normal", "needs design = \"random\"; give values or range with n")
+        nv = d["normal"]
+        if not (isinstance(nv, list) and len(nv) == 2):
+            raise _err(source, f"{where}.normal", "must be [mean, std]")
+        mu, sd = (_number(source, f"{where}.normal", v) for v in nv)
+        if not (math.isfinite(mu) and math.isfinite(sd) and sd >= 0):
+            raise _err(source, f"{where}.normal", "needs a finite mean and std >= 0")
+        return Dimension(key, normal=(mu, sd))
+    rv = d["range"]
+    if not (isinstance(rv, list) and len(rv) == 2):
+        raise _err(source, f"{where}.range", "must be [lo, hi]")
+    lo, hi = (_number(source, f"{where}.range", v) for v in rv)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise _err(source, f"{where}.range", f"needs finite lo <= hi (got [{lo}, {hi}])")
+    if log and lo <= 0:
+        raise _err(source, f"{where}.range", "log = true needs lo > 0")
+    n = None
+    if design_kind == "grid":
+        if "n" not in d:
+            raise _err(source, where, "a range on a grid needs n (the number of points)")
+        n = _number(source, f"{where}.n", d["n"], int)
+        if n < 1:
+            raise _err(source, f"{where}.n", "must be >= 1")
+    elif "n" in d:
+        raise _err(source, f"{where}.n", "is for grid designs; a random design draws [study] n samples")
+    return Dimension(key, range=(lo, hi), n=n, log=log)
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study; build it with :meth:`from_toml` or :meth:`from_mapping`."""
+
+    name: str
+    raw: Mapping[str, Any] = field(repr=False)
+    design: str
+    n: int
+    seed: int
+    chunk: int
+    t_final: float
+    dt_out: float
+    t_transient: float
+    tol: float
+    reference: Reference
+    plant: str
+    terminal_tol: float
+    release: float
+    engine: Any
+    model: AUVParams
+    x0: tuple[float, ...]
+    gains: tuple[float, ...]
+    plant_rel: Mapping[str, float]
+    plant_abs: Mapping[str, float]
+    options: PlantOptions
+    dims: tuple[Dimension, ...]
+    plots: tuple[Mapping[str, Any], ...]
+    description: str = ""
+
+    # -- construction ---------------------------------------------------------------
+    @classmethod
+    def from_toml(cls, path: str | Path) -> StudySpec:
+        path = Path(path)
+        try:
+            with path.open("rb") as fh:
+                data = tomllib.load(fh)
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: no such study file") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{path}: not valid TOML ({e})") from None
+        return cls.from_mapping(data, source=str(path))
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, source: str = "study") -> StudySpec:
+        _unknown(source, "top level", data, _SECTIONS)
+        st = _table(source, data, "study")
+        _unknown(source, "[study]", st, tuple(_STUDY_KEYS))
+        for k, typ in _STUDY_KEYS.items():
+            if k in st:
+                if typ is str:
+                    if not isinstance(st[k], str):
+                        raise _err(source, f"[study] {k}", f"must be a string (got {st[k]!r})")
+                else:
+                    st[k] = _number(source, f"[study] {k}", st[k], typ)
+        if "name" not in st or not st["name"].strip():
+            raise _err(source, "[study] name", "is required (it names the results)")
+        kind = st.get("design", "grid")
+        if kind not in ("grid", "random"):
+            raise _err(source, "[study] design", f"must be \"grid\" or \"random\" (got {kind!r})")
+        if "t_final" not in st:
+            raise _err(source, "[study] t_final", "is required (the horizon of every run, in s)")
+        t_final = st["t_final"]
+        dt_out = st.get("dt_out", 0.05)
+        for k, v in (("t_final", t_final), ("dt_out", dt_out)):
+            if not (math.isfinite(v) and v > 0):
+                raise _err(source, f"[study] {k}", f"must be > 0 (got {v})")
+        t_tr = st.get("t_transient", 0.5 * t_final)
+        if not (0 <= t_tr <= t_final):
+            raise _err(source, "[study] t_transient", f"must be in [0, t_final] (got {t_tr})")
+        tol = st.get("tol", 1e-2)
+        if not tol > 0:
+            raise _err(source, "[study] tol", f"must be > 0 (got {tol})")
+        seed = st.get("seed", 0)
+        if not 0 <= seed < 2**63:
+            raise _err(source, "[study] seed", "must be a non-negative integer")
+        chunk = st.get("chunk", 1000)
+        if chunk < 1:
+            raise _err(source, "[study] chunk", "must be >= 1")
+
+        vary = _table(source, data, "vary")
+        dims = tuple(_dimension(source, k, v, kind) for k, v in vary.items())
+        if kind == "random":
+            if "n" not in st or st["n"] < 1:
+                raise _err(source, "[study] n", "a random design needs n >= 1 (the number of runs)")
+            n = st["n"]
+        else:
+            if "n" in st:
+                raise _err(source, "[study] n", "is for random designs; a grid has the product of its sizes")
+            n = int(np.prod([d.grid_values().size for d in dims])) if dims else 1
+
+        ref, plant, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
+        engine = cls._engine(source, _table(source, data, "engine"))
+        try:
+            model = AUVParams.from_mapping(_table(source, data, "model"), source=f"{source}: [model]")
+        except ConfigError:
+            raise
+        except NhtrackError as e:
+            raise _err(source, "[model]", str(e)) from None
+        x0, gains, prel, pabs, options = cls._base(source, _table(source, data, "base"))
+        plots = cls._plots(source, data.get("plot", []), dims)
+        if tt > 0 and not ref.is_constant:
+            raise _err(source, "[scenario] terminal_tol", "needs a point reference")
+        return cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=kind, n=int(n),
+                   seed=int(seed), chunk=int(chunk), t_final=t_final, dt_out=dt_out, t_transient=t_tr, tol=tol,
+                   reference=ref, plant=plant, terminal_tol=tt, release=rel, engine=engine, model=model, x0=x0,
+                   gains=gains, plant_rel=prel, plant_abs=pabs, options=options, dims=dims, plots=plots,
+                   description=st.get("description", ""))
+
+    @staticmethod
+    def _scenario(source: str, sc: dict[str, Any]):
+        name = sc.pop("reference", "circle")
+        if name not in _REFS:
+            raise _err(source, "[scenario] reference", f"must be one of {', '.join(_REFS)} (got {name!r})")
+        cls_, fields = _REFS[name]
+        plant = sc.pop("plant", "reduced")
+        if plant not in _PLANTS:
+            raise _err(source, "[scenario] plant", f"must be one of {', '.join(_PLANTS)} (got {plant!r})")
+        tt = _number(source, "[scenario] terminal_tol", sc.pop("terminal_tol", 0.0))
+        rel = _number(source, "[scenario] release", sc.pop("release", 10.0))
+        if tt < 0 or rel <= 1:
+            raise _err(source, "[scenario] terminal_tol/release", "need terminal_tol >= 0 and release > 1")
+        _unknown(source, f"[scenario] ({name})", sc, ("reference", "plant", "terminal_tol", "release") + fields)
+        try:
+            ref = cls_(**{k: tuple(v) if isinstance(v, list) else v for k, v in sc.items()})
+        except (TypeError, ValueError) as e:
+            raise _err(source, "[scenario]", str(e)) from None
+        return ref, plant, tt, rel
+
+    @staticmethod
+    def _engine(source: str, en: dict[str, Any]):
+        from ..sim.fast import EngineOptions
+        _unknown(source, "[engine]", en, _ENGINE_KEYS)
+        try:
+            return EngineOptions(**en)
+        except (TypeError, ValueError) as e:
+            raise _err(source, "[engine]", str(e)) from None
+
+    @staticmethod
+    def _base(source: str, b: dict[str, Any]):
+        _unknown(source, "[base]", b, ("x0", "gains", "plant", "plant_value", "options"))
+        x0 = b.get("x0", [0.0] * 5)
+        if not (isinstance(x0, list) and len(x0) == 5):
+            raise _err(source, "[base] x0", "must be 5 numbers [q1, q2, q3, v1, v2]")
+        x0 = tuple(_number(source, "[base] x0", v) for v in x0)
+        g = b.get("gains", [1.0, 5.0, 25.0, 10.0])
+        if isinstance(g, Mapping):
+            _unknown(source, "[base] gains", g, GAIN_FIELDS)
+            g = [g.get(k, d) for k, d in zip(GAIN_FIELDS, (1.0, 5.0, 25.0, 10.0))]
+        if not (isinstance(g, list) and len(g) == 4):
+            raise _err(source, "[base] gains", "must be [k1, k2, k3, k4] or a table of them")
+        gains = tuple(_number(source, "[base] gains", v) for v in g)
+        out = []
+        for key in ("plant", "plant_value"):
+            t = b.get(key, {})
+            if not isinstance(t, Mapping):
+                raise _err(source, f"[base] {key}", "must be a table of AUVParams fields")
+            _unknown(source, f"[base] {key}", t, _NUMERIC_PARAMS)
+            out.append({k: _number(source, f"[base] {key}.{k}", v) for k, v in t.items()})
+        opts = dict(b.get("options", {}))
+        _unknown(source, "[base] options", opts, tuple(f.name for f in dataclasses.fields(PlantOptions)
+                                                       if f.name != "seed"))
+        if "current" in opts and isinstance(opts["current"], list):
+            opts["current"] = tuple(opts["current"])
+        try:
+            options = PlantOptions(**opts)
+        except (TypeError, ValueError) as e:
+            raise _err(source, "[base] options", str(e)) from None
+        return x0, gains, out[0], out[1], options
+
+    @staticmethod
+    def _plots(source: str, plots: Any, dims: tuple[Dimension, ...]) -> tuple[dict[str, Any], ...]:
+        from ..sim.engine import METRIC_COLUMNS
+        if isinstance(plots, Mapping):
+            plots = [plots]
+        if not isinstance(plots, list):
+            raise _err(source, "[[plot]]", "must be an array of tables")
+        keys = {d.key for d in dims}
+        metrics = set(METRIC_COLUMNS) | {"t_stop", "failed"}
+        out = []
+        for i, p in enumerate(plots):
+            where = f"[[plot]] #{i + 1}"
+            if not isinstance(p, Mapping):
+                raise _err(source, where, "must be a table")
+            _unknown(source, where, p, ("type", "x", "y", "metric", "agg", "log", "title", "file", "by"))
+            if p.get("type") not in _PLOT_TYPES:
+                raise _err(source, f"{where} type", f"must be one of {', '.join(_PLOT_TYPES)}")
+            for k in ("x", "y", "by"):
+                if k in p and p[k] not in keys and not (k == "y" and p["type"] == "scatter" and p[k] in metrics):
+                    raise _err(source, f"{where} {k}", f"{p[k]!r} is not a [vary] key ({', '.join(sorted(keys))})")
+            if p.get("metric", "rms_e1") not in metrics:
+                raise _err(source, f"{where} metric", f"must be one of {', '.join(sorted(metrics))}")
+            if p.get("agg", "median") not in _AGGS:
+                raise _err(source, f"{where} agg", f"must be one of {', '.join(_AGGS)}")
+            need = {"heatmap": ("x", "y"), "line": ("x",), "scatter": ("x",), "histogram": ()}[p["type"]]
+            for k in need:
+                if k not in p:
+                    raise _err(source, f"{where} {k}", f"is required for a {p['type']}")
+            out.append(dict(p))
+        return tuple(out)
+
+    # -- identity -------------------------------------------------------------------
+    def to_json(self) -> str:
+        """The study file as canonical JSON (what workers rebuild the spec from)."""
+        return json.dumps(self.raw, sort_keys=True, default=str)
+
+    @property
+    def digest(self) -> str:
+        """Hash of everything that decides the runs (figures excluded): results carry it."""
+        d = {k: v for k, v in self.raw.items() if k != "plot"}
+        return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    @property
+    def n_runs(self) -> int:
+        return self.n
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n // self.chunk)
+
+    def chunk_range(self, i: int) -> tuple[int, int]:
+        return i * self.chunk, min(self.n, (i + 1) * self.chunk)
+
+
+def load_spec(path_or_mapping: Any) -> StudySpec:
+    """A :class:`StudySpec` from a path, a mapping, JSON text, or a spec (returned as is)."""
+    if isinstance(path_or_mapping, StudySpec):
+        return path_or_mapping
+    if isinstance(path_or_mapping, Mapping):
+        return StudySpec.from_mapping(path_or_mapping)
+    if isinstance(path_or_mapping, str) and path_or_mapping.lstrip().startswith("{"):
+        return StudySpec.from_mapping(json.loads(path_or_mapping))
+    return StudySpec.from_toml(path_or_mapping)
+
+
+def design(spec: StudySpec, start: int = 0, stop: int | None = None) -> dict[str, np.ndarray]:
+    """Values of every varied key for runs ``start:stop`` (deterministic in the spec and its seed)."""
+    stop = spec.n if stop is None else stop
+    if not spec.dims:
+        return {}
+    if spec.design == "grid":
+        axes = [d.grid_values() for d in spec.dims]
+        shape = tuple(a.size for a in axes)
+        idx = np.unravel_index(np.arange(start, stop), shape)      # first key varies slowest
+        return {d.key: a[i] for d, a, i in zip(spec.dims, axes, idx)}
+    ss = np.random.SeedSequence(spec.seed)
+    out = {}
+    for d, child in zip(spec.dims, ss.spawn(len(spec.dims))):     # one stream per dimension
+        out[d.key] = d.sample(np.random.default_rng(child), spec.n)[start:stop]
+    return out
+
+
+def noise_seeds(spec: StudySpec, start: int, stop: int) -> np.ndarray:
+    """Per-run noise seeds in [0, 2**53): independent of chunking and of the other runs."""
+    return np.array([int(np.random.SeedSequence(spec.seed, spawn_key=(1, i)).generate_state(1, np.uint64)[0] >> 11)
+                     for i in range(start, stop)], dtype=float)
+
+
+def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
+    """Keyword arguments of :func:`nhtrack.sim.fast.simulate_batch` for runs ``start:stop``."""
+    from ..sim.fast import _option_rows
+    D = design(spec, start, stop)
+    N = stop - start
+    src = f"study {spec.name!r}"
+    X0 = np.tile(np.asarray(spec.x0, float), (N, 1))
+    G = np.tile(np.asarray(spec.gains, float), (N, 1))
+    PO = np.tile(spec.options.to_array(), (N, 1))
+    for key, vals in D.items():
+        g, f = key.split(".", 1)
+        if g == "x0":
+            X0[:, X0_FIELDS.index(f)] = vals
+        elif g == "gains":
+            G[:, GAIN_FIELDS.index(f)] = vals
+        elif g == "options":
+            PO[:, OPTION_COLUMNS[f]] = vals
+    if np.any(G <= 0) or not np.all(np.isfinite(G)):
+        bad = [k for k in D if k.startswith("gains.")] or ["[base] gains"]
+        raise _err(src, ", ".join(bad), "gains must be positive and finite")
+    gains = np.column_stack([G[:, 0], np.zeros(N), np.zeros(N), G[:, 0], G[:, 1], G[:, 2], G[:, 3]])
+    if PO[:, [O_NQ, O_NTH, O_NV, O_NR]].sum() > 0:
+        PO[:, O_SEED] = noise_seeds(spec, start, stop)
+    try:
+        PO = _option_rows(PO, N)
+    except NhtrackError as e:
+        raise _err(src, "options", str(e)) from None
+    rel_keys = [k for k in D if k.startswith("plant.")]
+    abs_keys = [k for k in D if k.startswith("plant_value.")]
+    if rel_keys or abs_keys:
+        PP = np.empty((N, len(spec.model.to_array())))
+        for i in range(N):
+            rel = dict(spec.plant_rel)
+            rel.update({k.split(".", 1)[1]: float(D[k][i]) for k in rel_keys})
+            ab = dict(spec.plant_abs)
+            ab.update({k.split(".", 1)[1]: float(D[k][i]) for k in abs_keys})
+            PP[i] = _plant(spec, rel, ab, src, rel_keys + abs_keys)
+    else:
+        PP = _plant(spec, spec.plant_rel, spec.plant_abs, src, ["[base] plant"])[None, :]
+    return dict(x0=X0, plant_params=PP, controller_params=spec.model.to_array()[None, :], gains=gains,
+                reference=spec.reference, terminal_tol=spec.terminal_tol, release=spec.release, plant=spec.plant,
+                plant_options=PO, t_final=spec.t_final, dt_out=spec.dt_out, options=spec.engine)
+
+
+def _plant(spec: StudySpec, rel, ab, src: str, keys) -> np.ndarray:
+    try:
+        return spec.model.perturbed(rel).replace(**ab).to_array()
+    except NhtrackError as e:
+        raise _err(src, ", ".join(keys), f"gives an invalid plant ({e})") from None
