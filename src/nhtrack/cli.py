@@ -75,6 +75,20 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("system", choices=["auv", "unicycle", "knife_edge", "rolling_disc", "x_dy", "exact"])
     d.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode")
 
+    st = sub.add_parser("study", help="run (or resume) a robustness / Monte-Carlo study from a TOML file")
+    st.add_argument("file", type=Path, metavar="FILE.toml")
+    st.add_argument("--out", type=Path, default=None, metavar="FILE.parquet",
+                    help="results file (default: STEM.parquet in the current directory)")
+    st.add_argument("--plot", action="store_true", help="draw the study's [[plot]] figures")
+    st.add_argument("--plot-dir", type=Path, default=None, metavar="DIR", help="default: beside the results")
+    st.add_argument("--restart", action="store_true", help="discard results of an earlier version of the study")
+    where = st.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on a Dask scheduler, e.g. tcp://host:8786 (needs nhtrack[dask])")
+    where.add_argument("--local-cluster", type=int, default=None, metavar="N",
+                       help="start a Dask LocalCluster of N worker processes")
+    st.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6 and summary.md")
     r.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR")
     r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4")
@@ -141,6 +155,23 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(a: argparse.Namespace) -> int:
+    from .analysis.spec import StudySpec
+    from .analysis.study import run_study, save_study_figures
+    spec = StudySpec.from_toml(a.file)
+    out = a.out or Path(a.file.stem + ".parquet")
+    if a.local_cluster is not None and a.local_cluster < 1:
+        raise NhtrackError("--local-cluster must be >= 1 worker")
+    scheduler = "local" if a.local_cluster else a.scheduler
+    res = run_study(spec, out, restart=a.restart, progress=not a.no_progress, scheduler=scheduler,
+                    n_workers=a.local_cluster)
+    print(res.summary())
+    if a.plot:
+        for f in save_study_figures(res, a.plot_dir):
+            print(f"wrote {f}")
+    return 0
+
+
 def _cmd_derive(a: argparse.Namespace) -> int:
     from .model.examples import EXAMPLES
     from .model.reduction import reduce
@@ -155,7 +186,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         a = parser.parse_args(argv)
-        return {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "derive": _cmd_derive}[a.command](a)
+        return {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "derive": _cmd_derive,
+                "study": _cmd_study}[a.command](a)
     except _UsageError as exc:
         print(f"nhtrack: error: {exc}", file=sys.stderr)
     except (NhtrackError, InvalidReferenceError, ValueError, OSError) as exc:

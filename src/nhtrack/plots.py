@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 
 from .sim.result import SimResult
 
-__all__ = ["fig_configuration", "fig_output_error", "fig_control"]
+__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric"]
 
 
 def fig_configuration(res: SimResult, title: str, reference_xy: np.ndarray | None = None) -> Figure:
@@ -77,4 +77,127 @@ def fig_control(res: SimResult, title: str) -> Figure:
     axu.legend()
     axu.grid(alpha=0.3)
     axu.set_title("physical thrust (8)")
+    return fig
+
+
+# -- study figures ---------------------------------------------------------------------------------
+_AGG = {"median": np.nanmedian, "mean": np.nanmean, "max": np.nanmax, "min": np.nanmin,
+        "fraction": lambda a: float(np.mean(np.asarray(a, dtype=float) > 0.5)) if len(a) else np.nan}
+
+
+def study_metric(table: dict, name: str) -> np.ndarray:
+    """A metric column of a study table; ``failed`` is derived from the status."""
+    if name == "failed":
+        return (np.asarray(table["status"]) != "OK").astype(float)
+    return np.asarray(table[name], dtype=float)
+
+
+def _bins(v: np.ndarray, max_levels: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Level index per row and the level centres: exact values on a grid, bins for samples."""
+    u = np.unique(v)
+    if u.size <= max_levels:
+        return np.searchsorted(u, v), u
+    edges = np.linspace(v.min(), v.max(), 31)
+    idx = np.clip(np.digitize(v, edges) - 1, 0, 29)
+    return idx, 0.5 * (edges[1:] + edges[:-1])
+
+
+def _ticks(setter, levels: np.ndarray, most: int = 11) -> None:
+    step = max(1, int(np.ceil(levels.size / most)))
+    idx = np.arange(0, levels.size, step)
+    setter(idx, [f"{levels[i]:.3g}" for i in idx])
+
+
+def _aggregate(values: np.ndarray, groups: list[np.ndarray], shape: tuple[int, ...], agg: str) -> np.ndarray:
+    out = np.full(shape, np.nan)
+    flat = np.ravel_multi_index(tuple(groups), shape)
+    order = np.argsort(flat, kind="stable")
+    keys, starts = np.unique(flat[order], return_index=True)
+    for k, a, b in zip(keys, starts, list(starts[1:]) + [flat.size]):
+        vals = values[order[a:b]]
+        if agg == "fraction" or np.any(np.isfinite(vals)):
+            out.flat[k] = _AGG[agg](vals)
+    return out
+
+
+def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
+    """One figure of a study, described by a ``[[plot]]`` table of the study file.
+
+    ``heatmap`` (x, y: varied keys; the metric aggregated over the other keys),
+    ``histogram`` (the metric's distribution, percentiles marked, optionally
+    one per value of ``by``), ``line`` (aggregate of the metric against x, one
+    line per value of ``by``) and ``scatter`` (metric or key against x).
+    """
+    kind, metric, agg = plot["type"], plot.get("metric", "rms_e1"), plot.get("agg", "median")
+    log = bool(plot.get("log", False))
+    fig = Figure(figsize=(7, 5), layout="constrained")
+    ax = fig.subplots()
+    m = study_metric(table, metric)
+    label = metric if kind == "histogram" else f"{agg}({metric})"
+    if kind == "heatmap":
+        ix, xs = _bins(np.asarray(table[plot["x"]], float))
+        iy, ys = _bins(np.asarray(table[plot["y"]], float))
+        Z = _aggregate(m, [iy, ix], (ys.size, xs.size), agg)
+        from matplotlib.colors import LogNorm
+        pos = Z[np.isfinite(Z) & (Z > 0)]
+        norm = LogNorm(vmin=pos.min(), vmax=pos.max()) if log and pos.size else None
+        mesh = ax.pcolormesh(np.arange(xs.size), np.arange(ys.size), np.ma.masked_invalid(Z), shading="nearest",
+                             norm=norm, cmap="viridis")                  # categorical axes: any spacing, inf
+        fig.colorbar(mesh, ax=ax, label=label)
+        _ticks(ax.set_xticks, xs)
+        _ticks(ax.set_yticks, ys)
+        nan_cells = ~np.isfinite(Z)
+        if nan_cells.any():
+            yy, xx = np.nonzero(nan_cells)
+            ax.plot(xx, yy, "rx", ms=5, label="no value (never settled / failed)")
+            ax.legend(loc="upper right", fontsize=8)
+        ax.set_xlabel(plot["x"])
+        ax.set_ylabel(plot["y"])
+    elif kind == "histogram":
+        groups = [("all", np.ones(m.size, bool))]
+        if "by" in plot:
+            b = np.asarray(table[plot["by"]], float)
+            groups = [(f"{plot['by']} = {v:g}", b == v) for v in np.unique(b)]
+        for name, sel in groups:
+            v = m[sel & np.isfinite(m)]
+            if log:
+                v = v[v > 0]
+            if not v.size:
+                continue
+            bins = np.geomspace(v.min(), v.max(), 60) if log and v.max() > v.min() else 60
+            ax.hist(v, bins=bins, histtype="step", lw=1.5, label=f"{name} (n={v.size})")
+        v = m[np.isfinite(m)]
+        for q, ls in ((50, "-"), (90, "--"), (99, ":")):
+            if v.size:
+                ax.axvline(np.percentile(v, q), color="k", ls=ls, lw=1, label=f"p{q} = {np.percentile(v, q):.3g}")
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(metric)
+        ax.set_ylabel("runs")
+        ax.legend(fontsize=8)
+    else:
+        x = np.asarray(table[plot["x"]], float)
+        if kind == "scatter":
+            y = study_metric(table, plot.get("y", metric))
+            c = np.asarray(table[plot["by"]], float) if "by" in plot else None
+            sc = ax.scatter(x, y, c=c, s=4, cmap="viridis")
+            if c is not None:
+                fig.colorbar(sc, ax=ax, label=plot["by"])
+            ax.set_ylabel(plot.get("y", metric))
+        else:
+            series = [("", np.ones(x.size, bool))]
+            if "by" in plot:
+                b = np.asarray(table[plot["by"]], float)
+                series = [(f"{plot['by']} = {v:g}", b == v) for v in np.unique(b)]
+            for name, sel in series:
+                ix, xs = _bins(x[sel])
+                ax.plot(xs, _aggregate(m[sel], [ix], (xs.size,), agg), "o-", ms=3, label=name or None)
+            if "by" in plot:
+                ax.legend(fontsize=8)
+            ax.set_ylabel(label)
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel(plot["x"])
+    ax.grid(alpha=0.3)
+    ax.set_title(plot.get("title", title))
     return fig

@@ -37,7 +37,9 @@ A study is a TOML file (or a mapping of the same shape)::
     [[plot]]                   # figures of ``nhtrack study --plot``
     type = "heatmap"; x = "x0.q3"; y = "x0.q1"; metric = "settling_time"; agg = "max"
 
-Dimension keys are ``x0.{q1,q2,q3,v1,v2}``, ``gains.{k1,k2,k3,k4}``,
+Dimension keys are ``x0.{q1,q2,q3,v1,v2}``, ``x0.theta0`` (the initial
+heading error ``theta(0) = q3 - q3r(0)`` of (31), which sets q3 from the
+initial position, the reference and K1), ``gains.{k1,k2,k3,k4}``,
 ``plant.<AUVParams field>`` (relative error), ``plant_value.<field>``
 (absolute) and ``options.<PlantOptions field>`` (``current_x``, ``current_y``
 for the current). A dimension is ``values = [...]``, ``range = [lo, hi]``
@@ -79,12 +81,14 @@ from ..params import (N_PACKED_OPTIONS, O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR, O
 __all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS"]
 
 X0_FIELDS = ("q1", "q2", "q3", "v1", "v2")
+#: ``x0.theta0`` sets the initial heading error theta(0) = q3 - q3r(0) instead of q3
+X0_KEYS = X0_FIELDS + ("theta0",)
 GAIN_FIELDS = ("k1", "k2", "k3", "k4")
 OPTION_COLUMNS = {"u_max": O_UMAX, "delta_max": O_DMAX, "tau": O_TAU, "current_x": O_CX, "current_y": O_CY,
                   "noise_q": O_NQ, "noise_theta": O_NTH, "noise_v": O_NV, "noise_r": O_NR, "noise_dt": O_NDT}
 _NUMERIC_PARAMS = tuple(f.name for f in dataclasses.fields(AUVParams) if f.name not in ("drag_sign",
                                                                                         "sway_coriolis"))
-DIM_GROUPS = {"x0": X0_FIELDS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "plant_value": _NUMERIC_PARAMS,
+DIM_GROUPS = {"x0": X0_KEYS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "plant_value": _NUMERIC_PARAMS,
               "options": tuple(OPTION_COLUMNS)}
 
 _SECTIONS = ("study", "scenario", "engine", "model", "base", "vary", "plot")
@@ -419,14 +423,17 @@ class StudySpec:
 
     # -- identity -------------------------------------------------------------------
     def to_json(self) -> str:
-        """The study file as canonical JSON (what workers rebuild the spec from)."""
-        return json.dumps(self.raw, sort_keys=True, default=str)
+        """The study file as JSON (what workers rebuild the spec from).
+
+        Key order is kept: the order of the ``[vary]`` keys defines the design.
+        """
+        return json.dumps(self.raw, default=str)
 
     @property
     def digest(self) -> str:
         """Hash of everything that decides the runs (figures excluded): results carry it."""
         d = {k: v for k, v in self.raw.items() if k != "plot"}
-        return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        return hashlib.sha256(json.dumps(d, default=str).encode()).hexdigest()[:16]
 
     @property
     def n_runs(self) -> int:
@@ -485,7 +492,7 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
     PO = np.tile(spec.options.to_array(), (N, 1))
     for key, vals in D.items():
         g, f = key.split(".", 1)
-        if g == "x0":
+        if g == "x0" and f != "theta0":
             X0[:, X0_FIELDS.index(f)] = vals
         elif g == "gains":
             G[:, GAIN_FIELDS.index(f)] = vals
@@ -494,6 +501,8 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
     if np.any(G <= 0) or not np.all(np.isfinite(G)):
         bad = [k for k in D if k.startswith("gains.")] or ["[base] gains"]
         raise _err(src, ", ".join(bad), "gains must be positive and finite")
+    if "x0.theta0" in D:
+        X0[:, 2] = heading_reference(spec.reference, X0, G[:, 0]) + D["x0.theta0"]
     gains = np.column_stack([G[:, 0], np.zeros(N), np.zeros(N), G[:, 0], G[:, 1], G[:, 2], G[:, 3]])
     if PO[:, [O_NQ, O_NTH, O_NV, O_NR]].sum() > 0:
         PO[:, O_SEED] = noise_seeds(spec, start, stop)
@@ -516,6 +525,13 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
     return dict(x0=X0, plant_params=PP, controller_params=spec.model.to_array()[None, :], gains=gains,
                 reference=spec.reference, terminal_tol=spec.terminal_tol, release=spec.release, plant=spec.plant,
                 plant_options=PO, t_final=spec.t_final, dt_out=spec.dt_out, options=spec.engine)
+
+
+def heading_reference(ref: Reference, X0: np.ndarray, k1: np.ndarray) -> np.ndarray:
+    """``q3r(0) = angle(w(0))``, ``w = y_r' - K1 e1`` (29)-(30), for scalar gains k1 per run."""
+    y, yd = ref(0.0)[:2]
+    w = yd[None, :] - k1[:, None] * (X0[:, :2] - y[None, :])
+    return np.arctan2(w[:, 1], w[:, 0])
 
 
 def _plant(spec: StudySpec, rel, ab, src: str, keys) -> np.ndarray:

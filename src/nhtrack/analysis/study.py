@@ -40,7 +40,7 @@ from ..errors import ConfigError, NhtrackError
 from ..sim.result import Status
 from .spec import StudySpec, design, load_spec, run_inputs
 
-__all__ = ["run_study", "run_chunk", "load_study", "StudyResult", "StudyConflictError"]
+__all__ = ["run_study", "run_chunk", "load_study", "save_study_figures", "StudyResult", "StudyConflictError"]
 
 _META_SPEC, _META_HASH, _META_CHUNK, _META_DONE = (b"nhtrack.spec", b"nhtrack.digest", b"nhtrack.chunk",
                                                    b"nhtrack.complete")
@@ -308,3 +308,17 @@ def load_study(path: str | Path) -> StudyResult:
 def spec_of(path: str | Path) -> dict[str, Any]:
     """The study mapping stored in a results file."""
     return json.loads(_read(Path(path))[1][_META_SPEC].decode())
+
+
+def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi: int = 120) -> list[Path]:
+    """Draw the study's ``[[plot]]`` figures as PNGs (default: beside the results file)."""
+    from ..plots import fig_study
+    out_dir = Path(out_dir) if out_dir is not None else res.path.parent
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = []
+    for i, p in enumerate(res.spec.plots):
+        name = p.get("file") or f"{res.spec.name}_{i + 1}_{p['type']}.png"
+        fig = fig_study(res.table, p, title=f"{res.spec.name} ({res.n} runs)")
+        fig.savefig(out_dir / name, dpi=dpi)
+        files.append(out_dir / name)
+    return files
