@@ -57,7 +57,7 @@ Examples
 >>> StudySpec.from_mapping({"study": {"name": "x", "t_final": 5.0}, "vary": {"x0.q7": {"values": [1]}}})
 Traceback (most recent call last):
 ...
-nhtrack.errors.ConfigError: study: [vary] key 'x0.q7': unknown field 'q7'; choose one of q1, q2, q3, v1, v2
+nhtrack.errors.ConfigError: study: [vary] key 'x0.q7': unknown field 'q7'; choose one of q1, q2, q3, v1, v2, theta0
 """
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ import numpy as np
 
 from ..control.references import CircleReference, LemniscateReference, PointReference, Reference
 from ..errors import ConfigError, NhtrackError
-from ..params import (N_PACKED_OPTIONS, O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR, O_NTH, O_NV, O_SEED, O_TAU,
+from ..params import (O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR, O_NTH, O_NV, O_SEED, O_TAU,
                       O_UMAX, AUVParams, PlantOptions)
 
 __all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS"]
