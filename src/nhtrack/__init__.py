@@ -16,14 +16,14 @@ from .control import (CallableReference, CircleReference, GeometricController,
                       LemniscateReference, NoTerminal, PointReference, TerminalHold)
 from .errors import (ConfigError, InvalidReferenceError, NhtrackError, ParameterError,
                      SimulationError)
-from .params import DEFAULT_GAINS, AUVParams, Gains
+from .params import DEFAULT_GAINS, AUVParams, Gains, PlantOptions
 from .sim import (ConstrainedPlant, DAEPlant, IdasIntegrator, ReducedPlant, ScipyIntegrator, SimResult,
-                  Status, simulate)
+                  Status, UnconstrainedPlant, simulate)
 
 __version__ = "0.1.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal",
            "TerminalHold", "PointReference", "CircleReference", "LemniscateReference",
-           "CallableReference", "ReducedPlant", "ConstrainedPlant", "DAEPlant", "IdasIntegrator", "ScipyIntegrator", "simulate",
+           "CallableReference", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "PlantOptions", "DAEPlant", "IdasIntegrator", "ScipyIntegrator", "simulate",
            "SimResult", "Status", "NhtrackError", "ParameterError", "ConfigError",
            "InvalidReferenceError", "SimulationError", "__version__"]

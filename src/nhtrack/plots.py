@@ -128,6 +128,10 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
     one per value of ``by``), ``line`` (aggregate of the metric against x, one
     line per value of ``by``) and ``scatter`` (metric or key against x).
     """
+    sel = np.ones(np.asarray(table["run"]).size, bool)
+    for k, v in plot.get("where", {}).items():                  # a slice of the design
+        sel &= np.asarray(table[k], float) == float(v)
+    table = {k: np.asarray(c)[sel] for k, c in table.items()}
     kind, metric, agg = plot["type"], plot.get("metric", "rms_e1"), plot.get("agg", "median")
     log = bool(plot.get("log", False))
     fig = Figure(figsize=(7, 5), layout="constrained")
@@ -145,6 +149,7 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
                              norm=norm, cmap="viridis")                  # categorical axes: any spacing, inf
         fig.colorbar(mesh, ax=ax, label=label)
         _ticks(ax.set_xticks, xs)
+        ax.tick_params(axis="x", labelrotation=30)
         _ticks(ax.set_yticks, ys)
         nan_cells = ~np.isfinite(Z)
         if nan_cells.any():
@@ -180,7 +185,7 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
         if kind == "scatter":
             y = study_metric(table, plot.get("y", metric))
             c = np.asarray(table[plot["by"]], float) if "by" in plot else None
-            sc = ax.scatter(x, y, c=c, s=4, cmap="viridis")
+            sc = ax.scatter(x, y, c=c, s=4, cmap="viridis" if c is not None else None)
             if c is not None:
                 fig.colorbar(sc, ax=ax, label=plot["by"])
             ax.set_ylabel(plot.get("y", metric))

@@ -404,7 +404,14 @@ class StudySpec:
             where = f"[[plot]] #{i + 1}"
             if not isinstance(p, Mapping):
                 raise _err(source, where, "must be a table")
-            _unknown(source, where, p, ("type", "x", "y", "metric", "agg", "log", "title", "file", "by"))
+            _unknown(source, where, p, ("type", "x", "y", "metric", "agg", "log", "title", "file", "by", "where"))
+            sel = p.get("where", {})
+            if not isinstance(sel, Mapping):
+                raise _err(source, f"{where} where", "must be a table of [vary] key = value")
+            for k, v in sel.items():
+                if k not in keys:
+                    raise _err(source, f"{where} where", f"{k!r} is not a [vary] key ({', '.join(sorted(keys))})")
+                _number(source, f"{where} where.{k}", v)
             if p.get("type") not in _PLOT_TYPES:
                 raise _err(source, f"{where} type", f"must be one of {', '.join(_PLOT_TYPES)}")
             for k in ("x", "y", "by"):
