@@ -28,6 +28,14 @@ def small(**over):
     return d
 
 
+def assert_tables_equal(a, b):
+    assert a.table.keys() == b.table.keys()
+    for k in a.table:
+        x, y = a[k], b[k]
+        same = np.array_equal(x, y) if x.dtype == object else np.array_equal(x, y, equal_nan=True)
+        assert same, k
+
+
 BAD = [
     ({"stuff": {}}, "top level: unknown key 'stuff'"),
     ({"study": {"name": "x", "t_final": 5, "horizon": 3}}, "[study]: unknown key 'horizon'"),
@@ -137,8 +145,7 @@ def test_study_table_equals_the_batch_engine(tmp_path):
 def test_chunking_does_not_change_results(tmp_path):
     a = run_study(small(), tmp_path / "a.parquet")
     b = run_study(small(study={"chunk": 2}), tmp_path / "b.parquet")
-    for k in a.table:
-        assert np.array_equal(a[k], b[k]) if a[k].dtype == object else np.array_equal(a[k], b[k], equal_nan=True)
+    assert_tables_equal(a, b)
 
 
 def test_changed_study_conflicts_and_restart_discards(tmp_path):
@@ -180,6 +187,8 @@ h = 0.0005
 
 
 def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
+    from nhtrack.sim.fast import warm_up
+    warm_up()                                            # the child then loads the kernels from the cache
     f = tmp_path / "killme.toml"
     f.write_text(STUDY_TOML)
     out = tmp_path / "killme.parquet"
@@ -205,10 +214,7 @@ def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
     assert res["run"].tolist() == list(range(80))
     assert not parts.exists()
     fresh = run_study(StudySpec.from_toml(f), tmp_path / "fresh.parquet")
-    for k in res.table:
-        same = np.array_equal(res[k], fresh[k]) if res[k].dtype == object else \
-            np.array_equal(res[k], fresh[k], equal_nan=True)
-        assert same, k
+    assert_tables_equal(res, fresh)
     for name in before:                                   # finished chunks were kept as they were
         i = int(name[6:12])
         assert np.array_equal(partial["final_e1"][partial["run"] // 8 == i], res["final_e1"][8 * i:8 * i + 8])
@@ -225,10 +231,31 @@ def test_dask_local_cluster_equals_local_run_bitwise(tmp_path):
         workers = client.run(lambda: os.getpid())
     assert len(set(workers.values())) == 2 and os.getpid() not in workers.values()
     assert remote.n_ran == 9
-    for k in local.table:
-        same = np.array_equal(local[k], remote[k]) if local[k].dtype == object else \
-            np.array_equal(local[k], remote[k], equal_nan=True)
-        assert same, k
+    assert_tables_equal(local, remote)
+
+
+def test_noisy_study_is_seeded_per_run_and_chunk_independent(tmp_path):
+    spec = {"study": {"name": "noisy", "design": "random", "n": 6, "seed": 11, "t_final": 20.0, "dt_out": 0.1,
+                      "t_transient": 10.0, "chunk": 2},
+            "scenario": {"reference": "circle"},
+            "base": {"options": {"noise_q": 0.02, "noise_dt": 0.05}},
+            "vary": {"x0.theta0": {"range": [-0.1, 0.1]}}}
+    a = run_study(spec, tmp_path / "a.parquet")
+    b = run_study({**spec, "study": {**spec["study"], "chunk": 4}}, tmp_path / "b.parquet")
+    assert_tables_equal(a, b)
+    kw = run_inputs(StudySpec.from_mapping(spec), 0, 6)
+    seeds = kw["plant_options"][:, -1]
+    assert np.unique(seeds).size == 6 and np.all(seeds == np.floor(seeds))
+    assert np.all(a["rms_e1"] > 2e-3) and np.unique(a["rms_e1"]).size == 6     # noise drives a steady error
+    quiet = run_study({**spec, "base": {}}, tmp_path / "c.parquet")
+    assert np.all(quiet["rms_e1"] < 1e-4)
+
+
+def test_a_bad_value_anywhere_fails_before_any_run(tmp_path):
+    spec = small(vary={"gains.k2": {"values": [5.0, 4.0, 3.0, -1.0]}}, study={"chunk": 1})
+    with pytest.raises(ConfigError, match="gains.k2"):
+        run_study(spec, tmp_path / "bad.parquet")
+    assert not (tmp_path / "bad.parquet.parts").exists() or not any((tmp_path / "bad.parquet.parts").iterdir())
 
 
 def test_run_chunk_is_pure():

@@ -25,6 +25,7 @@ __all__ = ["main", "build_parser"]
 
 EXIT_USAGE = 2
 EXIT_SIM_FAILED = 3
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -190,6 +191,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "study": _cmd_study}[a.command](a)
     except _UsageError as exc:
         print(f"nhtrack: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("nhtrack: interrupted; finished study chunks are kept, run the same command to resume",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (NhtrackError, InvalidReferenceError, ValueError, OSError) as exc:
         print(f"nhtrack: error: {' '.join(str(exc).split())}", file=sys.stderr)
     return EXIT_USAGE

@@ -261,6 +261,8 @@ def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bo
     parts = _parts_dir(out)
     done = _done_chunks(parts, spec)
     pending = [i for i in range(spec.n_chunks) if i not in done]
+    for i in pending:                       # a bad value fails now, by its key, not after hours of runs
+        run_inputs(spec, *spec.chunk_range(i))
     parts.mkdir(exist_ok=True)
     from tqdm.auto import tqdm
     n_done = sum(np.subtract(*spec.chunk_range(i)[::-1]) for i in done)
