@@ -184,3 +184,34 @@ def test_bad_option_rows_are_rejected():
     row[2] = -1
     with pytest.raises(ParameterError, match="tau"):
         simulate_batch(np.zeros((1, 5)), 1.0, reference=CircleReference(), plant_options=row)
+
+
+@pytest.mark.parametrize("base", [ReducedPlant(), ConstrainedPlant(), UnconstrainedPlant(AUVParams(D_v=-1990.0))],
+                         ids=["reduced", "constrained", "unconstrained"])
+def test_shaped_plant_on_scipy_matches_the_engine_with_every_option(base):
+    """Two wirings of the same options: SciPy DOP853 through ShapedPlant, and the numba kernels."""
+    from nhtrack import ShapedPlant
+    po = PlantOptions(tau=0.1, u_max=40.0, delta_max=3.0, current=(0.1, -0.05), noise_q=0.01, noise_theta=0.005,
+                      noise_v=0.01, noise_r=0.01, noise_dt=0.05, seed=99)
+    shaped = ShapedPlant(base, po)
+    ref = simulate(shaped, CTRL, CircleReference(), [0] * 5, 10.0, dt_out=0.05,
+                   integrator=ScipyIntegrator("DOP853", rtol=1e-11, atol=1e-12))
+    fast = simulate_fast(shaped, CTRL, CircleReference(), [0] * 5, 10.0, dt_out=0.05, options=TIGHT)
+    assert ref.ok and fast.ok
+    assert np.abs(fast.q - ref.q).max() < 1e-7
+    assert np.abs(fast.v - ref.v).max() < 1e-7
+    assert np.abs(fast.ubar - ref.ubar).max() < 1e-5          # the law on the same noisy measurement
+    assert np.abs(fast.ubar_applied - ref.ubar_applied).max() < 1e-5
+    assert np.abs(fast.e1 - ref.e1).max() < 1e-7              # the true error on both paths
+    assert np.abs(fast.lam - ref.lam).max() < 1e-5
+
+
+def test_shaped_plant_validates():
+    from nhtrack import ShapedPlant
+    with pytest.raises(ParameterError, match="ShapedPlant.base"):
+        ShapedPlant("reduced", PlantOptions())
+    with pytest.raises(ParameterError, match="in options"):
+        ShapedPlant(UnconstrainedPlant(current=(0.1, 0.0)), PlantOptions())
+    with pytest.raises(ParameterError, match="not both"):
+        simulate_fast(ShapedPlant(ReducedPlant(), PlantOptions()), CTRL, CircleReference(), [0] * 5, 1.0,
+                      plant_options=PlantOptions())

@@ -18,12 +18,12 @@ from .errors import (ConfigError, InvalidReferenceError, NhtrackError, Parameter
                      SimulationError)
 from .params import DEFAULT_GAINS, AUVParams, Gains, PlantOptions
 from .sim import (ConstrainedPlant, DAEPlant, IdasIntegrator, ReducedPlant, ScipyIntegrator, SimResult,
-                  Status, UnconstrainedPlant, simulate)
+                  ShapedPlant, Status, UnconstrainedPlant, simulate)
 
 __version__ = "0.1.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal",
            "TerminalHold", "PointReference", "CircleReference", "LemniscateReference",
-           "CallableReference", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "PlantOptions", "DAEPlant", "IdasIntegrator", "ScipyIntegrator", "simulate",
+           "CallableReference", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "ShapedPlant", "PlantOptions", "DAEPlant", "IdasIntegrator", "ScipyIntegrator", "simulate",
            "SimResult", "Status", "NhtrackError", "ParameterError", "ConfigError",
            "InvalidReferenceError", "SimulationError", "__version__"]

@@ -438,8 +438,10 @@ class StudySpec:
 
     @property
     def digest(self) -> str:
-        """Hash of everything that decides the runs (figures excluded): results carry it."""
+        """Hash of everything that decides the runs (figures and description excluded): results carry it."""
         d = {k: v for k, v in self.raw.items() if k != "plot"}
+        if "study" in d:
+            d["study"] = {k: v for k, v in d["study"].items() if k != "description"}
         return hashlib.sha256(json.dumps(d, default=str).encode()).hexdigest()[:16]
 
     @property

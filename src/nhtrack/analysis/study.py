@@ -27,6 +27,7 @@ Examples
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -250,6 +251,29 @@ def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bo
     spec = load_spec(spec)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    with _lock(out):
+        return _run_locked(spec, out, restart, progress, scheduler, n_workers)
+
+
+@contextlib.contextmanager
+def _lock(out: Path):
+    """One runner per results file: a second process gets a clear error instead of racing the merge."""
+    import fcntl
+    path = out.with_name(f".{out.name}.lock")
+    with open(path, "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConfigError(f"{out}: another process is running this study (lock {path.name}); "
+                              "wait for it, or choose another output path") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, scheduler: Any,
+                n_workers: int | None) -> StudyResult:
     meta = {_META_SPEC: spec.to_json().encode(), _META_HASH: spec.digest.encode()}
     t0 = time.perf_counter()
     if restart:

@@ -1,4 +1,5 @@
 """Plants, the reference integrator, the DAE path and ``simulate``."""
+from .actuated import ShapedPlant
 from .dae import DAEPlant, IdasIntegrator, SymbolicDAEPlant
 from .plants import ConstrainedPlant, ReducedPlant, SymbolicConstrainedPlant, SymbolicPlant, UnconstrainedPlant
 from .result import CSV_COLUMNS, SimResult, Status
@@ -8,6 +9,6 @@ from .simulate import ScipyIntegrator, output_grid, simulate
 PLANTS: dict[str, type] = {"reduced": ReducedPlant, "constrained": ConstrainedPlant, "dae": DAEPlant,
                            "unconstrained": UnconstrainedPlant}
 
-__all__ = ["PLANTS", "ConstrainedPlant", "ReducedPlant", "UnconstrainedPlant", "SymbolicPlant", "SymbolicConstrainedPlant",
+__all__ = ["PLANTS", "ShapedPlant", "ConstrainedPlant", "ReducedPlant", "UnconstrainedPlant", "SymbolicPlant", "SymbolicConstrainedPlant",
            "DAEPlant", "SymbolicDAEPlant", "IdasIntegrator", "CSV_COLUMNS", "SimResult", "Status",
            "ScipyIntegrator", "output_grid", "simulate"]

@@ -140,6 +140,16 @@ def _plant_kind(plant) -> int:
                          f"(got {type(plant).__name__})")
 
 
+def _unwrap(plant, plant_options: PlantOptions | None):
+    """A ShapedPlant runs on the engine as its base plant with its options."""
+    from .actuated import ShapedPlant
+    if isinstance(plant, ShapedPlant):
+        if plant_options is not None:
+            raise ParameterError("give the options on the ShapedPlant or as plant_options, not both")
+        return plant.base, plant.options
+    return plant, plant_options
+
+
 def _options(plant, plant_options: PlantOptions | None) -> PlantOptions:
     """The engine's plant options; an UnconstrainedPlant's current and limits fill them in."""
     po = plant_options if plant_options is not None else PlantOptions()
@@ -180,6 +190,7 @@ def run_arrays(plant, controller: GeometricController, reference: Reference, x0,
                dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions(),
                plant_options: PlantOptions | None = None):
     """The bare compiled run: ``(t, X, MODE, Q3H, info, n_done)``, no diagnostics."""
+    plant, plant_options = _unwrap(plant, plant_options)
     if not isinstance(controller.model, AUVParams):
         raise ParameterError("the compiled engine runs the AUV; generated models use simulate()")
     pk = _plant_kind(plant)
@@ -209,6 +220,7 @@ def simulate_fast(plant, controller: GeometricController, reference: Reference, 
     ``plant_options`` adds thrust and deflection limits, actuator lag, seeded
     measurement noise and a current (:class:`~nhtrack.params.PlantOptions`).
     """
+    plant, plant_options = _unwrap(plant, plant_options)
     grid, X, MODE, Q3H, info, n = run_arrays(plant, controller, reference, x0, t_final, dt_out=dt_out,
                                              t_eval=t_eval, options=options, plant_options=plant_options)
     rk, rp = reference_kind(reference)

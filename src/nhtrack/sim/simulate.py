@@ -94,13 +94,14 @@ class _Loop:
         self.state = controller.initial_state()
         self.n_rhs = 0
         self._p = plant.p
-        self.qv = plant.qv
+        measure = getattr(plant, "measure", None)      # plants with sensors (ShapedPlant)
+        self.measure = measure if measure is not None else (lambda t, x: plant.qv(x))
 
     def __call__(self, t, x):
         self.n_rhs += 1
         r = self.ref.evaluate(float(t))
         x = x.tolist()           # Python floats: faster, and 1/0 raises instead of giving nan
-        q, v, eta2 = self.qv(x)
+        q, v, eta2 = self.measure(t, x)
         ub = self.ctrl.ubar(q, v, eta2, r, self.state)
         return self.plant.rhs(t, x, ub, self._p)
 
@@ -248,12 +249,16 @@ def _finish(t, X, modes, holds, plant, controller, ref, status, message, t_stop,
         raise SimulationError(f"{status.name}: {message}")
     n = t.size
     q, v, eta2 = plant.split(X)
+    measure = getattr(plant, "measure", None)
+    applied = np.empty((n, 2)) if hasattr(plant, "applied") else None
     cols = {k: np.empty((n, 2)) for k in ("e1", "uhat", "ubar", "u")}
     sc = {k: np.empty(n) for k in ("lam", "v1r", "q3r", "theta", "theta_dot", "V", "W", "w_norm")}
     for i in range(n):
+        qm, vm, em = (q[i].tolist(), v[i].tolist(), float(eta2[i])) if measure is None else \
+            measure(t[i], X[i].tolist())
         try:
-            out = controller.evaluate(t[i], q[i].tolist(), v[i].tolist(), float(eta2[i]),
-                                      ref.evaluate(float(t[i])), ControllerState(int(modes[i]), float(holds[i])))
+            out = controller.evaluate(t[i], qm, vm, em, ref.evaluate(float(t[i])),
+                                      ControllerState(int(modes[i]), float(holds[i])))
         except ZeroDivisionError:   # |w| = 0 exactly: the law is undefined here (status SINGULAR)
             for key in cols:
                 cols[key][i] = np.nan
@@ -264,12 +269,18 @@ def _finish(t, X, modes, holds, plant, controller, ref, status, message, t_stop,
             continue
         for key in cols:
             cols[key][i] = getattr(out, key)
+        if measure is not None:                 # the law saw the measurement; report the true error
+            r = ref.evaluate(float(t[i]))
+            cols["e1"][i] = (q[i, 0] - r[0], q[i, 1] - r[1])
+        if applied is not None:
+            applied[i] = plant.applied(X[i], out.ubar)
         for key in ("v1r", "q3r", "theta", "theta_dot", "V", "W", "w_norm"):
             sc[key][i] = getattr(out, key)
         sc["lam"][i] = plant.reaction(X[i], out.ubar) if lam is None else np.nan
     if lam is not None:
         sc["lam"] = np.asarray(lam, dtype=float)[:n].copy()
     return SimResult(t=t.copy(), q=q.copy(), v=v.copy(), eta2=np.array(eta2, dtype=float).copy(),
-                     **cols, **sc, mode=modes.copy(), constraint_error=np.array(plant.constraint_error(X), dtype=float), status=status, message=message,
+                     **cols, **sc, mode=modes.copy(), constraint_error=np.array(plant.constraint_error(X), dtype=float),
+                     ubar_applied=applied, status=status, message=message,
                      t_stop=t_stop, events=events, n_steps=n_steps, n_rhs=getattr(loop, "n_rhs", 0),
                      meta=dict(meta or {}, plant=plant.name))
