@@ -110,3 +110,26 @@ def test_console_script_reproduce_writes_six_figures(tmp_path):
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000 for p in pngs)
     summary = (tmp_path / "summary.md").read_text()
     assert "circle (Figs. 4-6) | OK" in summary and "point, law as printed (Figs. 1-3) | OK" in summary
+
+
+def test_simulate_with_plant_options(tmp_path):
+    out = tmp_path / "sat.csv"
+    rc = main(["simulate", "--scenario", "circle", "--plant", "constrained", "--u-max", "30", "--tau", "0.05",
+               "--current", "0.1,0", "--noise", "0.01,0.005,0.01,0.01", "--seed", "3", "--t-final", "10",
+               "--dt-out", "0.1", "--rtol", "1e-8", "--atol", "1e-10", "--out", str(out)])
+    assert rc == 0
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    assert data.size == 101 and np.all(np.isfinite(data["q1"]))
+
+
+@pytest.mark.parametrize("args, key", [(["--u-max", "-1"], "--u-max"), (["--current", "1"], "--current"),
+                                       (["--noise", "0.1,0.1"], "--noise"), (["--delta-max", "4"], "delta_max")])
+def test_bad_plant_options_on_the_cli(tmp_path, capsys, args, key):
+    rc = main(["simulate", "--scenario", "circle", *args, "--out", str(tmp_path / "x.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2 and key in err and err.count("\n") == 1
+
+
+def test_plant_options_refuse_the_dae_plant(tmp_path, capsys):
+    rc = main(["simulate", "--scenario", "circle", "--plant", "dae", "--tau", "0.1", "--out", str(tmp_path / "x.csv")])
+    assert rc == 2 and "--plant dae" in capsys.readouterr().err

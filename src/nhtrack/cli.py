@@ -1,8 +1,9 @@
-"""Command-line interface: ``nhtrack simulate``, ``nhtrack reproduce``, ``nhtrack derive``.
+"""Command-line interface: ``nhtrack simulate``, ``study``, ``reproduce``, ``derive``.
 
 Every bad argument gives one line on stderr, ``nhtrack: error: ...``, and exit
 code 2. A simulation that ends early (diverged, singular, step budget) still
 writes the rows it computed, reports the status on stderr and exits with 3.
+Ctrl-C exits with 130; an interrupted study keeps its finished chunks.
 """
 from __future__ import annotations
 
@@ -17,9 +18,9 @@ from .control.geometric import GeometricController
 from .control.references import CallableReference
 from .control.terminal import TERMINAL_POLICIES
 from .errors import InvalidReferenceError, NhtrackError
-from .params import AUVParams, Gains, load_params_toml, parse_floats
+from .params import AUVParams, Gains, PlantOptions, load_params_toml, parse_floats
 from .scenarios import SCENARIOS, get_scenario
-from .sim import PLANTS, DAEPlant, IdasIntegrator, ScipyIntegrator, simulate
+from .sim import PLANTS, DAEPlant, IdasIntegrator, ScipyIntegrator, ShapedPlant, simulate
 
 __all__ = ["main", "build_parser"]
 
@@ -71,6 +72,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rtol", type=_positive("--rtol"), default=1e-9, metavar="R")
     s.add_argument("--atol", type=_positive("--atol"), default=1e-12, metavar="A")
     s.add_argument("--out", type=Path, required=True, metavar="FILE.csv")
+    po = s.add_argument_group("plant options (real actuators and sensors; not with --plant dae)")
+    po.add_argument("--u-max", type=_positive("--u-max"), default=None, metavar="N", help="thrust limit [N]")
+    po.add_argument("--delta-max", type=_positive("--delta-max"), default=None, metavar="RAD",
+                    help="thruster deflection limit [rad], at most pi")
+    po.add_argument("--tau", type=_positive("--tau"), default=None, metavar="S", help="actuator lag [s]")
+    po.add_argument("--current", default=None, metavar="cx,cy", help="ocean current [m/s]")
+    po.add_argument("--noise", default=None, metavar="q,theta,v,r",
+                    help="measurement-noise std of position, heading, body speeds, yaw rate")
+    po.add_argument("--noise-dt", type=_positive("--noise-dt"), default=0.01, metavar="S")
+    po.add_argument("--seed", type=int, default=0, help="noise seed")
 
     d = sub.add_parser("derive", help="derive a system's reduction symbolically and print it")
     d.add_argument("system", choices=["auv", "unicycle", "knife_edge", "rolling_disc", "x_dy", "exact"])
@@ -115,6 +126,22 @@ def _load_reference(spec: str) -> CallableReference:
     return ref
 
 
+def _plant_options(a: argparse.Namespace) -> PlantOptions | None:
+    kw: dict = {}
+    if a.u_max is not None:
+        kw["u_max"] = a.u_max
+    if a.delta_max is not None:
+        kw["delta_max"] = a.delta_max
+    if a.tau is not None:
+        kw["tau"] = a.tau
+    if a.current is not None:
+        kw["current"] = parse_floats(a.current, 2, "--current")
+    if a.noise is not None:
+        kw.update(zip(("noise_q", "noise_theta", "noise_v", "noise_r"), parse_floats(a.noise, 4, "--noise")))
+        kw.update(noise_dt=a.noise_dt, seed=a.seed)
+    return PlantOptions(**kw) if kw else None
+
+
 def _cmd_simulate(a: argparse.Namespace) -> int:
     gains = Gains.parse(a.gains)
     params = load_params_toml(a.params) if a.params else AUVParams()
@@ -130,6 +157,11 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
                 else TERMINAL_POLICIES[a.terminal]())
     ctrl = GeometricController(gains, params, terminal)
     plant = PLANTS[a.plant](params)
+    options = _plant_options(a)
+    if options is not None:
+        if PLANTS[a.plant] is DAEPlant:
+            raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
+        plant = ShapedPlant(plant, options)
     integ = (IdasIntegrator(rtol=a.rtol, atol=a.atol) if PLANTS[a.plant] is DAEPlant
              else ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol))
     if a.out.parent and not a.out.parent.exists():
