@@ -296,3 +296,18 @@ def test_shipped_studies_parse(name):
     assert spec.name == name and spec.plots
     kw = run_inputs(spec, 0, min(spec.n, 20))
     assert kw["x0"].shape[0] == min(spec.n, 20)
+
+
+def test_a_second_runner_on_the_same_file_is_refused(tmp_path):
+    import fcntl
+    out = tmp_path / "s.parquet"
+    with open(tmp_path / ".s.parquet.lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)          # as another process running it would
+        with pytest.raises(ConfigError, match="another process"):
+            run_study(small(), out)
+    assert run_study(small(), out).n_ran == 9                   # free again
+
+
+def test_load_study_without_results_names_the_path(tmp_path):
+    with pytest.raises(ConfigError, match="no study results"):
+        load_study(tmp_path / "none.parquet")
