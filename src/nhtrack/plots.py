@@ -182,10 +182,19 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
         ax.legend(fontsize=8)
     else:
         x = np.asarray(table[plot["x"]], float)
+        xlabel = plot["x"]
+        if "x_offset" in plot:
+            x = np.abs(x - float(plot["x_offset"]))
+            xlabel = f"|{plot['x']} - {float(plot['x_offset']):.6g}|"
+        if plot.get("xlog", False):
+            keep = x > 0
+            x, m = x[keep], m[keep]
+            table = {k: np.asarray(c)[keep] for k, c in table.items()}
+            ax.set_xscale("log")
         if kind == "scatter":
             y = study_metric(table, plot.get("y", metric))
             c = np.asarray(table[plot["by"]], float) if "by" in plot else None
-            sc = ax.scatter(x, y, c=c, s=4, cmap="viridis" if c is not None else None)
+            sc = ax.scatter(x, y, c=c, s=4 if x.size > 1000 else 16, cmap="viridis" if c is not None else None)
             if c is not None:
                 fig.colorbar(sc, ax=ax, label=plot["by"])
             ax.set_ylabel(plot.get("y", metric))
@@ -202,7 +211,7 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
             ax.set_ylabel(label)
         if log:
             ax.set_yscale("log")
-        ax.set_xlabel(plot["x"])
+        ax.set_xlabel(xlabel)
     ax.grid(alpha=0.3)
     ax.set_title(plot.get("title", title))
     return fig

@@ -36,6 +36,8 @@ A study is a TOML file (or a mapping of the same shape)::
 
     [[plot]]                   # figures of ``nhtrack study --plot``
     type = "heatmap"; x = "x0.q3"; y = "x0.q1"; metric = "settling_time"; agg = "max"
+    # also: "histogram", "line", "scatter"; log, by, where = { key = value }, and for line and
+    # scatter xlog = true with x_offset = X to plot |x - X| on a log axis
 
 Dimension keys are ``x0.{q1,q2,q3,v1,v2}``, ``x0.theta0`` (the initial
 heading error ``theta(0) = q3 - q3r(0)`` of (31), which sets q3 from the
@@ -404,7 +406,12 @@ class StudySpec:
             where = f"[[plot]] #{i + 1}"
             if not isinstance(p, Mapping):
                 raise _err(source, where, "must be a table")
-            _unknown(source, where, p, ("type", "x", "y", "metric", "agg", "log", "title", "file", "by", "where"))
+            _unknown(source, where, p, ("type", "x", "y", "metric", "agg", "log", "title", "file", "by", "where",
+                                        "xlog", "x_offset"))
+            if "x_offset" in p:
+                _number(source, f"{where} x_offset", p["x_offset"])
+            if not isinstance(p.get("xlog", False), bool):
+                raise _err(source, f"{where} xlog", "must be true or false")
             sel = p.get("where", {})
             if not isinstance(sel, Mapping):
                 raise _err(source, f"{where} where", "must be a table of [vary] key = value")
