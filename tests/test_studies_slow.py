@@ -4,7 +4,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nhtrack.analysis import StudySpec, run_study, save_study_figures
+pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[study] (pyarrow)")
+
+from nhtrack.analysis import StudySpec, run_study, save_study_figures  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow

@@ -9,12 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nhtrack.analysis.spec import StudySpec, design, run_inputs
-from nhtrack.analysis.study import StudyConflictError, load_study, run_chunk, run_study
-from nhtrack.cli import main
-from nhtrack.errors import ConfigError
-from nhtrack.plots import _aggregate
-from nhtrack.sim.fast import simulate_batch
+pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[study] (pyarrow)")
+
+from nhtrack.analysis.spec import StudySpec, design, run_inputs  # noqa: E402
+from nhtrack.analysis.study import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
+from nhtrack.cli import main  # noqa: E402
+from nhtrack.errors import ConfigError  # noqa: E402
+from nhtrack.plots import _aggregate  # noqa: E402
+from nhtrack.sim.fast import simulate_batch  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -221,7 +223,7 @@ def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
 
 
 def test_dask_local_cluster_equals_local_run_bitwise(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = pytest.importorskip("dask.distributed", reason="needs the optional extra nhtrack[dask]")
     spec = small(study={"chunk": 2})
     local = run_study(spec, tmp_path / "local.parquet")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

@@ -1,5 +1,7 @@
 """The study runner: chunks of batch runs, written as they finish, resumable, local or on Dask.
 
+Needs the optional extra ``nhtrack[study]`` (pyarrow); ``nhtrack[dask]`` adds Dask.
+
 Storage is Parquet (pyarrow). A study's results are one table, one row per
 run: the run index, every varied input, the metrics and the failure reason.
 Parquet suits that shape (columnar, typed, compressed, read by pandas, polars,
@@ -107,8 +109,9 @@ def _pa():
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
-    except ImportError:  # pragma: no cover - pyarrow is a dependency
-        raise ConfigError("studies need pyarrow: pip install pyarrow") from None
+    except ImportError:  # pragma: no cover - the extra is in the test environment
+        raise ConfigError("studies store their results as Parquet and need pyarrow: "
+                          "pip install 'nhtrack[study]'") from None
     return pa, pq
 
 
@@ -249,6 +252,7 @@ def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bo
         installed. One task per chunk; results are bitwise those of a local run.
     """
     spec = load_spec(spec)
+    _pa()                                   # fail before any run if the storage extra is missing
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with _lock(out):
