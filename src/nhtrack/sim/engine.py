@@ -6,6 +6,14 @@ together with the hot math they call (:mod:`nhtrack.model.auv`,
 :func:`nhtrack.control.terminal.hold_guard`), so the engine and the SciPy
 path share one source. Compiled code is cached on disk (numba ``cache=True``).
 
+Plants (``pk``): 0 reduced ``(q, v)``, 1 constrained and 2 unconstrained
+``(q, eta)``. Every plant runs behind the packed plant options ``po``
+(:class:`nhtrack.params.PlantOptions`): the law sees the state plus seeded
+noise (:mod:`nhtrack.sim.noise`), its ubar is limited and lagged (two more
+states), and a current moves the inertial position. The state is an 8-tuple
+whatever the plant; the error norm runs over the run's own states only, so a
+plant without lag integrates exactly as it would with 5 or 6 states.
+
 Integrators, run per trajectory with output on the user's grid:
 
 * ``dp5``: Dormand-Prince 5(4) with SciPy's ``RK45`` error control, step-size
