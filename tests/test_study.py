@@ -229,11 +229,23 @@ def test_dask_local_cluster_equals_local_run_bitwise(tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         assert len(client.scheduler_info()["workers"]) == 2
-        remote = run_study(spec, tmp_path / "dask.parquet", scheduler=client)
-        workers = client.run(lambda: os.getpid())
+        by_address = run_study(spec, tmp_path / "addr.parquet", scheduler=cluster.scheduler_address)
+        by_client = run_study(small(study={"chunk": 3}), tmp_path / "client.parquet", scheduler=client)
+        workers = client.run(os.getpid)
+        tasks = client.run(lambda dask_worker: len(dask_worker.data) + dask_worker.state.executed_count)
     assert len(set(workers.values())) == 2 and os.getpid() not in workers.values()
-    assert remote.n_ran == 9
-    assert_tables_equal(local, remote)
+    assert all(n > 0 for n in tasks.values())                  # both workers ran chunks
+    assert by_address.n_ran == by_client.n_ran == 9
+    assert_tables_equal(local, by_address)
+    assert_tables_equal(local, by_client)
+
+
+def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
+    pytest.importorskip("dask.distributed", reason="needs the optional extra nhtrack[dask]")
+    import nhtrack.analysis.study as study_mod
+    monkeypatch.setattr(study_mod, "CONNECT_TIMEOUT", 2)
+    with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
+        run_study(small(), tmp_path / "x.parquet", scheduler="tcp://127.0.0.1:1")
 
 
 def test_noisy_study_is_seeded_per_run_and_chunk_independent(tmp_path):

@@ -49,6 +49,10 @@ _META_SPEC, _META_HASH, _META_CHUNK, _META_DONE = (b"nhtrack.spec", b"nhtrack.di
                                                    b"nhtrack.complete")
 
 
+#: seconds to wait for a Dask scheduler given by address
+CONNECT_TIMEOUT = 30
+
+
 class StudyConflictError(ConfigError):
     """Results on disk belong to a different version of the study."""
 
@@ -201,19 +205,22 @@ def _clear(out: Path) -> None:
 
 
 # -- execution -------------------------------------------------------------------------------------
-def _client(scheduler: Any, n_workers: int | None):
-    """``(client, cluster)`` for a scheduler address, ``"local"`` or a ``dask.distributed.Client``."""
+def _client(scheduler: Any, n_workers: int | None, stack: contextlib.ExitStack):
+    """A Dask client for an address, ``"local"`` or a given ``Client``; what we open, ``stack`` closes."""
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
         raise ConfigError("distributed studies need Dask: pip install 'nhtrack[dask]'") from None
     if isinstance(scheduler, Client):
-        return scheduler, None
+        return scheduler
     if scheduler == "local":
-        cluster = LocalCluster(n_workers=n_workers or 2, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        return Client(cluster), cluster
-    return Client(scheduler), None
+        cluster = stack.enter_context(LocalCluster(n_workers=n_workers or 2, threads_per_worker=1, processes=True,
+                                                   dashboard_address=None))
+        return stack.enter_context(Client(cluster))
+    try:
+        return stack.enter_context(Client(scheduler, timeout=CONNECT_TIMEOUT))
+    except (OSError, TimeoutError, ValueError) as e:
+        raise ConfigError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({e})") from None
 
 
 def _chunks_local(spec_json: str, pending: list[int]):
@@ -296,23 +303,17 @@ def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, sched
     n_done = sum(np.subtract(*spec.chunk_range(i)[::-1]) for i in done)
     bar = tqdm(total=spec.n, initial=int(n_done), unit="run", desc=spec.name, disable=not progress)
     n_ran = 0
-    client = cluster = None
-    try:
+    with contextlib.ExitStack() as stack:
+        stack.callback(bar.close)
         if scheduler is None:
             stream = _chunks_local(spec.to_json(), pending)
         else:
-            client, cluster = _client(scheduler, n_workers)
-            stream = _chunks_dask(spec.to_json(), pending, client)
+            stream = _chunks_dask(spec.to_json(), pending, _client(scheduler, n_workers, stack))
         for i, cols in stream:
             _atomic_write(_to_table(cols, {**meta, _META_CHUNK: str(i).encode()}), _part_path(parts, i))
             k = int(cols["run"].size)
             n_ran += k
             bar.update(k)
-    finally:
-        bar.close()
-        if cluster is not None:
-            client.close()
-            cluster.close()
     cols = _merge(parts, out, spec, meta)
     return StudyResult(spec, out, cols, n_ran, time.perf_counter() - t0)
 
