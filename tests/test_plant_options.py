@@ -215,3 +215,22 @@ def test_shaped_plant_validates():
     with pytest.raises(ParameterError, match="not both"):
         simulate_fast(ShapedPlant(ReducedPlant(), PlantOptions()), CTRL, CircleReference(), [0] * 5, 1.0,
                       plant_options=PlantOptions())
+
+
+def test_terminal_hold_switches_on_the_measurement_on_both_paths():
+    """With sensor noise the hold engages when the *measured* |e1| reaches tol, on SciPy and on the engine."""
+    from nhtrack import ShapedPlant, TerminalHold
+    po = PlantOptions(noise_q=2e-3, noise_theta=1e-3, noise_dt=0.05, seed=4)
+    ctrl = GeometricController(terminal=TerminalHold(tol=1e-2))
+    shaped = ShapedPlant(ReducedPlant(), po)
+    ref = simulate(shaped, ctrl, PointReference((5.0, -5.0)), [0] * 5, 15.0, dt_out=0.05,
+                   integrator=ScipyIntegrator("DOP853", rtol=1e-11, atol=1e-12))
+    fast = simulate_fast(shaped, ctrl, PointReference((5.0, -5.0)), [0] * 5, 15.0, dt_out=0.05, options=TIGHT)
+    clean = simulate_fast(ReducedPlant(), ctrl, PointReference((5.0, -5.0)), [0] * 5, 15.0, dt_out=0.05,
+                          options=TIGHT)
+    assert ref.ok and fast.ok and ref.events and fast.mode[-1] == 1
+    t_ref = ref.events[0][0]
+    t_fast = fast.t[np.argmax(fast.mode == 1)]
+    assert abs(t_fast - t_ref) <= 0.05 + 1e-9                       # same output sample
+    assert np.abs(fast.q - ref.q).max() < 1e-7
+    assert np.abs(fast.q - clean.q).max() > 1e-4                    # the noise did change the run

@@ -47,7 +47,7 @@ from .noise import noise6
 __all__ = ["REF_KINDS", "PLANT_KINDS", "METHODS", "INFO_FIELDS"]
 
 #: small helpers that nhtrack.backend.jit inlines (numba IR) into their callers
-INLINE = ("ref_eval", "guard", "all_finite", "too_big", "rms_scaled", "dense_eval", "dense_q", "t15", "t7",
+INLINE = ("ref_eval", "guard", "held_heading", "all_finite", "too_big", "rms_scaled", "dense_eval", "dense_q", "t15", "t7",
           "_f", "t11", "measure", "limit", "law_outputs", "applied", "base_states", "lc1", "lc2", "lc3", "lc4", "lc5", "lc6", "tuple_add", "store")
 
 REF_KINDS = {"point": 0, "circle": 1, "lemniscate": 2, "spline": 3}
@@ -163,12 +163,18 @@ def t7(a):
     return a[0], a[1], a[2], a[3], a[4], a[5], a[6]
 
 
-def guard(t, x, rk, rp, mode, q3h, tol, rel):
-    """Terminal guard; ``tol <= 0`` means no terminal policy (never fires)."""
+def guard(t, x, rk, rp, mode, q3h, tol, rel, pk, po):
+    """Terminal guard on the *measured* position; ``tol <= 0`` means no terminal policy (never fires)."""
     if tol <= 0.0:
         return 1.0
     r = ref_eval(rk, rp, t)
-    return hold_guard(x[0] - r[0], x[1] - r[1], mode, q3h, tol, rel)
+    m = measure(t, x[0], x[1], x[2], x[3], 0.0, 0.0, pk, po)
+    return hold_guard(m[0] - r[0], m[1] - r[1], mode, q3h, tol, rel)
+
+
+def held_heading(t, x, pk, po):
+    """The heading the hold freezes: the measured one."""
+    return measure(t, x[0], x[1], x[2], x[3], 0.0, 0.0, pk, po)[2]
 
 
 def t11(a):
@@ -322,8 +328,8 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_ste
     n_steps = 0
     status = ST_OK
     t_stop = tb
-    if guard(t, y, rk, rp, mode, q3h, tol, rel) <= 0.0:
-        mode, q3h, n_ev = 1, y[2], 1
+    if guard(t, y, rk, rp, mode, q3h, tol, rel, pk, po) <= 0.0:
+        mode, q3h, n_ev = 1, held_heading(t, y, pk, po), 1
         info[I_TEV] = t
     store(X, 0, y, n)
     MODE[0], Q3H[0] = mode, q3h
@@ -336,7 +342,7 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_ste
     if M > 1:
         h = initial_step(t, y, k1, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h, po)
         n_rhs += 1
-    g_old = guard(t, y, rk, rp, mode, q3h, tol, rel)
+    g_old = guard(t, y, rk, rp, mode, q3h, tol, rel, pk, po)
     while k < M:
         if n_steps >= max_steps:
             status, t_stop = ST_MAXSTEPS, t
@@ -389,7 +395,7 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_ste
         if too_big(ynew, bound):
             status, t_stop = ST_DIVERGED, t_new
             break
-        g_new = guard(t_new, ynew, rk, rp, mode, q3h, tol, rel)
+        g_new = guard(t_new, ynew, rk, rp, mode, q3h, tol, rel, pk, po)
         event = g_old > 0.0 and g_new <= 0.0
         if event or grid[k] <= t_new:
             q1 = dense_q(k1, k3, k4, k5, k6, k7, 0)
@@ -403,7 +409,7 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_ste
                         break
                     mid = 0.5 * (a + b)
                     if guard(t + mid * h, dense_eval(y, h, q1, q2, q3, q4, mid), rk, rp, mode, q3h,
-                             tol, rel) > 0.0:
+                             tol, rel, pk, po) > 0.0:
                         a = mid
                     else:
                         b = mid
@@ -416,7 +422,7 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_ste
                 if mode == 1:
                     mode, q3h = 0, 0.0
                 else:
-                    mode, q3h = 1, y[2]
+                    mode, q3h = 1, held_heading(t + b * h, y, pk, po)
                 n_ev += 1
                 info[I_TEV] = te
                 t = te
@@ -425,7 +431,7 @@ def run_dp5(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, rtol, atol, max_ste
                 if t < tb:
                     h = initial_step(t, y, k1, tb, rtol, atol, n, pk, pp, pc, g, rk, rp, mode, q3h, po)
                     n_rhs += 1
-                g_old = guard(t, y, rk, rp, mode, q3h, tol, rel)
+                g_old = guard(t, y, rk, rp, mode, q3h, tol, rel, pk, po)
                 continue
             while k < M and grid[k] <= t_new:
                 if grid[k] == t_new:
@@ -464,14 +470,14 @@ def run_rk4(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, h_max, max_steps, b
     n_ev = 0
     status = ST_OK
     t_stop = grid[M - 1]
-    if guard(grid[0], y, rk, rp, mode, q3h, tol, rel) <= 0.0:
-        mode, q3h, n_ev = 1, y[2], 1
+    if guard(grid[0], y, rk, rp, mode, q3h, tol, rel, pk, po) <= 0.0:
+        mode, q3h, n_ev = 1, held_heading(grid[0], y, pk, po), 1
         info[I_TEV] = grid[0]
     store(X, 0, y, n)
     MODE[0], Q3H[0] = mode, q3h
     n_steps = 0
     k = 1
-    g_old = guard(grid[0], y, rk, rp, mode, q3h, tol, rel)
+    g_old = guard(grid[0], y, rk, rp, mode, q3h, tol, rel, pk, po)
     while k < M and status == ST_OK:
         t0 = grid[k - 1]
         span = grid[k] - t0
@@ -493,7 +499,7 @@ def run_rk4(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, h_max, max_steps, b
             if n_steps >= max_steps:
                 status, t_stop = ST_MAXSTEPS, t + h
                 break
-            g_new = guard(t + h, ynew, rk, rp, mode, q3h, tol, rel)
+            g_new = guard(t + h, ynew, rk, rp, mode, q3h, tol, rel, pk, po)
             if g_old > 0.0 and g_new <= 0.0:
                 a, b = 0.0, h                            # bisection on re-taken steps
                 for _ in range(200):
@@ -501,7 +507,7 @@ def run_rk4(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, h_max, max_steps, b
                         break
                     mid = 0.5 * (a + b)
                     ym = rk4_step(t, y, mid, pk, pp, pc, g, rk, rp, mode, q3h, po)[0]
-                    if guard(t + mid, ym, rk, rp, mode, q3h, tol, rel) > 0.0:
+                    if guard(t + mid, ym, rk, rp, mode, q3h, tol, rel, pk, po) > 0.0:
                         a = mid
                     else:
                         b = mid
@@ -510,10 +516,10 @@ def run_rk4(y, n, pk, pp, pc, g, rk, rp, po, tol, rel, grid, h_max, max_steps, b
                 if mode == 1:
                     mode, q3h = 0, 0.0
                 else:
-                    mode, q3h = 1, y[2]
+                    mode, q3h = 1, held_heading(t, y, pk, po)
                 n_ev += 1
                 info[I_TEV] = t
-                g_old = guard(t, y, rk, rp, mode, q3h, tol, rel)
+                g_old = guard(t, y, rk, rp, mode, q3h, tol, rel, pk, po)
                 continue                                 # finish this sub-step from the event
             g_old = g_new
             y = ynew

@@ -106,9 +106,14 @@ class _Loop:
         return self.plant.rhs(t, x, ub, self._p)
 
     def guard(self, t, x, state: ControllerState) -> float:
+        """The terminal policy's guard on the measured position."""
         r = self.ref.evaluate(float(t))
-        x = x.tolist()
-        return self.ctrl.terminal.guard(x[0] - r[0], x[1] - r[1], state)
+        q = self.measure(t, x.tolist())[0]
+        return self.ctrl.terminal.guard(q[0] - r[0], q[1] - r[1], state)
+
+    def heading(self, t, x) -> float:
+        """The measured heading (what a terminal hold freezes)."""
+        return self.measure(t, list(x))[0][2]
 
 
 def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller: GeometricController,
@@ -171,7 +176,7 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
     status, message, t_stop, events, n_steps = Status.OK, "", float(grid[-1]), [], 0
 
     if loop.guard(t, x, loop.state) <= 0:       # starts inside the terminal set
-        loop.state = controller.terminal.on_event(x[2], loop.state)
+        loop.state = controller.terminal.on_event(loop.heading(t, x), loop.state)
         events.append((t, loop.state.mode))
     modes[0], holds[0] = loop.state
     try:
@@ -205,7 +210,7 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
                                  xtol=1e-13, rtol=4 * np.finfo(float).eps)
             k = _fill(grid, k, te, dense, X, modes, holds, loop.state)
             xe = dense(te)
-            loop.state = controller.terminal.on_event(xe[2], loop.state)
+            loop.state = controller.terminal.on_event(loop.heading(te, xe), loop.state)
             events.append((te, loop.state.mode))
             solver = integrator.solver(loop, te, xe, float(grid[-1]))
             g_old = loop.guard(te, xe, loop.state)
