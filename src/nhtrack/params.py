@@ -396,7 +396,8 @@ class PlantOptions:
     noise_q, noise_theta, noise_v, noise_r : float
         Standard deviations of the measurement noise on the position [m], the
         heading [rad], the body speeds ``eta1, eta2`` [m/s] and the yaw rate
-        [rad/s]. The controller sees ``x + n(t)``; metrics use the true state.
+        [rad/s]. The controller sees ``x + n(t)`` (its terminal switch too);
+        metrics use the true state.
     noise_dt : float
         Knot spacing [s] of the noise: i.i.d. Gaussian knots every ``noise_dt``,
         linear in between, so that the closed loop stays an ODE.
