@@ -3,10 +3,11 @@
 :class:`ShapedPlant` wraps a reduced, constrained or unconstrained plant with
 the :class:`~nhtrack.params.PlantOptions` of the compiled engine: thrust and
 deflection limits, a first-order actuator lag (two more states), seeded
-measurement noise and a constant current. It uses the same hot functions as
-the engine (``saturate_thrust``, ``noise6``), wired by
-:func:`nhtrack.sim.simulate` instead of the numba kernels, so the two paths
-check each other.
+measurement noise and a constant current. The sensor and actuator math is the
+engine's own (:func:`nhtrack.sim.engine.measure` and
+:func:`~nhtrack.sim.engine.applied`); what differs is the wiring and the
+integrator (:func:`nhtrack.sim.simulate` and SciPy instead of the numba
+kernels), so the two paths check each other.
 
 Examples
 --------
@@ -25,22 +26,21 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import ParameterError
-from ..model.auv import saturate_thrust
 from ..params import PlantOptions
+from . import engine
 from .plants import ConstrainedPlant, ReducedPlant, UnconstrainedPlant
 
 __all__ = ["ShapedPlant"]
 
-_NOISE: list[Any] = []
+_MEASURE: list[Any] = []
 
 
-def _noise6(seed: int, t: float, dt: float):
-    """The engine's noise function, compiled (same bits as the engine)."""
-    if not _NOISE:
+def _measure():
+    """The engine's sensor model, compiled (it evaluates the counter-based noise)."""
+    if not _MEASURE:
         from ..backend import jit
-        from .noise import noise6
-        _NOISE.append(jit(noise6))
-    return _NOISE[0](seed, t, dt)
+        _MEASURE.append(jit(engine.measure))
+    return _MEASURE[0]
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,8 @@ class ShapedPlant:
         if isinstance(b, ConstrainedPlant) and b.baumgarte:
             raise ParameterError("ShapedPlant: the constrained base must not use Baumgarte (as on the engine)")
         object.__setattr__(self, "p", b.p)
+        object.__setattr__(self, "_po", tuple(self.options.to_array().tolist()))    # the engine's packing
+        object.__setattr__(self, "_pk", 0 if type(b) is ReducedPlant else 1)           # 0: no sway to measure
 
     @property
     def nb(self) -> int:
@@ -82,40 +84,26 @@ class ShapedPlant:
         return self.nb + (2 if self.options.tau > 0 else 0)
 
     # -- actuators ---------------------------------------------------------------------------------
-    def limited(self, ubar):
-        o = self.options
-        if o.u_max < math.inf or o.delta_max < math.pi:
-            return saturate_thrust(ubar[0], ubar[1], o.u_max, o.delta_max)
-        return ubar[0], ubar[1]
-
     def applied(self, x, ubar):
         """The ubar the vehicle gets: the lag states, or the limited command."""
-        if self.options.tau > 0:
-            return x[self.nb], x[self.nb + 1]
-        return self.limited(ubar)
+        return engine.applied(x, self._pk, ubar, self._po)[:2]       # lag states after the plant's, as there
 
     def rhs(self, t, x, ubar, p) -> np.ndarray:
         o, nb = self.options, self.nb
-        a = self.applied(x, ubar)
-        d = np.asarray(self.base.rhs(t, x[:nb], a, p), dtype=float)
+        a1, a2, s1, s2 = engine.applied(x, self._pk, ubar, self._po)
+        d = np.asarray(self.base.rhs(t, x[:nb], (a1, a2), p), dtype=float)
         d[0] += o.current[0]
         d[1] += o.current[1]
         if o.tau <= 0:
             return d
-        s = self.limited(ubar)
-        return np.concatenate([d, [(s[0] - a[0]) / o.tau, (s[1] - a[1]) / o.tau]])
+        return np.concatenate([d, [(s1 - a1) / o.tau, (s2 - a2) / o.tau]])
 
     # -- sensors -----------------------------------------------------------------------------------
     def measure(self, t, x):
         """``(q, v, eta2)`` as the controller sees them at time ``t``."""
         q, v, eta2 = self.base.qv(x[:self.nb])
-        o = self.options
-        if not o.has_noise:
-            return q, v, eta2
-        n = _noise6(o.seed, float(t), o.noise_dt)
-        e2 = eta2 + o.noise_v * n[4] if self.nb == 6 else eta2
-        return ((q[0] + o.noise_q * n[0], q[1] + o.noise_q * n[1], q[2] + o.noise_theta * n[2]),
-                (v[0] + o.noise_v * n[3], v[1] + o.noise_r * n[5]), e2)
+        m = _measure()(float(t), q[0], q[1], q[2], v[0], float(eta2), v[1], self._pk, self._po)
+        return (m[0], m[1], m[2]), (m[3], m[5]), m[4]
 
     # -- the plant protocol ------------------------------------------------------------------------
     def qv(self, x):
