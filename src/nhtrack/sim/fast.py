@@ -156,19 +156,13 @@ def _options(plant, plant_options: PlantOptions | None) -> PlantOptions:
     if not isinstance(po, PlantOptions):
         raise ParameterError(f"plant_options must be a PlantOptions (got {type(po).__name__})")
     if type(plant) is UnconstrainedPlant:
-        own = PlantOptions(u_max=plant.u_max, delta_max=plant.delta_max, current=plant.current)
-        if plant_options is not None and own != PlantOptions() and (
-                po.u_max, po.delta_max, po.current) != (own.u_max, own.delta_max, own.current):
-            raise ParameterError("give the current and thrust limits on UnconstrainedPlant or in plant_options, "
-                                 "not both")
-        po = po.replace(u_max=own.u_max, delta_max=own.delta_max, current=own.current) \
-            if own != PlantOptions() else po
+        own = (plant.u_max, plant.delta_max, plant.current)
+        if own != (math.inf, math.pi, (0.0, 0.0)):
+            if plant_options is not None and (po.u_max, po.delta_max, po.current) != own:
+                raise ParameterError("give the current and thrust limits on UnconstrainedPlant or in "
+                                     "plant_options, not both")
+            po = po.replace(u_max=own[0], delta_max=own[1], current=own[2])
     return po
-
-
-def _initial(plant, x0, po: PlantOptions) -> np.ndarray:
-    x = plant.initial_state(x0)
-    return np.concatenate([x, np.zeros(2)]) if po.tau > 0 else x
 
 
 @functools.lru_cache(maxsize=64)
@@ -186,10 +180,8 @@ def _plant_array(plant) -> np.ndarray:
     return plant.__dict__["_pa"]
 
 
-def run_arrays(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
-               dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions(),
-               plant_options: PlantOptions | None = None):
-    """The bare compiled run: ``(t, X, MODE, Q3H, info, n_done)``, no diagnostics."""
+def _prepare(plant, controller: GeometricController, reference: Reference, plant_options):
+    """Everything the kernels need besides the state: ``(plant, pk, rk, rp, tol, rel, po)``."""
     plant, plant_options = _unwrap(plant, plant_options)
     if not isinstance(controller.model, AUVParams):
         raise ParameterError("the compiled engine runs the AUV; generated models use simulate()")
@@ -198,18 +190,31 @@ def run_arrays(plant, controller: GeometricController, reference: Reference, x0,
     tol, rel = _terminal(controller)
     if tol > 0 and not reference.is_constant:
         raise ParameterError("TerminalHold needs a constant reference (a point)")
-    grid = _grid(t_final, dt_out, t_eval)
-    po = _options(plant, plant_options)
-    x = _initial(plant, x0, po)
+    return plant, pk, rk, rp, tol, rel, _options(plant, plant_options).to_array()
+
+
+def _run(prep, controller: GeometricController, x0, grid: np.ndarray, options: EngineOptions):
+    plant, pk, rk, rp, tol, rel, po = prep
+    x = plant.initial_state(x0)
+    if po[O_TAU] > 0:
+        x = np.concatenate([x, np.zeros(2)])             # the lag states start at rest
     M = grid.size
     X = np.empty((M, x.size))
     MODE = np.zeros(M, np.int8)
     Q3H = np.zeros(M)
     info = np.zeros(len(engine.INFO_FIELDS))
     n = _kernels()["one"](options.method_id, x, pk, _plant_array(plant), controller.packed_model,
-                          controller.packed_gains, rk, rp, po.to_array(), tol, rel, grid, options.rtol, options.atol, options.h,
-                          int(options.max_steps), options.bound, X, MODE, Q3H, info)
+                          controller.packed_gains, rk, rp, po, tol, rel, grid, options.rtol, options.atol,
+                          options.h, int(options.max_steps), options.bound, X, MODE, Q3H, info)
     return grid, X, MODE, Q3H, info, int(n)
+
+
+def run_arrays(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
+               dt_out: float = 0.01, t_eval=None, options: EngineOptions = EngineOptions(),
+               plant_options: PlantOptions | None = None):
+    """The bare compiled run: ``(t, X, MODE, Q3H, info, n_done)``, no diagnostics."""
+    prep = _prepare(plant, controller, reference, plant_options)
+    return _run(prep, controller, x0, _grid(t_final, dt_out, t_eval), options)
 
 
 def simulate_fast(plant, controller: GeometricController, reference: Reference, x0, t_final: float, *,
@@ -220,13 +225,11 @@ def simulate_fast(plant, controller: GeometricController, reference: Reference, 
     ``plant_options`` adds thrust and deflection limits, actuator lag, seeded
     measurement noise and a current (:class:`~nhtrack.params.PlantOptions`).
     """
-    plant, plant_options = _unwrap(plant, plant_options)
-    grid, X, MODE, Q3H, info, n = run_arrays(plant, controller, reference, x0, t_final, dt_out=dt_out,
-                                             t_eval=t_eval, options=options, plant_options=plant_options)
-    rk, rp = reference_kind(reference)
-    po = _options(plant, plant_options)
-    return _to_result(grid[:n], X[:n], MODE[:n], Q3H[:n], info, _plant_kind(plant), _plant_array(plant),
-                      controller.packed_model, controller.packed_gains, rk, rp, po.to_array(), plant.name)
+    prep = _prepare(plant, controller, reference, plant_options)
+    grid, X, MODE, Q3H, info, n = _run(prep, controller, x0, _grid(t_final, dt_out, t_eval), options)
+    plant, pk, rk, rp, _tol, _rel, po = prep
+    return _to_result(grid[:n], X[:n], MODE[:n], Q3H[:n], info, pk, _plant_array(plant),
+                      controller.packed_model, controller.packed_gains, rk, rp, po, plant.name)
 
 
 _STATUS_TEXT = {Status.DIVERGED: "state diverged", Status.SINGULAR: "control law undefined (|w| = 0)",
