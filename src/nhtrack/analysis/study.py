@@ -59,10 +59,15 @@ class StudyConflictError(ConfigError):
 
 def run_chunk(spec_json: str, i: int) -> dict[str, np.ndarray]:
     """Run chunk ``i`` of a study (a pure function of the spec: what a Dask task executes)."""
-    from ..sim.fast import simulate_batch
     spec = load_spec(spec_json)
+    return _chunk_table(spec, i, run_inputs(spec, *spec.chunk_range(i)))
+
+
+def _chunk_table(spec: StudySpec, i: int, inputs: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Run chunk ``i`` from its batch inputs; one row per run: index, varied inputs, metrics."""
+    from ..sim.fast import simulate_batch
     a, b = spec.chunk_range(i)
-    res = simulate_batch(**run_inputs(spec, a, b))
+    res = simulate_batch(**inputs)
     m = res.metrics(spec.t_transient, spec.tol)
     cols: dict[str, np.ndarray] = {"run": np.arange(a, b, dtype=np.int64)}
     cols.update({k: np.asarray(v, dtype=float) for k, v in design(spec, a, b).items()})
@@ -223,9 +228,10 @@ def _client(scheduler: Any, n_workers: int | None, stack: contextlib.ExitStack):
         raise ConfigError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({e})") from None
 
 
-def _chunks_local(spec_json: str, pending: list[int]):
-    for i in pending:
-        yield i, run_chunk(spec_json, i)
+def _chunks_local(spec: StudySpec, inputs: dict[int, dict[str, Any]]):
+    """Chunks in this process, from inputs already built (and validated); each is dropped once run."""
+    for i in list(inputs):
+        yield i, _chunk_table(spec, i, inputs.pop(i))
 
 
 def _chunks_dask(spec_json: str, pending: list[int], client):
@@ -285,7 +291,8 @@ def _lock(out: Path):
 
 def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, scheduler: Any,
                 n_workers: int | None) -> StudyResult:
-    meta = {_META_SPEC: spec.to_json().encode(), _META_HASH: spec.digest.encode()}
+    spec_json = spec.to_json()
+    meta = {_META_SPEC: spec_json.encode(), _META_HASH: spec.digest.encode()}
     t0 = time.perf_counter()
     if restart:
         _clear(out)
@@ -296,19 +303,20 @@ def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, sched
     parts = _parts_dir(out)
     done = _done_chunks(parts, spec)
     pending = [i for i in range(spec.n_chunks) if i not in done]
-    for i in pending:                       # a bad value fails now, by its key, not after hours of runs
-        run_inputs(spec, *spec.chunk_range(i))
+    # every chunk's inputs are built now, so a bad value fails by its key before any run
+    inputs = {i: run_inputs(spec, *spec.chunk_range(i)) for i in pending}
     parts.mkdir(exist_ok=True)
     from tqdm.auto import tqdm
-    n_done = sum(np.subtract(*spec.chunk_range(i)[::-1]) for i in done)
-    bar = tqdm(total=spec.n, initial=int(n_done), unit="run", desc=spec.name, disable=not progress)
+    n_done = sum(b - a for a, b in map(spec.chunk_range, done))
+    bar = tqdm(total=spec.n, initial=n_done, unit="run", desc=spec.name, disable=not progress)
     n_ran = 0
     with contextlib.ExitStack() as stack:
         stack.callback(bar.close)
         if scheduler is None:
-            stream = _chunks_local(spec.to_json(), pending)
+            stream = _chunks_local(spec, inputs)
         else:
-            stream = _chunks_dask(spec.to_json(), pending, _client(scheduler, n_workers, stack))
+            inputs.clear()                  # workers rebuild their chunk's inputs from the spec
+            stream = _chunks_dask(spec_json, pending, _client(scheduler, n_workers, stack))
         for i, cols in stream:
             _atomic_write(_to_table(cols, {**meta, _META_CHUNK: str(i).encode()}), _part_path(parts, i))
             k = int(cols["run"].size)
