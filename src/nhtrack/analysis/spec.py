@@ -77,8 +77,8 @@ import numpy as np
 
 from ..control.references import CircleReference, LemniscateReference, PointReference, Reference
 from ..errors import ConfigError, NhtrackError
-from ..params import (O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR, O_NTH, O_NV, O_SEED, O_TAU,
-                      O_UMAX, AUVParams, PlantOptions)
+from ..params import (G_K2, G_K3, G_K4, G_K11, G_K22, N_PACKED_GAINS, O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR,
+                      O_NTH, O_NV, O_SEED, O_TAU, O_UMAX, AUVParams, PlantOptions)
 
 __all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS"]
 
@@ -519,7 +519,9 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
         raise _err(src, ", ".join(bad), "gains must be positive and finite")
     if "x0.theta0" in D:
         X0[:, 2] = heading_reference(spec.reference, X0, G[:, 0]) + D["x0.theta0"]
-    gains = np.column_stack([G[:, 0], np.zeros(N), np.zeros(N), G[:, 0], G[:, 1], G[:, 2], G[:, 3]])
+    gains = np.zeros((N, N_PACKED_GAINS))             # Gains.to_array() layout, K1 = k1 I
+    gains[:, G_K11] = gains[:, G_K22] = G[:, 0]
+    gains[:, G_K2], gains[:, G_K3], gains[:, G_K4] = G[:, 1], G[:, 2], G[:, 3]
     if PO[:, [O_NQ, O_NTH, O_NV, O_NR]].sum() > 0:
         PO[:, O_SEED] = noise_seeds(spec, start, stop)
     try:
