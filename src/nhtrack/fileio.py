@@ -1,0 +1,120 @@
+"""Files nhtrack writes: checked before a run, written atomically.
+
+Every output file (CSV results, figures, summaries, study tables) goes
+through :func:`atomic_write`: the data is written to a temporary file in the
+same directory, flushed to disk, and renamed over the target. A reader (or a
+``SIGKILL`` mid-write) therefore sees either the old file whole or the new file
+whole, never a truncated one. A failed or interrupted write removes its
+temporary file.
+
+:func:`check_output_path` is called at the boundary, *before* any work, so a
+bad ``--out`` fails in one line instead of after a long run.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> with tempfile.TemporaryDirectory() as d:
+...     p = pathlib.Path(d) / "a.txt"
+...     with atomic_write(p) as fh:
+...         _ = fh.write("hello")
+...     p.read_text(), sorted(x.name for x in pathlib.Path(d).iterdir())
+('hello', ['a.txt'])
+>>> check_output_path("/", "--out")
+Traceback (most recent call last):
+...
+nhtrack.errors.ParameterError: --out: '/' is a directory; give a file path
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+from .errors import ParameterError
+
+__all__ = ["atomic_write", "check_output_path", "fsync_dir", "TEMP_PREFIX"]
+
+#: temporary files start with this (and the target's name), so a cleaner can recognise them
+TEMP_PREFIX = ".nhtrack-tmp-"
+
+
+def fsync_dir(directory: Path) -> None:
+    """Flush a directory entry (after a rename) to disk; a no-op where unsupported."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def _target_mode(path: Path) -> int:
+    """Permission bits for the new file: the old file's, or 0o666 minus the umask."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path``; on success rename it over ``path``.
+
+    ``mode`` is ``"w"`` (text) or ``"wb"`` (binary); ``open_kw`` goes to
+    :func:`open` (``newline``, ``encoding``). On any exception, including
+    ``KeyboardInterrupt``, the temporary file is removed and ``path`` is left
+    as it was.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_write mode must be 'w' or 'wb' (got {mode!r})")
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=path.parent or Path("."))
+    try:
+        with os.fdopen(fd, mode, **open_kw) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, _target_mode(path))
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    fsync_dir(path.parent)
+
+
+def check_output_path(path: str | Path, what: str = "output") -> Path:
+    """Check that ``path`` can be written, before any work is done; return it as a Path.
+
+    Refuses, in one line naming ``what``: a directory; an existing target that
+    is not a regular file (``/dev/full``, a FIFO); a missing parent directory;
+    and a parent where no file can be created (it is tried, with a temporary
+    file that is removed at once).
+    """
+    p = Path(path)
+    if str(path) == "" or p.name in ("", ".", ".."):
+        raise ParameterError(f"{what}: {str(path)!r} is not a file name; give a file path")
+    if p.is_dir():
+        raise ParameterError(f"{what}: {str(p)!r} is a directory; give a file path")
+    if p.exists() and not p.is_file():
+        raise ParameterError(f"{what}: {str(p)!r} exists and is not a regular file; give a file path")
+    parent = p.parent
+    if not parent.is_dir():
+        raise ParameterError(f"{what}: directory {str(parent)!r} does not exist; create it first")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=TEMP_PREFIX, dir=parent)
+    except OSError as exc:
+        raise ParameterError(f"{what}: cannot create files in {str(parent)!r} "
+                             f"({exc.strerror or type(exc).__name__}); choose another path") from None
+    os.close(fd)
+    os.unlink(tmp)
+    return p
