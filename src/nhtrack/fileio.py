@@ -101,10 +101,10 @@ def check_output_path(path: str | Path, what: str = "output") -> Path:
     file that is removed at once).
     """
     p = Path(path)
-    if str(path) == "" or p.name in ("", ".", ".."):
-        raise ParameterError(f"{what}: {str(path)!r} is not a file name; give a file path")
     if p.is_dir():
         raise ParameterError(f"{what}: {str(p)!r} is a directory; give a file path")
+    if str(path) == "" or p.name in ("", ".", ".."):
+        raise ParameterError(f"{what}: {str(path)!r} is not a file name; give a file path")
     if p.exists() and not p.is_file():
         raise ParameterError(f"{what}: {str(p)!r} exists and is not a regular file; give a file path")
     parent = p.parent
