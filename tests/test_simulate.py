@@ -75,9 +75,11 @@ def test_terminal_hold_fast_arrival_reverses_instead_of_turning():
 
 
 def test_law_as_printed_at_exact_target_reports_singular():
+    """No sample can be evaluated: the result is empty (never NaN) and says why, with the fix."""
     res = simulate(ReducedPlant(), GeometricController(), PointReference(), [5, -5, 0, 0, 0], 5.0)
-    assert res.status == Status.SINGULAR and res.t.size == 1 and res.t_stop == 0.0
-    assert np.all(np.isfinite(res.q)) and np.isnan(res.uhat).all()
+    assert res.status == Status.SINGULAR and res.t.size == 0 and res.t_stop == 0.0
+    assert res.q.shape == (0, 3) and res.uhat.shape == (0, 2)
+    assert "starts on the target" in res.message and "TerminalHold" in res.message
     with pytest.raises(SimulationError, match="SINGULAR"):
         simulate(ReducedPlant(), GeometricController(), PointReference(), [5, -5, 0, 0, 0], 5.0,
                  raise_on_failure=True)

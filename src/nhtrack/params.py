@@ -43,12 +43,12 @@ N_PACKED_GAINS = 7
 
 
 def _finite(cls: str, name: str, value: Any) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
+    """``value`` as a finite float; strings and booleans are refused (``"3.5"`` and ``true`` are typos)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ParameterError(
             f"{cls}.{name} must be a real number (got {value!r}); pass a float"
-        ) from None
+        )
+    x = float(value)
     if not math.isfinite(x):
         raise ParameterError(f"{cls}.{name} must be finite (got {x}); pass a finite float")
     return x
@@ -123,6 +123,9 @@ class AUVParams:
             raise ParameterError(
                 f"{c}.l must be > 0 (got {self.l}); the lateral thrust arm l/2 sets alpha3"
             )
+        if self.Izz <= 0:
+            raise ParameterError(f"{c}.Izz must be > 0 (got {self.Izz}); pass the yaw inertia in kg m^2, "
+                                 "or leave it unset for the slender-rod value m l^2 / 12")
         for name, added, inertia in (("X_udot", self.X_udot, "m"), ("Y_vdot", self.Y_vdot, "m"),
                                      ("N_rdot", self.N_rdot, "Izz")):
             total = getattr(self, inertia)
@@ -325,6 +328,9 @@ class Gains:
 
     @staticmethod
     def _parse_k1(k1: Any) -> np.ndarray:
+        flat = np.ravel(np.asarray(k1, dtype=object))
+        if any(isinstance(x, (str, bytes, bool, np.bool_)) for x in flat):
+            raise ParameterError(f"Gains.k1 must be a number or a 2x2 matrix of numbers (got {k1!r})")
         try:
             a = np.asarray(k1, dtype=float)
         except (TypeError, ValueError):
@@ -427,7 +433,8 @@ class PlantOptions:
 
     def __post_init__(self) -> None:
         c = "PlantOptions"
-        u = float(self.u_max) if isinstance(self.u_max, (int, float)) else math.nan
+        u = math.nan if isinstance(self.u_max, (bool, np.bool_)) or not isinstance(
+            self.u_max, (int, float, np.integer, np.floating)) else float(self.u_max)
         if not (u > 0):
             raise ParameterError(f"{c}.u_max must be > 0 (got {self.u_max!r}); use inf for no thrust limit")
         object.__setattr__(self, "u_max", u)
@@ -447,10 +454,10 @@ class PlantOptions:
             raise ParameterError(f"{c}.noise_dt must be > 0 (got {ndt}); pass the noise knot spacing in s")
         object.__setattr__(self, "noise_dt", ndt)
         try:
-            cur = tuple(float(x) for x in self.current)
-        except (TypeError, ValueError):
+            cur = tuple(_finite(c, "current", x) for x in self.current)
+        except (TypeError, ParameterError):
             cur = ()
-        if len(cur) != 2 or not all(map(math.isfinite, cur)):
+        if len(cur) != 2:
             raise ParameterError(f"{c}.current must be two finite numbers (got {self.current!r}); pass (cx, cy)")
         object.__setattr__(self, "current", cur)
         s = self.seed

@@ -21,8 +21,10 @@ from ..control.geometric import GeometricController, lyapunov_V, lyapunov_W
 from ..control.references import Reference
 from ..control.terminal import NoTerminal, TerminalHold
 from ..errors import ParameterError
-from ..params import (MAX_SEED, N_PACKED_GAINS, N_PACKED_OPTIONS, N_PACKED_PARAMS, O_DMAX, O_NDT, O_NQ, O_NR,
-                      O_NTH, O_NV, O_SEED, O_TAU, O_UMAX, AUVParams, Gains, PlantOptions)
+from ..params import (G_K2, G_K3, G_K4, G_K11, G_K12, G_K21, G_K22, MAX_SEED, N_PACKED_GAINS, N_PACKED_OPTIONS,
+                      N_PACKED_PARAMS, O_DMAX, O_NDT, O_NQ, O_NR, O_NTH, O_NV, O_SEED, O_TAU, O_UMAX, P_A1, P_A2,
+                      P_A3, P_CSW, P_IA1, P_IA3, P_IM11, P_IM22, P_IM33, P_M11, P_M22, P_M33, AUVParams, Gains,
+                      PlantOptions)
 from . import engine
 from .plants import ConstrainedPlant, ReducedPlant, UnconstrainedPlant
 from .result import SimResult, Status
@@ -99,10 +101,11 @@ class EngineOptions:
             raise ParameterError(f"EngineOptions.method must be one of {sorted(engine.METHODS)} (got {self.method!r})")
         for k in ("rtol", "atol", "h", "bound"):
             v = getattr(self, k)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"EngineOptions.{k} must be a positive finite number (got {v!r})")
-        if int(self.max_steps) < 1:
-            raise ParameterError("EngineOptions.max_steps must be >= 1")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) \
+                or self.max_steps < 1:
+            raise ParameterError(f"EngineOptions.max_steps must be an integer >= 1 (got {self.max_steps!r})")
 
     @property
     def method_id(self) -> int:
@@ -248,7 +251,7 @@ def _to_result(t, X, MODE, Q3H, info, pk, pp, pc, g, rk, rp, po, plant_name) -> 
     sin_th, cos_th, thd = D[:, 9], D[:, 10], D[:, 11]
     ubar = D[:, 2:4]
     msg = "" if status == Status.OK else f"{_STATUS_TEXT[status]} at t={info[engine.I_TSTOP]:.6g}"
-    return SimResult(
+    return SimResult.finite(
         t=t.copy(), q=q.copy(), v=v.copy(), eta2=eta2.copy(), lam=D[:, 13].copy(), e1=D[:, 4:6].copy(),
         uhat=D[:, 0:2].copy(), ubar=ubar.copy(),
         u=np.column_stack([np.hypot(ubar[:, 0], ubar[:, 1]), np.arctan2(ubar[:, 1], ubar[:, 0])]),
@@ -288,7 +291,10 @@ def _option_rows(a: Any, N: int) -> np.ndarray:
 
 
 def _rows(name: str, a: Any, N: int | None, width: int) -> np.ndarray:
-    arr = np.asarray(a, dtype=float)
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be numbers, {width} per row (got {type(a).__name__})") from None
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != width:
@@ -396,21 +402,78 @@ class BatchResult:
                           _PLANT_NAMES[self.plant_kind])
 
 
+#: default largest memory of a batch's stored samples (states, modes, held headings) [bytes]
+MAX_BATCH_BYTES = 4 * 2**30
+
+
+def _check_param_rows(name: str, P: np.ndarray) -> np.ndarray:
+    """Packed AUV parameter rows (``AUVParams.to_array()``, layout ``P_*``) must describe a vehicle."""
+    def rows(ok: np.ndarray, what: str) -> None:
+        if not np.all(ok):
+            i = int(np.argmin(ok))
+            raise ParameterError(f"{name} row {i}: {what}; build rows with AUVParams(...).to_array()")
+    rows(np.all(P[:, [P_M11, P_M22, P_M33, P_A1, P_A2, P_A3]] > 0, axis=1),
+         "the inertias m11, m22, m33 and alpha1..3 (columns 0-5) must be > 0")
+    rows(np.isin(P[:, P_CSW], (-1.0, 1.0)), "column 9 (sway Coriolis sign) must be +1 or -1")
+    pairs = ((P_IM11, P_M11), (P_IM22, P_M22), (P_IM33, P_M33), (P_IA1, P_A1), (P_IA3, P_A3), (P_A1, P_M11),
+             (P_A2, P_M22))
+    for recip, base in pairs:
+        rows(np.abs(P[:, recip] * P[:, base] - 1.0) <= 1e-9,
+             f"column {recip} must be the reciprocal of column {base}")
+    return P
+
+
+def _check_gain_rows(name: str, G: np.ndarray) -> np.ndarray:
+    """Packed gain rows (``Gains.to_array()``): K1 with a positive-definite symmetric part, k2..k4 > 0."""
+    a, d = G[:, G_K11], G[:, G_K22]
+    b = 0.5 * (G[:, G_K12] + G[:, G_K21])
+    for ok, what in (((a > 0) & (a * d - b * b > 0), "K1 (columns 0-3) must have a positive-definite symmetric part"),
+                     (np.all(G[:, [G_K2, G_K3, G_K4]] > 0, axis=1), "k2, k3, k4 (columns 4-6) must be > 0")):
+        if not np.all(ok):
+            raise ParameterError(f"{name} row {int(np.argmin(ok))}: {what}; build rows with Gains(...).to_array()")
+    return G
+
+
+def _tolerances(terminal_tol: Any, N: int) -> np.ndarray:
+    try:
+        tol = np.asarray(terminal_tol, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"terminal_tol must be a number or N = {N} numbers (got {terminal_tol!r})") from None
+    if tol.ndim > 1 or (tol.ndim == 1 and tol.size not in (1, N)):
+        raise ParameterError(f"terminal_tol must be a number or N = {N} numbers (got shape {tol.shape})")
+    tol = np.broadcast_to(tol.ravel() if tol.ndim else tol, (N,)).copy()
+    if np.any(tol < 0) or not np.all(np.isfinite(tol)):
+        raise ParameterError("terminal_tol must be finite and >= 0 (0 disables the terminal hold)")
+    return tol
+
+
+def _check_size(N: int, M: int, nx: int, max_bytes: int) -> None:
+    """Refuse a batch whose stored samples would exceed ``max_bytes`` (computed in Python ints)."""
+    need = int(N) * int(M) * (8 * int(nx) + 9)
+    if need > max_bytes:
+        raise ParameterError(f"the batch would store {N} runs x {M} samples = {need / 2**30:.3g} GiB, above the "
+                             f"limit of {max_bytes / 2**30:.3g} GiB; coarsen dt_out, split the batch, or raise "
+                             "max_bytes")
+
+
 def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_params: Any = None,
                    gains: Any = None, reference: Reference | None = None, ref_params: Any = None,
                    terminal_tol: Any = 0.0, release: float = 10.0, plant: str = "reduced",
                    plant_options: Any = None, dt_out: float = 0.01, t_eval=None,
-                   options: EngineOptions = EngineOptions()) -> BatchResult:
+                   options: EngineOptions = EngineOptions(), max_bytes: int = MAX_BATCH_BYTES) -> BatchResult:
     """N closed-loop runs in parallel on the compiled engine.
 
     Parameters
     ----------
     x0 : array (N, 5)
         Initial states ``(q1, q2, q3, v1, v2)`` (on the constraint for the constrained plant).
-    plant_params, controller_params : AUVParams, list of AUVParams, or array (1 or N, 10)
-        Packed parameters (``AUVParams.to_array()``) of the plant and of the
-        controller's model; default the paper's values for both.
+    plant_params, controller_params : AUVParams, list of AUVParams, or array (1 or N, 15)
+        Packed parameters (``AUVParams.to_array()``, 15 columns) of the plant
+        and of the controller's model; default the paper's values for both.
+        Rows are checked: positive inertias, consistent reciprocals.
     gains : Gains, list of Gains, or array (1 or N, 7)
+        Packed gains (``Gains.to_array()``); K1 must have a positive-definite
+        symmetric part and k2, k3, k4 must be positive.
     reference : Reference
         Fixes the family (point, circle, lemniscate, spline) and default parameters;
         ``ref_params`` (1 or N rows) overrides them per run.
@@ -420,6 +483,9 @@ def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_p
     plant_options : PlantOptions, list of PlantOptions, or array (1 or N, 11)
         Thrust limits, actuator lag, measurement noise (with its seed) and
         current per run (:meth:`PlantOptions.to_array` layout); default none.
+    max_bytes : int
+        Refuse (before any run) a batch whose stored samples would take more
+        memory than this (default :data:`MAX_BATCH_BYTES`, 4 GiB).
 
     Returns
     -------
@@ -432,20 +498,23 @@ def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_p
         raise ParameterError(f"plant must be one of {sorted(engine.PLANT_KINDS)} (got {plant!r})")
     pk = engine.PLANT_KINDS[plant]
     default = AUVParams().to_array()
-    PP = _rows("plant_params", _pack(plant_params if plant_params is not None else default, AUVParams,
-                                     N_PACKED_PARAMS), N, N_PACKED_PARAMS)
-    PC = _rows("controller_params", _pack(controller_params if controller_params is not None else default,
-                                          AUVParams, N_PACKED_PARAMS), N, N_PACKED_PARAMS)
-    GG = _rows("gains", _pack(gains if gains is not None else Gains(), Gains, N_PACKED_GAINS), N, N_PACKED_GAINS)
+    PP = _check_param_rows("plant_params", _rows("plant_params", _pack(
+        plant_params if plant_params is not None else default, AUVParams, N_PACKED_PARAMS), N, N_PACKED_PARAMS))
+    PC = _check_param_rows("controller_params", _rows("controller_params", _pack(
+        controller_params if controller_params is not None else default, AUVParams, N_PACKED_PARAMS), N,
+        N_PACKED_PARAMS))
+    GG = _check_gain_rows("gains", _rows("gains", _pack(gains if gains is not None else Gains(), Gains,
+                                                        N_PACKED_GAINS), N, N_PACKED_GAINS))
     if reference is None:
         raise ParameterError("simulate_batch needs a reference (it fixes the family)")
     rk, rp0 = reference_kind(reference)
     RP = _rows("ref_params", ref_params if ref_params is not None else rp0, N, rp0.size)
-    TOL = np.broadcast_to(np.asarray(terminal_tol, dtype=float), (N,)).copy()
-    if np.any(TOL < 0) or not np.all(np.isfinite(TOL)):
-        raise ParameterError("terminal_tol must be finite and >= 0")
+    TOL = _tolerances(terminal_tol, N)
     if np.any(TOL > 0) and rk != 0:
         raise ParameterError("terminal_tol > 0 needs a point reference")
+    if isinstance(release, bool) or not isinstance(release, (int, float)) or not (math.isfinite(release)
+                                                                                 and release > 1):
+        raise ParameterError(f"release must be a number > 1 (got {release!r})")
     REL = np.full(N, float(release))
     PO = _option_rows(plant_options, N)
     grid = _grid(t_final, dt_out, t_eval)
@@ -456,6 +525,7 @@ def simulate_batch(x0, t_final: float, *, plant_params: Any = None, controller_p
     nx = X0.shape[1]
     full = lambda a: _per_run(a, N)  # noqa: E731
     M = grid.size
+    _check_size(N, M, nx, max_bytes)
     X = np.zeros((N, M, nx))
     MODE = np.zeros((N, M), np.int8)
     Q3H = np.zeros((N, M))

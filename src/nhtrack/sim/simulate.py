@@ -21,11 +21,15 @@ from scipy import integrate, optimize
 
 from ..control.geometric import ControllerState, GeometricController
 from ..control.references import Reference, as_reference
-from ..errors import ParameterError, SimulationError
+from ..errors import InvalidReferenceError, ParameterError, SimulationError
 from .plants import ConstrainedPlant, ReducedPlant, SymbolicPlant
 from .result import SimResult, Status
 
-__all__ = ["simulate", "ScipyIntegrator", "output_grid"]
+__all__ = ["simulate", "ScipyIntegrator", "output_grid", "SimulationInterrupted", "MAX_SAMPLES",
+           "DEFAULT_MAX_STEPS"]
+
+#: default step budget of :class:`ScipyIntegrator` (and the CLI's ``--max-steps``)
+DEFAULT_MAX_STEPS = 150_000
 
 _SOLVERS = {"RK23": integrate.RK23, "RK45": integrate.RK45, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
@@ -44,14 +48,16 @@ class ScipyIntegrator:
     max_step : float
         Largest step [s].
     max_steps : int
-        Step budget; a run that exhausts it ends with ``Status.MAX_STEPS``.
+        Step budget; a run that exhausts it ends with ``Status.MAX_STEPS``. The
+        default, 150,000, ends a hopeless (stiff or chattering) run in about a
+        minute on one core, while the paper's 20 s circle needs about 450 steps.
     """
 
     method: str = "DOP853"
     rtol: float = 1e-9
     atol: float = 1e-12
     max_step: float = math.inf
-    max_steps: int = 2_000_000
+    max_steps: int = DEFAULT_MAX_STEPS
 
     def __post_init__(self) -> None:
         if self.method not in _SOLVERS:
@@ -59,26 +65,54 @@ class ScipyIntegrator:
                                  f"choose one of {', '.join(_SOLVERS)}")
         for name in ("rtol", "atol", "max_step"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v > 0) or math.isnan(v):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and v > 0) or math.isnan(v):
                 raise ParameterError(f"ScipyIntegrator.{name} must be > 0 (got {v!r})")
         if self.rtol < 1e-14:
             raise ParameterError(f"ScipyIntegrator.rtol must be >= 1e-14 (got {self.rtol}); "
                                  "tighter tolerances are below double precision")
-        if int(self.max_steps) < 1:
-            raise ParameterError(f"ScipyIntegrator.max_steps must be >= 1 (got {self.max_steps})")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) \
+                or self.max_steps < 1:
+            raise ParameterError(f"ScipyIntegrator.max_steps must be an integer >= 1 (got {self.max_steps!r})")
 
     def solver(self, fun, t0: float, x0: np.ndarray, t_bound: float):
         return _SOLVERS[self.method](fun, t0, x0, t_bound, rtol=self.rtol, atol=self.atol,
                                      max_step=self.max_step)
 
 
-def output_grid(t_final: float, dt_out: float, t0: float = 0.0) -> np.ndarray:
-    """Uniform grid ``t0, t0 + dt, ..., t_final`` (t_final always included)."""
+#: default largest number of output samples of one run (about 0.4 GB in memory, 0.4 GB of CSV)
+MAX_SAMPLES = 1_000_000
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name} must be a real number (got {value!r})")
+    return float(value)
+
+
+def output_grid(t_final: float, dt_out: float, t0: float = 0.0, *, max_samples: int = MAX_SAMPLES) -> np.ndarray:
+    """Uniform grid ``t0, t0 + dt, ..., t_final`` (t_final always included).
+
+    The size is computed first, in Python integers: a grid of more than
+    ``max_samples`` points is refused before anything is allocated.
+
+    Examples
+    --------
+    >>> output_grid(1.0, 0.25).tolist()
+    [0.0, 0.25, 0.5, 0.75, 1.0]
+    >>> output_grid(1e12, 0.01)
+    Traceback (most recent call last):
+    ...
+    nhtrack.errors.ParameterError: t_final / dt_out asks for 100000000000001 samples, above the limit of 1000000; raise max_samples (CLI --max-samples) or coarsen dt_out
+    """
+    t_final, dt_out = _real("t_final", t_final), _real("dt_out", dt_out)
     if not (math.isfinite(t_final) and t_final > t0):
         raise ParameterError(f"t_final must be finite and > {t0} (got {t_final})")
     if not (math.isfinite(dt_out) and dt_out > 0):
         raise ParameterError(f"dt_out must be positive and finite (got {dt_out})")
     n = int(math.floor((t_final - t0) / dt_out + 1e-9))
+    if n + 1 > max_samples:
+        raise ParameterError(f"t_final / dt_out asks for {n + 1} samples, above the limit of {max_samples}; "
+                             "raise max_samples (CLI --max-samples) or coarsen dt_out")
     g = t0 + dt_out * np.arange(n + 1)
     if t_final - g[-1] > 1e-9 * dt_out:
         g = np.append(g, t_final)
@@ -120,6 +154,7 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
              reference: Any, x0: Any, t_final: float, *, dt_out: float = 0.01,
              t_eval: np.ndarray | None = None, integrator: ScipyIntegrator | None = None,
              divergence_bound: float = 1e6, raise_on_failure: bool = False,
+             max_samples: int = MAX_SAMPLES, progress: bool = False,
              meta: dict[str, Any] | None = None) -> SimResult:
     """Simulate one closed loop from ``t = 0`` to ``t_final``.
 
@@ -143,6 +178,24 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
     raise_on_failure : bool
         Raise :class:`~nhtrack.errors.SimulationError` instead of returning a
         result with a failure status.
+    max_samples : int
+        Refuse (:class:`~nhtrack.errors.ParameterError`, before any work) a
+        grid of more output samples than this (default :data:`MAX_SAMPLES`).
+    progress : bool
+        Show a progress bar over simulated time on stderr once the run has
+        taken more than 2 s.
+
+    Returns
+    -------
+    SimResult
+        Every sample is finite. A run that stops early (diverged, law
+        undefined, step budget, a reference that fails) keeps the samples
+        before the stop and says why in ``status``, ``message`` and ``t_stop``.
+
+    Raises
+    ------
+    SimulationInterrupted
+        On Ctrl-C; it carries the samples computed so far as ``.result``.
 
     Examples
     --------
@@ -158,7 +211,7 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
     if controller.terminal.requires_constant_reference and not ref.is_constant:
         raise ParameterError(f"terminal policy {type(controller.terminal).__name__} needs a constant "
                              "reference (a point); use NoTerminal for moving references")
-    grid = output_grid(t_final, dt_out) if t_eval is None else _check_grid(t_eval)
+    grid = output_grid(t_final, dt_out, max_samples=max_samples) if t_eval is None else _check_grid(t_eval)
     if getattr(plant, "is_dae", False):
         from .dae import simulate_dae
         return simulate_dae(plant, controller, ref, x0, grid, integrator=integrator,
@@ -166,65 +219,114 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
     if not isinstance(integrator, ScipyIntegrator):
         raise ParameterError(f"plant {plant.name!r} is an ODE: pass a ScipyIntegrator "
                              f"(got {type(integrator).__name__})")
-    x = plant.initial_state(x0)
-    loop = _Loop(plant, controller, ref)
-    X = np.empty((grid.size, x.size))
-    modes = np.zeros(grid.size, dtype=np.int64)
-    holds = np.zeros(grid.size)
-    X[0], k = x, 1
-    t = float(grid[0])
-    status, message, t_stop, events, n_steps = Status.OK, "", float(grid[-1]), [], 0
-
-    if loop.guard(t, x, loop.state) <= 0:       # starts inside the terminal set
-        loop.state = controller.terminal.on_event(loop.heading(t, x), loop.state)
-        events.append((t, loop.state.mode))
-    modes[0], holds[0] = loop.state
+    run = _Run(plant, controller, ref, grid, plant.initial_state(x0))
+    from tqdm.auto import tqdm
+    bar = tqdm(total=float(grid[-1]), unit="s", desc="simulate", delay=2.0, disable=not progress,
+               bar_format="{l_bar}{bar}| t = {n:.3g} / {total:.3g} s [{elapsed}<{remaining}]")
     try:
-        solver = integrator.solver(loop, t, x, float(grid[-1]))
-    except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
-        return _finish(grid[:1], X[:1], modes[:1], holds[:1], plant, controller, ref,
-                       Status.SINGULAR, f"law undefined at t={t:.6g}: {exc}", t, events, 0, loop,
+        status, message, t_stop = run.integrate(integrator, divergence_bound, bar)
+    except KeyboardInterrupt:
+        partial = run.finish(Status.FAILED, f"interrupted at t={run.t:.6g}", run.t, False, meta)
+        raise SimulationInterrupted(partial) from None
+    finally:
+        bar.close()
+    return run.finish(status, message, t_stop, raise_on_failure, meta)
+
+
+class SimulationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`simulate`; ``result`` holds the samples computed before it."""
+
+    def __init__(self, result: SimResult) -> None:
+        super().__init__(f"simulation interrupted at t={result.t_stop:.6g}")
+        self.result = result
+
+
+class _Run:
+    """One SciPy run as it advances: the samples written so far, the events, the steps."""
+
+    def __init__(self, plant, controller: GeometricController, ref: Reference, grid: np.ndarray,
+                 x: np.ndarray) -> None:
+        self.loop = _Loop(plant, controller, ref)
+        self.plant, self.ctrl, self.ref, self.grid, self.x0 = plant, controller, ref, grid, x
+        self.X = np.empty((grid.size, x.size))
+        self.modes = np.zeros(grid.size, dtype=np.int64)
+        self.holds = np.zeros(grid.size)
+        self.X[0], self.k, self.t = x, 1, float(grid[0])
+        self.events: list[tuple[float, int]] = []
+        self.n_steps = 0
+
+    def finish(self, status: Status, message: str, t_stop: float, raise_on_failure: bool, meta) -> SimResult:
+        k = self.k
+        return _finish(self.grid[:k], self.X[:k], self.modes[:k], self.holds[:k], self.plant, self.ctrl,
+                       self.ref, status, message, t_stop, self.events, self.n_steps, self.loop,
                        raise_on_failure, meta)
-    g_old = loop.guard(t, x, loop.state)
-    while k < grid.size:
-        t_old = solver.t
+
+    def integrate(self, integrator: ScipyIntegrator, divergence_bound: float, bar) -> tuple[Status, str, float]:
+        """Step to the end of the grid; returns ``(status, message, t_stop)``."""
         try:
-            step_msg = solver.step()
+            return self._integrate(integrator, divergence_bound, bar)
+        except InvalidReferenceError as exc:       # a user reference failed: keep what was computed
+            return Status.FAILED, str(exc), self.t
+
+    def _integrate(self, integrator: ScipyIntegrator, divergence_bound: float, bar) -> tuple[Status, str, float]:
+        loop, grid, x, t = self.loop, self.grid, self.x0, self.t
+        if loop.guard(t, x, loop.state) <= 0:       # starts inside the terminal set
+            loop.state = self.ctrl.terminal.on_event(loop.heading(t, x), loop.state)
+            self.events.append((t, loop.state.mode))
+        self.modes[0], self.holds[0] = loop.state
+        try:
+            solver = integrator.solver(loop, t, x, float(grid[-1]))
         except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
-            status, t_stop = Status.SINGULAR, t_old
-            message = f"control law undefined near t={t_old:.6g} (|w| = 0): {type(exc).__name__}"
-            break
-        n_steps += 1
-        if solver.status == "failed":
-            status, t_stop, message = Status.FAILED, t_old, f"integrator failed at t={t_old:.6g}: {step_msg}"
-            break
-        y_new = solver.y
-        if not np.all(np.isfinite(y_new)) or np.max(np.abs(y_new)) > divergence_bound:
-            status, t_stop = Status.DIVERGED, solver.t
-            message = f"state diverged at t={solver.t:.6g} (bound {divergence_bound:g})"
-            break
-        dense = solver.dense_output()
-        g_new = loop.guard(solver.t, y_new, loop.state)
-        if g_old > 0 >= g_new:                   # terminal event inside this step
-            te = optimize.brentq(lambda s: loop.guard(s, dense(s), loop.state), t_old, solver.t,
-                                 xtol=1e-13, rtol=4 * np.finfo(float).eps)
-            k = _fill(grid, k, te, dense, X, modes, holds, loop.state)
-            xe = dense(te)
-            loop.state = controller.terminal.on_event(loop.heading(te, xe), loop.state)
-            events.append((te, loop.state.mode))
-            solver = integrator.solver(loop, te, xe, float(grid[-1]))
-            g_old = loop.guard(te, xe, loop.state)
-            continue
-        g_old = g_new
-        k = _fill(grid, k, solver.t, dense, X, modes, holds, loop.state)
-        if solver.status == "finished":
-            break
-        if n_steps >= integrator.max_steps:
-            status, t_stop = Status.MAX_STEPS, solver.t
-            message = f"step budget {integrator.max_steps} exhausted at t={solver.t:.6g}"
-            break
-    return _finish(grid[:k], X[:k], modes[:k], holds[:k], plant, controller, ref, status, message,
-                   t_stop, events, n_steps, loop, raise_on_failure, meta)
+            self.k = 0
+            return Status.SINGULAR, _start_failure(self.ref, x, exc), t
+        g_old = loop.guard(t, x, loop.state)
+        while self.k < grid.size:
+            t_old = self.t = solver.t
+            try:
+                step_msg = solver.step()
+            except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
+                return (Status.SINGULAR, f"control law undefined near t={t_old:.6g} (|w| = 0): "
+                        f"{type(exc).__name__}", t_old)
+            self.n_steps += 1
+            if solver.status == "failed":
+                return Status.FAILED, f"integrator failed at t={t_old:.6g}: {step_msg}", t_old
+            y_new = solver.y
+            if not np.all(np.isfinite(y_new)) or np.max(np.abs(y_new)) > divergence_bound:
+                return Status.DIVERGED, f"state diverged at t={solver.t:.6g} (bound {divergence_bound:g})", solver.t
+            bar.update(solver.t - bar.n)
+            dense = solver.dense_output()
+            g_new = loop.guard(solver.t, y_new, loop.state)
+            if g_old > 0 >= g_new:                   # terminal event inside this step
+                te = optimize.brentq(lambda s: loop.guard(s, dense(s), loop.state), t_old, solver.t,
+                                     xtol=1e-13, rtol=4 * np.finfo(float).eps)
+                self.k = _fill(grid, self.k, te, dense, self.X, self.modes, self.holds, loop.state)
+                xe = dense(te)
+                loop.state = self.ctrl.terminal.on_event(loop.heading(te, xe), loop.state)
+                self.events.append((te, loop.state.mode))
+                solver = integrator.solver(loop, te, xe, float(grid[-1]))
+                g_old = loop.guard(te, xe, loop.state)
+                continue
+            g_old = g_new
+            self.k = _fill(grid, self.k, solver.t, dense, self.X, self.modes, self.holds, loop.state)
+            self.t = solver.t
+            if solver.status == "finished":
+                break
+            if self.n_steps >= integrator.max_steps:
+                return (Status.MAX_STEPS, f"step budget {integrator.max_steps} exhausted at t={solver.t:.6g}; "
+                        "raise max_steps (CLI --max-steps) or loosen the tolerances", solver.t)
+        return Status.OK, "", float(grid[-1])
+
+
+def _start_failure(ref: Reference, x: np.ndarray, exc: BaseException) -> str:
+    """Why the law cannot be evaluated at the start, with the fix when it is the known case."""
+    if ref.is_constant:
+        y = ref.evaluate(0.0)
+        if x[0] == y[0] and x[1] == y[1]:
+            return ("the law as printed is undefined at the start: the vehicle starts on the target of a "
+                    "constant reference, where w = 0 and the heading reference angle(w) has no value; "
+                    "use a terminal policy (TerminalHold, CLI --terminal hold)")
+    return (f"control law undefined at t=0 ({type(exc).__name__}): w = y_r' - K1 e1 vanishes at the start, "
+            "so the heading reference angle(w) has no value; start elsewhere")
 
 
 def _check_grid(t_eval) -> np.ndarray:
@@ -248,10 +350,10 @@ def _finish(t, X, modes, holds, plant, controller, ref, status, message, t_stop,
     """Evaluate the controller's series on the stored states and build the result.
 
     ``lam`` overrides the reaction force (the DAE path passes the solver's
-    algebraic variable instead of the eliminated formula).
+    algebraic variable instead of the eliminated formula). A sample where the
+    law or the reference cannot be evaluated, or gives a non-finite value,
+    ends the result there (:meth:`SimResult.finite`): results never hold NaN.
     """
-    if status != Status.OK and raise_on_failure:
-        raise SimulationError(f"{status.name}: {message}")
     n = t.size
     q, v, eta2 = plant.split(X)
     measure = getattr(plant, "measure", None)
@@ -259,33 +361,42 @@ def _finish(t, X, modes, holds, plant, controller, ref, status, message, t_stop,
     cols = {k: np.empty((n, 2)) for k in ("e1", "uhat", "ubar", "u")}
     sc = {k: np.empty(n) for k in ("lam", "v1r", "q3r", "theta", "theta_dot", "V", "W", "w_norm")}
     for i in range(n):
-        qm, vm, em = (q[i].tolist(), v[i].tolist(), float(eta2[i])) if measure is None else \
-            measure(t[i], X[i].tolist())
         try:
-            out = controller.evaluate(t[i], qm, vm, em, ref.evaluate(float(t[i])),
-                                      ControllerState(int(modes[i]), float(holds[i])))
-        except ZeroDivisionError:   # |w| = 0 exactly: the law is undefined here (status SINGULAR)
-            for key in cols:
-                cols[key][i] = np.nan
-            for key in sc:
-                sc[key][i] = np.nan
             r = ref.evaluate(float(t[i]))
-            cols["e1"][i] = (q[i, 0] - r[0], q[i, 1] - r[1])
-            continue
+            qm, vm, em = (q[i].tolist(), v[i].tolist(), float(eta2[i])) if measure is None else \
+                measure(t[i], X[i].tolist())
+            out = controller.evaluate(t[i], qm, vm, em, r, ControllerState(int(modes[i]), float(holds[i])))
+        except (ZeroDivisionError, OverflowError, InvalidReferenceError) as exc:
+            if status == Status.OK or t[i] < t_stop:
+                status, t_stop, message = _sample_failure(exc, float(t[i]))
+            n = i
+            break
         for key in cols:
             cols[key][i] = getattr(out, key)
-        if measure is not None:                 # the law saw the measurement; report the true error
-            r = ref.evaluate(float(t[i]))
-            cols["e1"][i] = (q[i, 0] - r[0], q[i, 1] - r[1])
+        cols["e1"][i] = (q[i, 0] - r[0], q[i, 1] - r[1])     # the true error (the law may see noise)
         if applied is not None:
             applied[i] = plant.applied(X[i], out.ubar)
         for key in ("v1r", "q3r", "theta", "theta_dot", "V", "W", "w_norm"):
             sc[key][i] = getattr(out, key)
-        sc["lam"][i] = plant.reaction(X[i], out.ubar) if lam is None else np.nan
+        sc["lam"][i] = plant.reaction(X[i], out.ubar) if lam is None else 0.0
     if lam is not None:
-        sc["lam"] = np.asarray(lam, dtype=float)[:n].copy()
-    return SimResult(t=t.copy(), q=q.copy(), v=v.copy(), eta2=np.array(eta2, dtype=float).copy(),
-                     **cols, **sc, mode=modes.copy(), constraint_error=np.array(plant.constraint_error(X), dtype=float),
-                     ubar_applied=applied, status=status, message=message,
-                     t_stop=t_stop, events=events, n_steps=n_steps, n_rhs=getattr(loop, "n_rhs", 0),
-                     meta=dict(meta or {}, plant=plant.name))
+        sc["lam"] = np.asarray(lam, dtype=float)[:t.size].copy()
+    ce = np.array(plant.constraint_error(X), dtype=float)
+    keep = slice(0, n)
+    res = SimResult.finite(
+        t=t[keep].copy(), q=q[keep].copy(), v=v[keep].copy(), eta2=np.array(eta2, dtype=float)[keep].copy(),
+        **{k: a[keep] for k, a in cols.items()}, **{k: a[keep] for k, a in sc.items()},
+        mode=modes[keep].copy(), constraint_error=ce[keep],
+        ubar_applied=None if applied is None else applied[keep], status=status, message=message,
+        t_stop=t_stop, events=[e for e in events if e[0] <= t_stop], n_steps=n_steps,
+        n_rhs=getattr(loop, "n_rhs", 0), meta=dict(meta or {}, plant=plant.name))
+    if res.status != Status.OK and raise_on_failure:
+        raise SimulationError(f"{res.status.name}: {res.message}")
+    return res
+
+
+def _sample_failure(exc: BaseException, t: float) -> tuple[Status, float, str]:
+    """Status, time and message of a sample whose outputs cannot be evaluated."""
+    if isinstance(exc, InvalidReferenceError):
+        return Status.FAILED, t, str(exc)
+    return Status.SINGULAR, t, f"control law undefined at t={t:.6g} (|w| = 0): {type(exc).__name__}"
