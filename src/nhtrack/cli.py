@@ -1,36 +1,90 @@
 """Command-line interface: ``nhtrack simulate``, ``study``, ``reproduce``, ``derive``.
 
-Every bad argument gives one line on stderr, ``nhtrack: error: ...``, and exit
-code 2. A simulation that ends early (diverged, singular, step budget) still
-writes the rows it computed, reports the status on stderr and exits with 3.
-Ctrl-C exits with 130; an interrupted study keeps its finished chunks.
+Exit codes (also in ``nhtrack --help``):
+
+* 0: done (for ``simulate``, the integration reached the horizon; whether
+  the vehicle tracked is reported on stderr);
+* 2: bad input (one line on stderr, ``nhtrack: error: ...``); nothing is
+  written, and no existing file is touched;
+* 3: a simulation stopped early (diverged, law undefined, step budget, a
+  reference that failed): the rows computed are written, and stderr says why;
+* 130: interrupted (Ctrl-C); ``simulate`` writes the rows computed so far, an
+  interrupted study keeps its finished chunks.
+
+Every output file is checked before any work and written atomically.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import re
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from . import __version__
 from .control.geometric import GeometricController
 from .control.references import CallableReference
 from .control.terminal import TERMINAL_POLICIES
-from .errors import InvalidReferenceError, NhtrackError
+from .errors import NhtrackError
+from .fileio import check_output_path
 from .params import AUVParams, Gains, PlantOptions, load_params_toml, parse_floats
 from .scenarios import SCENARIOS, get_scenario
 from .sim import PLANTS, DAEPlant, IdasIntegrator, ScipyIntegrator, ShapedPlant, simulate
+from .sim.result import DEFAULT_TRACKING_TOL, SimResult
+from .sim.simulate import DEFAULT_MAX_STEPS, MAX_SAMPLES, SimulationInterrupted
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
 
+EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_SIM_FAILED = 3
 EXIT_INTERRUPTED = 130
 
+EXIT_CODES = f"""exit codes:
+  {EXIT_OK}    done (simulate: integration reached the horizon; the tracking verdict is on stderr)
+  {EXIT_USAGE}    bad input: one line on stderr, nothing written
+  {EXIT_SIM_FAILED}    simulation stopped early: its rows are written, stderr says why
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C): simulate writes its rows so far; a study keeps its chunks"""
+
+STUDY_FORMAT = """study file format (TOML; full reference: the docstring of nhtrack.analysis.spec,
+examples in the project's studies/ folder):
+  [study]
+  name = "mc"             # names the results
+  design = "random"       # or "grid" (each range then needs its n, and [study] has no n)
+  n = 1000                # the runs of a random design
+  t_final = 30.0
+  [scenario]
+  reference = "circle"    # point, circle, lemniscate
+  plant = "constrained"   # reduced, constrained, unconstrained
+  [vary]
+  "plant.D_r" = { range = [-0.3, 0.3] }    # relative error of the plant's yaw drag
+  "x0.q3" = { normal = [0.0, 0.5] }         # initial heading [rad]"""
+
+# A value that starts like a negative number ("-1,0,0,0,0", "-.5", "-inf") is a value, not an option.
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Show each option's default (where it has a value), keep the epilogs' line breaks."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in text or not action.option_strings:
+            return text
+        return f"{text} (default: %(default)s)"
+
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors."""
+    """argparse with one-line errors and negative numbers accepted as values."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message: str):  # type: ignore[override]
         raise _UsageError(message)
@@ -40,72 +94,136 @@ class _UsageError(Exception):
     pass
 
 
-def _positive(name: str):
-    def conv(text: str) -> float:
-        x = parse_floats(text, 1, name)[0]
-        if x <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be > 0 (got {text})")
-        return x
+def _wrap(text: str) -> str:
+    return textwrap.fill(text, 79)
+
+
+def _number(name: str, *, positive: bool = True, integer: bool = False):
+    """An argparse type: a finite number (positive, integer), with a message that names the option."""
+    def conv(text: str):
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not math.isfinite(x):
+            raise argparse.ArgumentTypeError(f"must be finite (got {text})")
+        if integer and x != int(x):
+            raise argparse.ArgumentTypeError(f"must be an integer (got {text})")
+        if positive and x <= 0:
+            raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
+        return int(x) if integer else x
+    conv.__name__ = name            # argparse names the type in its fallback message
     return conv
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="nhtrack", description="Position tracking of nonholonomic vehicles (planar AUV).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = _Parser(prog="nhtrack", description="Position tracking of nonholonomic vehicles (planar AUV).",
+                epilog=EXIT_CODES)
+    p.add_argument("--version", action="version", version=f"nhtrack {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    _add_simulate(sub)
+    _add_study(sub)
+    _add_reproduce(sub)
+    _add_derive(sub)
+    return p
 
-    s = sub.add_parser("simulate", help="simulate one closed loop and write a CSV")
+
+def _add_simulate(sub) -> None:
+    s = sub.add_parser("simulate", help="simulate one closed loop and write a CSV", epilog=EXIT_CODES,
+                       description=_wrap("Simulate one closed loop (SciPy, or IDAS for --plant dae) and "
+                                         "write its series to a CSV."))
     src = s.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scenario", choices=sorted(SCENARIOS), help="a built-in reference")
+    src.add_argument("--scenario", choices=sorted(SCENARIOS),
+                     help="a built-in reference: point (5, -5), circle (5 cos t, 5 sin t), lemniscate")
     src.add_argument("--reference", metavar="MODULE:CALLABLE",
                      help="a callable t -> (y, y', y'', y''') of four length-2 sequences")
-    s.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4")
-    s.add_argument("--x0", default=None, metavar="q1,q2,q3,v1,v2", help="default: all zero")
-    s.add_argument("--t-final", type=_positive("--t-final"), default=None, metavar="T")
-    s.add_argument("--dt-out", type=_positive("--dt-out"), default=0.01, metavar="DT")
+    s.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4",
+                   help="outer-loop k1, speed k2 and heading k3, k4 gains of (28), (33), (36)")
+    s.add_argument("--x0", default=None, metavar="q1,q2,q3,v1,v2",
+                   help="initial state: position [m], heading [rad], surge speed [m/s], yaw rate [rad/s]; "
+                        "default: the scenario's (all zero)")
+    s.add_argument("--t-final", type=_number("--t-final"), default=None, metavar="T",
+                   help="horizon [s]; default: 20 for point, circle and --reference, 40 for lemniscate")
+    s.add_argument("--dt-out", type=_number("--dt-out"), default=0.01, metavar="DT",
+                   help="output spacing [s] (rows of the CSV)")
+    s.add_argument("--max-samples", type=_number("--max-samples", integer=True), default=MAX_SAMPLES,
+                   metavar="N", help="refuse a run of more than N output rows (T / DT)")
     s.add_argument("--plant", choices=sorted(PLANTS), default="reduced",
-                   help="reduced (24)-(25); constrained (6) as an ODE; dae: (6) by IDAS (needs nhtrack[dae])")
+                   help="reduced: (18), (20); constrained: (6) as an ODE, lambda eliminated; unconstrained: "
+                        "sway only damped (no constraint); dae: (6) by IDAS (needs nhtrack[dae])")
     s.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
-                   help="AUV parameters (plant and controller model)")
+                   help="AUV parameters (plant and controller model), fields of AUVParams at top level or "
+                        "under [auv]")
     s.add_argument("--terminal", choices=sorted(TERMINAL_POLICIES), default="none",
                    help="none = the law as printed; hold = nhtrack's terminal hold (points only)")
-    s.add_argument("--terminal-tol", type=_positive("--terminal-tol"), default=1e-3, metavar="TOL")
-    s.add_argument("--rtol", type=_positive("--rtol"), default=1e-9, metavar="R")
-    s.add_argument("--atol", type=_positive("--atol"), default=1e-12, metavar="A")
-    s.add_argument("--out", type=Path, required=True, metavar="FILE.csv")
+    s.add_argument("--terminal-tol", type=_number("--terminal-tol"), default=None, metavar="TOL",
+                   help="|e1| [m] at which --terminal hold switches to hold; default 1e-3")
+    s.add_argument("--rtol", type=_number("--rtol"), default=1e-9, metavar="R",
+                   help="relative tolerance of the integrator (DOP853, or IDAS for --plant dae)")
+    s.add_argument("--atol", type=_number("--atol"), default=1e-12, metavar="A",
+                   help="absolute tolerance of the integrator")
+    s.add_argument("--max-steps", type=_number("--max-steps", integer=True), default=DEFAULT_MAX_STEPS,
+                   metavar="N", help="step budget: a run that needs more stops with status MAX_STEPS "
+                                     "(the default ends a hopeless run in about a minute)")
+    s.add_argument("--tracking-tol", type=_number("--tracking-tol"), default=DEFAULT_TRACKING_TOL, metavar="M",
+                   help="the run counts as tracking when its final |e1| [m] is below this")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar (it shows after 2 s)")
+    s.add_argument("--out", type=Path, required=True, metavar="FILE.csv",
+                   help="the CSV to write (replaced atomically)")
     po = s.add_argument_group("plant options (real actuators and sensors; not with --plant dae)")
-    po.add_argument("--u-max", type=_positive("--u-max"), default=None, metavar="N", help="thrust limit [N]")
-    po.add_argument("--delta-max", type=_positive("--delta-max"), default=None, metavar="RAD",
+    po.add_argument("--u-max", type=_number("--u-max"), default=None, metavar="N", help="thrust limit [N]")
+    po.add_argument("--delta-max", type=_number("--delta-max"), default=None, metavar="RAD",
                     help="thruster deflection limit [rad], at most pi")
-    po.add_argument("--tau", type=_positive("--tau"), default=None, metavar="S", help="actuator lag [s]")
+    po.add_argument("--tau", type=_number("--tau"), default=None, metavar="S", help="actuator lag [s]")
     po.add_argument("--current", default=None, metavar="cx,cy", help="ocean current [m/s]")
     po.add_argument("--noise", default=None, metavar="q,theta,v,r",
-                    help="measurement-noise std of position, heading, body speeds, yaw rate")
-    po.add_argument("--noise-dt", type=_positive("--noise-dt"), default=0.01, metavar="S")
-    po.add_argument("--seed", type=int, default=0, help="noise seed")
+                    help="measurement-noise std of position [m], heading [rad], body speeds [m/s], yaw rate "
+                         "[rad/s]")
+    po.add_argument("--noise-dt", type=_number("--noise-dt"), default=None, metavar="S",
+                    help="noise knot spacing [s] (with --noise); default 0.01")
+    po.add_argument("--seed", type=_number("--seed", positive=False, integer=True), default=None, metavar="K",
+                    help="noise seed, an integer in [0, 2**53) (with --noise); default 0")
 
-    d = sub.add_parser("derive", help="derive a system's reduction symbolically and print it")
-    d.add_argument("system", choices=["auv", "unicycle", "knife_edge", "rolling_disc", "x_dy", "exact"])
-    d.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode")
 
-    st = sub.add_parser("study", help="run (or resume) a robustness / Monte-Carlo study from a TOML file")
-    st.add_argument("file", type=Path, metavar="FILE.toml")
+def _add_study(sub) -> None:
+    st = sub.add_parser("study", help="run (or resume) a robustness / Monte-Carlo study from a TOML file",
+                        epilog=f"{STUDY_FORMAT}\n\n{EXIT_CODES}",
+                        description=_wrap("Run a study on the batch engine, chunk by chunk; a killed study "
+                                          "resumes where it stopped when run again."))
+    st.add_argument("file", type=Path, metavar="FILE.toml", help="the study file (format below)")
     st.add_argument("--out", type=Path, default=None, metavar="FILE.parquet",
                     help="results file (default: STEM.parquet in the current directory)")
     st.add_argument("--plot", action="store_true", help="draw the study's [[plot]] figures")
-    st.add_argument("--plot-dir", type=Path, default=None, metavar="DIR", help="default: beside the results")
-    st.add_argument("--restart", action="store_true", help="discard results of an earlier version of the study")
+    st.add_argument("--plot-dir", type=Path, default=None, metavar="DIR",
+                    help="where the figures go (default: beside the results)")
+    st.add_argument("--restart", action="store_true",
+                    help="discard the results of an earlier version of the study at --out")
     where = st.add_mutually_exclusive_group()
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on a Dask scheduler, e.g. tcp://host:8786 (needs nhtrack[dask])")
-    where.add_argument("--local-cluster", type=int, default=None, metavar="N",
-                       help="start a Dask LocalCluster of N worker processes")
+    where.add_argument("--local-cluster", type=_number("--local-cluster", integer=True), default=None,
+                       metavar="N", help="start a Dask LocalCluster of N worker processes")
     st.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6 and summary.md")
-    r.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR")
-    r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4")
-    r.add_argument("--params", type=Path, default=None, metavar="FILE.toml")
-    return p
+
+def _add_reproduce(sub) -> None:
+    r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6 and summary.md", epilog=EXIT_CODES)
+    r.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR",
+                   help="directory of the figures (created if missing)")
+    r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4", help="controller gains")
+    r.add_argument("--params", type=Path, default=None, metavar="FILE.toml", help="AUV parameters")
+
+
+def _add_derive(sub) -> None:
+    from .model.examples import EXAMPLES
+    d = sub.add_parser("derive", help="derive a system's reduction symbolically and print it",
+                       description=_wrap("Print the integrability test and the reduction (15)-(23) of a "
+                                         "built-in system. For a system of your own, write it with "
+                                         "nhtrack.model.symbolic.NonholonomicSystem and call "
+                                         "nhtrack.model.reduction.reduce (see the README)."))
+    d.add_argument("system", choices=sorted(EXAMPLES), metavar="SYSTEM",
+                   help=f"one of: {', '.join(sorted(EXAMPLES))}")
+    d.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode")
 
 
 def _load_reference(spec: str) -> CallableReference:
@@ -116,8 +234,9 @@ def _load_reference(spec: str) -> CallableReference:
         sys.path.insert(0, "")
     try:
         mod = importlib.import_module(mod_name)
-    except Exception as exc:  # import errors of user code come in many kinds
-        raise NhtrackError(f"--reference: cannot import module {mod_name!r}: {exc}") from None
+    except (Exception, SystemExit) as exc:  # user code may raise anything while importing, even exit
+        raise NhtrackError(f"--reference: cannot import module {mod_name!r}: "
+                           f"{type(exc).__name__}: {exc}") from None
     func = getattr(mod, attr, None)
     if not callable(func):
         raise NhtrackError(f"--reference: {mod_name!r} has no callable {attr!r}")
@@ -127,6 +246,8 @@ def _load_reference(spec: str) -> CallableReference:
 
 
 def _plant_options(a: argparse.Namespace) -> PlantOptions | None:
+    if a.noise is None and (a.noise_dt is not None or a.seed is not None):
+        raise NhtrackError("--noise-dt and --seed set the measurement noise: give --noise too")
     kw: dict = {}
     if a.u_max is not None:
         kw["u_max"] = a.u_max
@@ -138,11 +259,20 @@ def _plant_options(a: argparse.Namespace) -> PlantOptions | None:
         kw["current"] = parse_floats(a.current, 2, "--current")
     if a.noise is not None:
         kw.update(zip(("noise_q", "noise_theta", "noise_v", "noise_r"), parse_floats(a.noise, 4, "--noise")))
-        kw.update(noise_dt=a.noise_dt, seed=a.seed)
+        kw.update(noise_dt=0.01 if a.noise_dt is None else a.noise_dt, seed=0 if a.seed is None else a.seed)
     return PlantOptions(**kw) if kw else None
 
 
+def _terminal(a: argparse.Namespace):
+    if a.terminal == "hold":
+        return TERMINAL_POLICIES["hold"](tol=1e-3 if a.terminal_tol is None else a.terminal_tol)
+    if a.terminal_tol is not None:
+        raise NhtrackError("--terminal-tol is the switch of the terminal hold: give --terminal hold too")
+    return TERMINAL_POLICIES[a.terminal]()
+
+
 def _cmd_simulate(a: argparse.Namespace) -> int:
+    out = check_output_path(a.out, "--out")
     gains = Gains.parse(a.gains)
     params = load_params_toml(a.params) if a.params else AUVParams()
     if a.scenario:
@@ -153,9 +283,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     if a.x0 is not None:
         x0 = parse_floats(a.x0, 5, "--x0")
     t_final = a.t_final or t_final
-    terminal = (TERMINAL_POLICIES[a.terminal](tol=a.terminal_tol) if a.terminal == "hold"
-                else TERMINAL_POLICIES[a.terminal]())
-    ctrl = GeometricController(gains, params, terminal)
+    ctrl = GeometricController(gains, params, _terminal(a))
     plant = PLANTS[a.plant](params)
     options = _plant_options(a)
     if options is not None:
@@ -163,29 +291,47 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
             raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
         plant = ShapedPlant(plant, options)
     integ = (IdasIntegrator(rtol=a.rtol, atol=a.atol) if PLANTS[a.plant] is DAEPlant
-             else ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol))
-    if a.out.parent and not a.out.parent.exists():
-        raise NhtrackError(f"--out: directory {str(a.out.parent)!r} does not exist")
-    res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ)
-    res.to_csv(a.out)
+             else ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps))
+    try:
+        res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ,
+                       max_samples=a.max_samples, progress=not a.no_progress)
+    except SimulationInterrupted as stop:
+        _write_rows(stop.result, out)
+        print(f"nhtrack: interrupted at t={stop.result.t_stop:.6g}; wrote {stop.result.t.size} rows to {out}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if res.t.size == 0:
+        raise NhtrackError(f"the run stopped before its first sample ({res.status.name}): {res.message}; "
+                           f"nothing written")
+    _write_rows(res, out)
     if not res.ok:
         print(f"nhtrack: simulation stopped: {res.status.name}: {res.message}; wrote {res.t.size} rows "
-              f"to {a.out}", file=sys.stderr)
+              f"to {out}", file=sys.stderr)
         return EXIT_SIM_FAILED
-    print(f"wrote {a.out} ({res.t.size} rows): {res.summary()}")
-    return 0
+    print(f"wrote {out} ({res.t.size} rows): {res.summary()}")
+    print(f"nhtrack: tracking {res.tracking(a.tracking_tol)}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _write_rows(res: SimResult, out: Path) -> None:
+    if res.t.size:
+        res.to_csv(out)
 
 
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .reproduce import reproduce
+    if a.out.exists() and not a.out.is_dir():
+        raise NhtrackError(f"--out: {str(a.out)!r} exists and is not a directory; give a directory")
     gains = Gains.parse(a.gains)
     params = load_params_toml(a.params) if a.params else None
+    a.out.mkdir(parents=True, exist_ok=True)
+    check_output_path(a.out / "summary.md", "--out")
     t0 = time.perf_counter()
     rep = reproduce(a.out, gains=gains, params=params)
     for f in rep.figures:
         print(f"wrote {f}")
     print(f"wrote {rep.summary} in {time.perf_counter() - t0:.1f} s")
-    return 0
+    return EXIT_OK
 
 
 def _cmd_study(a: argparse.Namespace) -> int:
@@ -193,8 +339,6 @@ def _cmd_study(a: argparse.Namespace) -> int:
     from .analysis.study import run_study, save_study_figures
     spec = StudySpec.from_toml(a.file)
     out = a.out or Path(a.file.stem + ".parquet")
-    if a.local_cluster is not None and a.local_cluster < 1:
-        raise NhtrackError("--local-cluster must be >= 1 worker")
     scheduler = "local" if a.local_cluster else a.scheduler
     res = run_study(spec, out, restart=a.restart, progress=not a.no_progress, scheduler=scheduler,
                     n_workers=a.local_cluster)
@@ -202,7 +346,7 @@ def _cmd_study(a: argparse.Namespace) -> int:
     if a.plot:
         for f in save_study_figures(res, a.plot_dir):
             print(f"wrote {f}")
-    return 0
+    return EXIT_OK
 
 
 def _cmd_derive(a: argparse.Namespace) -> int:
@@ -212,22 +356,29 @@ def _cmd_derive(a: argparse.Namespace) -> int:
     red = reduce(EXAMPLES[a.system]())
     print(red.latex() if a.latex else red.pretty())
     print(f"{'% ' if a.latex else ''}derived in {time.perf_counter() - t0:.2f} s")
-    return 0
+    return EXIT_OK
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "derive": _cmd_derive, "study": _cmd_study}
+_INTERRUPTED = {"study": "interrupted; finished study chunks are kept, run the same command to resume"}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    command = None
     try:
         a = parser.parse_args(argv)
-        return {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "derive": _cmd_derive,
-                "study": _cmd_study}[a.command](a)
+        command = a.command
+        if command is None:                      # a bare `nhtrack`: the usage, with the commands
+            parser.print_help()
+            return EXIT_OK
+        return _COMMANDS[command](a)
     except _UsageError as exc:
         print(f"nhtrack: error: {exc}", file=sys.stderr)
     except KeyboardInterrupt:
-        print("nhtrack: interrupted; finished study chunks are kept, run the same command to resume",
-              file=sys.stderr)
+        print(f"nhtrack: {_INTERRUPTED.get(command, 'interrupted')}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (NhtrackError, InvalidReferenceError, ValueError, OSError) as exc:
+    except (NhtrackError, ValueError, OSError) as exc:
         print(f"nhtrack: error: {' '.join(str(exc).split())}", file=sys.stderr)
     return EXIT_USAGE
 

@@ -237,6 +237,9 @@ def load_params_toml(path: str | Path) -> AUVParams:
         data = tomllib.loads(p.read_text())
     except FileNotFoundError:
         raise ConfigError(f"params file {str(p)!r} not found; pass an existing TOML file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
+        raise ConfigError(f"params file {str(p)!r} cannot be read ({why}); pass a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"params file {str(p)!r} is not valid TOML: {exc}") from None
     if "auv" in data:

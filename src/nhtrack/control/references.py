@@ -289,7 +289,7 @@ class CallableReference(Reference):
             a = np.asarray(self.func(t), dtype=float)
         except InvalidReferenceError:
             raise
-        except Exception as exc:  # a user callable may raise anything
+        except (Exception, SystemExit) as exc:  # a user callable may raise anything, even sys.exit()
             raise InvalidReferenceError(
                 f"reference {self.name!r} raised {type(exc).__name__} at t={t}: {exc}") from exc
         if a.shape != (4, 2):

@@ -243,8 +243,9 @@ def _z0(plant, controller, ref, x, state: ControllerState):
     q, v, eta2 = plant.qv(x.tolist())
     try:
         ub = controller.ubar(q, v, eta2, ref.evaluate(0.0), state)
-    except ZeroDivisionError:
-        raise SimulationError("the law is undefined at t=0 (|w| = 0); start away from the target") from None
+    except ZeroDivisionError as exc:
+        from .simulate import _start_failure
+        raise SimulationError(_start_failure(ref, x, exc)) from None
     return np.asarray(plant.reaction_vector(x, ub), dtype=float)
 
 

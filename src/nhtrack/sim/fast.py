@@ -28,7 +28,7 @@ from ..params import (G_K2, G_K3, G_K4, G_K11, G_K12, G_K21, G_K22, MAX_SEED, N_
 from . import engine
 from .plants import ConstrainedPlant, ReducedPlant, UnconstrainedPlant
 from .result import SimResult, Status
-from .simulate import output_grid
+from .simulate import output_grid, real_number
 
 __all__ = ["EngineOptions", "simulate_fast", "run_arrays", "simulate_batch", "BatchResult", "warm_up",
            "reference_kind"]
@@ -174,7 +174,9 @@ def _cached_grid(t_final: float, dt_out: float) -> np.ndarray:
 
 
 def _grid(t_final, dt_out, t_eval):
-    return _cached_grid(float(t_final), float(dt_out)) if t_eval is None else np.asarray(t_eval, dtype=float)
+    if t_eval is not None:
+        return np.asarray(t_eval, dtype=float)
+    return _cached_grid(real_number("t_final", t_final), real_number("dt_out", dt_out))
 
 
 def _plant_array(plant) -> np.ndarray:

@@ -79,11 +79,15 @@ class ScipyIntegrator:
                                      max_step=self.max_step)
 
 
+#: seconds a run takes before its progress bar shows
+PROGRESS_DELAY = 2.0
+
 #: default largest number of output samples of one run (about 0.4 GB in memory, 0.4 GB of CSV)
 MAX_SAMPLES = 1_000_000
 
 
-def _real(name: str, value: Any) -> float:
+def real_number(name: str, value: Any) -> float:
+    """``value`` as a float; strings and booleans are refused with a message naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ParameterError(f"{name} must be a real number (got {value!r})")
     return float(value)
@@ -104,7 +108,7 @@ def output_grid(t_final: float, dt_out: float, t0: float = 0.0, *, max_samples: 
     ...
     nhtrack.errors.ParameterError: t_final / dt_out asks for 100000000000001 samples, above the limit of 1000000; raise max_samples (CLI --max-samples) or coarsen dt_out
     """
-    t_final, dt_out = _real("t_final", t_final), _real("dt_out", dt_out)
+    t_final, dt_out = real_number("t_final", t_final), real_number("dt_out", dt_out)
     if not (math.isfinite(t_final) and t_final > t0):
         raise ParameterError(f"t_final must be finite and > {t0} (got {t_final})")
     if not (math.isfinite(dt_out) and dt_out > 0):
@@ -221,7 +225,7 @@ def simulate(plant: ReducedPlant | ConstrainedPlant | SymbolicPlant, controller:
                              f"(got {type(integrator).__name__})")
     run = _Run(plant, controller, ref, grid, plant.initial_state(x0))
     from tqdm.auto import tqdm
-    bar = tqdm(total=float(grid[-1]), unit="s", desc="simulate", delay=2.0, disable=not progress,
+    bar = tqdm(total=float(grid[-1]), unit="s", desc="simulate", delay=PROGRESS_DELAY, disable=not progress,
                bar_format="{l_bar}{bar}| t = {n:.3g} / {total:.3g} s [{elapsed}<{remaining}]")
     try:
         status, message, t_stop = run.integrate(integrator, divergence_bound, bar)
