@@ -1,0 +1,67 @@
+"""The README's code runs as written: every Python block in a fresh interpreter, every CLI line.
+
+A Python block whose first line is ``# file: NAME.py`` is a file the README asks the reader to
+save; it is written into the working folder (and imported), as the reader would.
+"""
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+BLOCKS = re.findall(r"```(\w+)\n(.*?)```", README, flags=re.S)
+PYTHON = [b for lang, b in BLOCKS if lang == "python"]
+FILES = {m.group(1): b for b in PYTHON if (m := re.match(r"# file: (\S+)\n", b))}
+SCRIPTS = [b for b in PYTHON if not b.startswith("# file: ")]
+
+
+def _commands() -> list[list[str]]:
+    out = []
+    for lang, block in BLOCKS:
+        if lang != "bash":
+            continue
+        for line in block.replace("\\\n", " ").splitlines():
+            line = line.split("  #")[0].strip()
+            if line.startswith("nhtrack "):
+                out.append(shlex.split(line)[1:])
+    return out
+
+
+COMMANDS = _commands()
+#: commands the README shows that need a cluster or a long run; they are parsed, not run
+PARSE_ONLY = ("--scheduler", "--local-cluster", "reproduce", "study")
+
+
+@pytest.fixture
+def folder(tmp_path):
+    shutil.copytree(ROOT / "studies", tmp_path / "studies")
+    for name, text in FILES.items():
+        (tmp_path / name).write_text(text)
+    return tmp_path
+
+
+def test_the_readme_has_code():
+    assert len(SCRIPTS) >= 5 and len(COMMANDS) >= 8 and "mymod.py" in FILES
+
+
+@pytest.mark.parametrize("block", SCRIPTS, ids=[f"python-{i}" for i in range(len(SCRIPTS))])
+def test_python_block_runs(block, folder):
+    proc = subprocess.run([sys.executable, "-c", block], cwd=folder, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+@pytest.mark.parametrize("argv", COMMANDS, ids=[" ".join(c[:3]) for c in COMMANDS])
+def test_cli_line_runs(argv, folder, monkeypatch, capsys):
+    from nhtrack.cli import build_parser, main
+    build_parser().parse_args(argv)                     # every line parses
+    if any(a in PARSE_ONLY for a in argv):
+        return
+    monkeypatch.chdir(folder)
+    monkeypatch.syspath_prepend(str(folder))
+    rc = main(argv)
+    assert rc == 0, capsys.readouterr().err
