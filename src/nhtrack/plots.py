@@ -1,16 +1,35 @@
 """Figures of the paper (Figs. 1-6), drawn headless with matplotlib's object API.
 
 No ``pyplot`` and no ``show()``: every function returns a
-:class:`matplotlib.figure.Figure` that the caller saves.
+:class:`matplotlib.figure.Figure`; :func:`save_png` writes one atomically
+(through :func:`nhtrack.fileio.atomic_write`).
 """
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from .fileio import atomic_write
 from .sim.result import SimResult
 
-__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric"]
+__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "save_png"]
+
+
+def save_png(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
+    """Write ``fig`` as a PNG through :func:`~nhtrack.fileio.atomic_write`; return the path."""
+    path = Path(path)
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=dpi)
+    return path
+
+
+def _note(ax, lines: list[str]) -> None:
+    """A boxed text note in the upper-left corner of ``ax`` (what the figure does not show, and why)."""
+    if lines:
+        ax.text(0.02, 0.98, "\n".join(lines), transform=ax.transAxes, ha="left", va="top", fontsize=8,
+                bbox=dict(boxstyle="round", fc="white", ec="0.6", alpha=0.9))
 
 
 def fig_configuration(res: SimResult, title: str, reference_xy: np.ndarray | None = None) -> Figure:
@@ -163,36 +182,54 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
         if "by" in plot:
             b = np.asarray(table[plot["by"]], float)
             groups = [(f"{plot['by']} = {v:g}", b == v) for v in np.unique(b)]
+        shown = np.isfinite(m) & (m > 0) if log else np.isfinite(m)
         for name, sel in groups:
-            v = m[sel & np.isfinite(m)]
-            if log:
-                v = v[v > 0]
+            v = m[sel & shown]
             if not v.size:
                 continue
             bins = np.geomspace(v.min(), v.max(), 60) if log and v.max() > v.min() else 60
             ax.hist(v, bins=bins, histtype="step", lw=1.5, label=f"{name} (n={v.size})")
-        v = m[np.isfinite(m)]
+        v = m[shown]
         for q, ls in ((50, "-"), (90, "--"), (99, ":")):
             if v.size:
                 ax.axvline(np.percentile(v, q), color="k", ls=ls, lw=1, label=f"p{q} = {np.percentile(v, q):.3g}")
-        if log:
-            ax.set_xscale("log")
+        n_nonfinite = int(np.count_nonzero(~np.isfinite(m)))
+        n_nonpos = int(np.count_nonzero(np.isfinite(m) & (m <= 0))) if log else 0
+        if not v.size:
+            what = "positive finite" if log and n_nonpos else "finite"
+            _note(ax, [f"no {what} values of {metric} ({m.size} runs)"])
+        else:
+            notes = []
+            if n_nonfinite:
+                notes.append(f"{n_nonfinite} of {m.size} runs without a finite {metric} not shown")
+            if n_nonpos:
+                notes.append(f"{n_nonpos} of {m.size} runs with {metric} <= 0 not shown (log axis)")
+            _note(ax, notes)
+            if log:
+                ax.set_xscale("log")
+            ax.legend(fontsize=8, loc="upper right")
         ax.set_xlabel(metric)
         ax.set_ylabel("runs")
-        ax.legend(fontsize=8)
     else:
         x = np.asarray(table[plot["x"]], float)
         xlabel = plot["x"]
         if "x_offset" in plot:
             x = np.abs(x - float(plot["x_offset"]))
             xlabel = f"|{plot['x']} - {float(plot['x_offset']):.6g}|"
+        notes = []
         if plot.get("xlog", False):
             keep = x > 0
+            if not keep.all():
+                notes.append(f"{int(np.count_nonzero(~keep))} of {keep.size} runs with {xlabel} <= 0 "
+                             "not shown (log x axis)")
             x, m = x[keep], m[keep]
             table = {k: np.asarray(c)[keep] for k, c in table.items()}
-            ax.set_xscale("log")
+            if x.size:
+                ax.set_xscale("log")
         if kind == "scatter":
             y = study_metric(table, plot.get("y", metric))
+            if not np.isfinite(y).any():
+                notes.append(f"no finite values of {plot.get('y', metric)} ({y.size} runs)")
             c = np.asarray(table[plot["by"]], float) if "by" in plot else None
             sc = ax.scatter(x, y, c=c, s=4 if x.size > 1000 else 16, cmap="viridis" if c is not None else None)
             if c is not None:
@@ -203,15 +240,23 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
             if "by" in plot:
                 b = np.asarray(table[plot["by"]], float)
                 series = [(f"{plot['by']} = {v:g}", b == v) for v in np.unique(b)]
+            drawn = False
             for name, sel in series:
+                if not sel.any():
+                    continue
                 ix, xs = _bins(x[sel])
-                ax.plot(xs, _aggregate(m[sel], [ix], (xs.size,), agg), "o-", ms=3, label=name or None)
-            if "by" in plot:
+                agg_y = _aggregate(m[sel], [ix], (xs.size,), agg)
+                drawn |= bool(np.isfinite(agg_y).any())
+                ax.plot(xs, agg_y, "o-", ms=3, label=name or None)
+            if not drawn:
+                notes.append(f"no finite values of {label} ({m.size} runs)")
+            if "by" in plot and ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=8)
             ax.set_ylabel(label)
         if log:
             ax.set_yscale("log")
         ax.set_xlabel(xlabel)
+        _note(ax, notes)
     ax.grid(alpha=0.3)
     ax.set_title(plot.get("title", title))
     return fig

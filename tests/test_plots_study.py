@@ -1,0 +1,102 @@
+"""Study figures (plots.fig_study): what a figure cannot show is said in it, with no warning; files are atomic."""
+import io
+import warnings
+
+import numpy as np
+import pytest
+
+from nhtrack.plots import fig_study, save_png
+
+
+def test_save_png_is_atomic(tmp_path, monkeypatch):
+    target = tmp_path / "f.png"
+    target.write_bytes(b"old")
+
+    class Boom(RuntimeError):
+        pass
+
+    fig = fig_study({"run": np.arange(3), "status": np.array(["OK"] * 3), "rms_e1": np.ones(3)},
+                    {"type": "histogram"})
+
+    def fails_midway(fh, **kw):
+        fh.write(b"partial")
+        raise Boom
+
+    monkeypatch.setattr(fig, "savefig", fails_midway)
+    with pytest.raises(Boom):
+        save_png(fig, target)
+    assert target.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["f.png"]
+    monkeypatch.undo()
+    save_png(fig, target, dpi=40)
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# -- study figures: what is not shown is said, and no warning ------------------------------------------
+N = 20
+
+
+def _table(**cols):
+    t = {"run": np.arange(N), "status": np.array(["OK"] * N, dtype=object),
+         "a": np.repeat([1.0, 2.0], N // 2), "b": np.tile(np.arange(10.0), 2) - 3}    # b <= 0 in 8 runs
+    t.update(cols)
+    return t
+
+
+def _texts(fig) -> list[str]:
+    return [t.get_text() for ax in fig.axes for t in ax.texts]
+
+
+def _draw_strict(table, plot):
+    """Build and render the figure with every warning an error."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = fig_study(table, plot)
+        fig.savefig(io.BytesIO(), format="png", dpi=30)
+    return fig
+
+
+@pytest.mark.parametrize("plot", [
+    {"type": "histogram", "metric": "settling_time"},
+    {"type": "histogram", "metric": "settling_time", "log": True},
+    {"type": "histogram", "metric": "settling_time", "by": "a"},
+])
+def test_histogram_of_an_all_nan_metric_says_so(plot):
+    fig = _draw_strict(_table(settling_time=np.full(N, np.nan)), plot)
+    assert f"no finite values of settling_time ({N} runs)" in _texts(fig)
+
+
+def test_log_histogram_says_what_it_drops():
+    m = np.r_[np.full(3, np.nan), np.zeros(2), -np.ones(1), np.linspace(0.1, 1, N - 6)]
+    fig = _draw_strict(_table(rms_e1=m), {"type": "histogram", "metric": "rms_e1", "log": True})
+    (note,) = _texts(fig)
+    assert f"3 of {N} runs without a finite rms_e1 not shown" in note
+    assert f"3 of {N} runs with rms_e1 <= 0 not shown (log axis)" in note
+    fig = _draw_strict(_table(rms_e1=-np.ones(N)), {"type": "histogram", "metric": "rms_e1", "log": True})
+    assert _texts(fig) == [f"no positive finite values of rms_e1 ({N} runs)"]
+
+
+@pytest.mark.parametrize("plot", [
+    {"type": "scatter", "x": "b", "y": "rms_e1", "xlog": True},
+    {"type": "line", "x": "b", "metric": "rms_e1", "xlog": True},
+    {"type": "line", "x": "b", "metric": "rms_e1", "xlog": True, "by": "a"},
+])
+def test_xlog_says_how_many_runs_it_drops(plot):
+    fig = _draw_strict(_table(rms_e1=np.linspace(0.1, 1, N)), plot)
+    assert f"8 of {N} runs with b <= 0 not shown (log x axis)" in _texts(fig)
+    assert fig.axes[0].get_xscale() == "log"
+
+
+def test_xlog_with_nothing_positive_and_nan_metrics_say_so():
+    fig = _draw_strict(_table(rms_e1=np.ones(N), b=-np.ones(N)),
+                       {"type": "scatter", "x": "b", "y": "rms_e1", "xlog": True})
+    assert f"{N} of {N} runs with b <= 0 not shown (log x axis)" in _texts(fig)[0]
+    fig = _draw_strict(_table(settling_time=np.full(N, np.nan)),
+                       {"type": "line", "x": "b", "metric": "settling_time", "log": True})
+    assert _texts(fig) == [f"no finite values of median(settling_time) ({N} runs)"]
+
+
+def test_study_figures_without_gaps_carry_no_note():
+    fig = _draw_strict(_table(rms_e1=np.linspace(0.1, 1, N)), {"type": "histogram", "metric": "rms_e1", "log": True})
+    assert _texts(fig) == []
+    fig = _draw_strict(_table(rms_e1=np.linspace(0.1, 1, N)), {"type": "scatter", "x": "a", "y": "rms_e1", "xlog": True})
+    assert _texts(fig) == []
