@@ -14,7 +14,13 @@ from matplotlib.figure import Figure
 from .fileio import atomic_write
 from .sim.result import SimResult
 
-__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "save_png"]
+__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "save_png",
+           "U2_MASK_BELOW"]
+
+#: u2 = atan2(ubar2, ubar1) is not drawn where the thrust u1 is below this [N]. In the paper's point
+#: case u1 falls below it at t = 14.9 s; above it u2 stays within 4e-4 rad of pi, below it (u1 ~ 1e-6 N
+#: at 17 s) it is the angle of rounding noise and jumps by radians.
+U2_MASK_BELOW = 1e-5
 
 
 def save_png(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
@@ -33,7 +39,11 @@ def _note(ax, lines: list[str]) -> None:
 
 
 def fig_configuration(res: SimResult, title: str, reference_xy: np.ndarray | None = None) -> Figure:
-    """Configuration q(t) (Figs. 1 and 4), with the planar path beside it."""
+    """Configuration q(t) (Figs. 1 and 4), with the planar path beside it.
+
+    ``reference_xy`` is the reference path (N, 2), drawn dashed; a single row
+    is a target point and is drawn as a marker.
+    """
     fig = Figure(figsize=(10, 4), layout="constrained")
     ax, axp = fig.subplots(1, 2, width_ratios=[1.6, 1])
     for i, lab in enumerate(("$q_1$ [m]", "$q_2$ [m]", "$q_3$ [rad]")):
@@ -45,7 +55,12 @@ def fig_configuration(res: SimResult, title: str, reference_xy: np.ndarray | Non
     ax.set_title(title)
     axp.plot(res.q[:, 0], res.q[:, 1], label="vehicle")
     if reference_xy is not None:
-        axp.plot(reference_xy[:, 0], reference_xy[:, 1], "k--", lw=1, label="reference")
+        ref = np.atleast_2d(np.asarray(reference_xy, dtype=float))
+        if ref.shape[0] == 1:
+            axp.plot(ref[0, 0], ref[0, 1], "r*", ms=12, ls="none",
+                     label=f"target ({ref[0, 0]:g}, {ref[0, 1]:g})")
+        else:
+            axp.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="reference")
     axp.plot(res.q[0, 0], res.q[0, 1], "go", label="start")
     axp.set_aspect("equal", adjustable="datalim")
     axp.set_xlabel("$q_1$ [m]")
@@ -56,46 +71,95 @@ def fig_configuration(res: SimResult, title: str, reference_xy: np.ndarray | Non
     return fig
 
 
-def fig_output_error(res: SimResult, title: str, extra: dict[str, SimResult] | None = None) -> Figure:
-    """Output error y - y_r (Figs. 2 and 5), linear and on a log scale."""
-    fig = Figure(figsize=(10, 4), layout="constrained")
-    ax, axl = fig.subplots(1, 2)
+def _log_error(ax, res: SimResult, label: str, style: str = "-", **kw) -> None:
+    ax.semilogy(res.t, np.maximum(res.e1_norm, 1e-300), style, label=label, **kw)
+
+
+def fig_output_error(res: SimResult, title: str, extra: dict[str, SimResult] | None = None,
+                     hold: SimResult | None = None) -> Figure:
+    """Output error y - y_r (Figs. 2 and 5), linear and on a log scale.
+
+    ``extra`` runs are overlaid (dashed) on the log panel. ``hold`` is a
+    terminal-hold run drawn on a log panel of its own, on its own horizon,
+    with the switch time marked.
+    """
+    fig = Figure(figsize=(15 if hold is not None else 10, 4), layout="constrained")
+    axes = fig.subplots(1, 3 if hold is not None else 2)
+    ax, axl = axes[0], axes[1]
+    fig.suptitle(title)
     ax.plot(res.t, res.e1[:, 0], label="$y_1 - y_{1r}$")
     ax.plot(res.t, res.e1[:, 1], label="$y_2 - y_{2r}$")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("output error [m]")
     ax.legend()
     ax.grid(alpha=0.3)
-    ax.set_title(title)
-    axl.semilogy(res.t, np.maximum(res.e1_norm, 1e-300), label="$|e_1|$ " + res.meta.get("label", ""))
+    ax.set_title("output error " + res.meta.get("label", ""))
+    _log_error(axl, res, "$|e_1|$ " + res.meta.get("label", ""))
     for lab, r in (extra or {}).items():
-        axl.semilogy(r.t, np.maximum(r.e1_norm, 1e-300), "--", label=f"$|e_1|$ {lab}")
+        _log_error(axl, r, f"$|e_1|$ {lab}", "--")
     axl.set_xlabel("t [s]")
     axl.set_ylabel("$|e_1|$ [m]")
     axl.legend(fontsize=8)
     axl.grid(alpha=0.3, which="both")
     axl.set_title("error norm, log scale")
+    if hold is not None:
+        axh = axes[2]
+        axh.sharey(axl)
+        _log_error(axh, hold, f"$|e_1|$ {hold.meta.get('label', 'terminal hold')}", color="C2")
+        for k, (te, _mode) in enumerate(hold.events):
+            axh.axvline(te, color="k", ls=":", lw=1, label=f"hold switch, t = {te:.2f} s" if k == 0 else None)
+        tol = hold.meta.get("hold_tol")
+        if tol is not None:
+            axh.axhline(tol, color="0.5", ls="--", lw=1, label=f"hold tolerance {tol:g} m")
+        axh.set_xlim(hold.t[0], hold.t[-1])
+        axh.set_xlabel("t [s]")
+        axh.set_ylabel("$|e_1|$ [m]")
+        axh.legend(fontsize=8, loc="upper right")
+        axh.grid(alpha=0.3, which="both")
+        axh.set_title(f"terminal hold, {hold.t[-1]:g} s (equal to the law as printed before the switch)",
+                      fontsize=9)
     return fig
 
 
-def fig_control(res: SimResult, title: str) -> Figure:
-    """Control input uhat (Figs. 3 and 6), with the physical thrust u1 of (8)."""
-    fig = Figure(figsize=(10, 4), layout="constrained")
-    ax, axu = fig.subplots(1, 2)
-    ax.plot(res.t, res.uhat[:, 0], label=r"$\hat u_1$")
-    ax.plot(res.t, res.uhat[:, 1], label=r"$\hat u_2$")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(r"$\hat u$")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    ax.set_title(title)
-    axu.plot(res.t, res.u[:, 0], label="$u_1$ (thrust) [N]")
-    # u2 = atan2(ubar2, ubar1) jumps by 2 pi when braking (ubar1 < 0, ubar2 ~ 0): unwrap to show it
-    axu.plot(res.t, np.unwrap(res.u[:, 1]), label="$u_2$ (angle, unwrapped) [rad]")
-    axu.set_xlabel("t [s]")
-    axu.legend()
-    axu.grid(alpha=0.3)
-    axu.set_title("physical thrust (8)")
+def fig_control(res: SimResult, title: str, u2_mask_below: float = U2_MASK_BELOW) -> Figure:
+    """Control input uhat (Figs. 3 and 6), with the physical thrust (u1, u2) of (8), each on its own axis.
+
+    uhat1 = v1' is an acceleration [m/s^2], uhat2 = v2' an angular
+    acceleration [rad/s^2] (Eqs. (23)-(25)). u2 is unwrapped (braking gives
+    u2 ~ +-pi) and not drawn where u1 < ``u2_mask_below`` [N], where it is the
+    angle of rounding noise.
+    """
+    fig = Figure(figsize=(10, 6.5), layout="constrained")
+    (a1, a2), (b1, b2) = fig.subplots(2, 2, sharex=True)
+    fig.suptitle(title)
+    a1.plot(res.t, res.uhat[:, 0], color="C0")
+    a1.set_ylabel(r"$\hat u_1$ [m/s$^2$]")
+    a1.set_title(r"$\hat u_1 = \dot v_1$ (surge acceleration)", fontsize=10)
+    a2.plot(res.t, res.uhat[:, 1], color="C1")
+    a2.set_ylabel(r"$\hat u_2$ [rad/s$^2$]")
+    a2.set_title(r"$\hat u_2 = \dot v_2$ (yaw acceleration)", fontsize=10)
+    b1.plot(res.t, res.u[:, 0], color="C2")
+    b1.set_ylabel("$u_1$ [N]")
+    b1.set_title("physical thrust (8): magnitude $u_1$", fontsize=10)
+    keep = res.u[:, 0] >= u2_mask_below
+    u2 = np.full(res.t.size, np.nan)
+    u2[keep] = np.unwrap(res.u[keep, 1])
+    b2.plot(res.t, u2, color="C3", label="$u_2$ (unwrapped)")
+    n_masked = int(np.count_nonzero(~keep))
+    if n_masked:
+        # shade each run of masked samples; the legend says what and why
+        edges = np.flatnonzero(np.diff(np.r_[0, (~keep).astype(np.int8), 0]))
+        for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+            b2.axvspan(res.t[a], res.t[b - 1], color="0.85", lw=0,
+                       label=(f"not drawn: $u_1$ < {u2_mask_below:g} N ({n_masked} of {keep.size} samples),\n"
+                              "there $u_2$ is atan2 of rounding noise") if k == 0 else None)
+    b2.set_ylabel("$u_2$ [rad]")
+    b2.set_title("physical thrust (8): angle $u_2$", fontsize=10)
+    b2.legend(fontsize=8, loc="center right")
+    for ax in (a1, a2, b1, b2):
+        ax.grid(alpha=0.3)
+    for ax in (b1, b2):
+        ax.set_xlabel("t [s]")
     return fig
 
 
