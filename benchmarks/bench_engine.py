@@ -5,13 +5,15 @@ Runners: python-control ``input_output_response`` (needs ``nhtrack[control]``),
 SciPy ``solve_ivp`` with a Python right-hand side, nhtrack's single-run engine
 and its batch engine. Every runner's error is max |q - q_ref| on the grid
 against SciPy DOP853 at rtol 1e-12; times are medians of --repeat runs; the
-ratio is python-control's median over the runner's.
+ratio is the first runner's median (python-control's, or SciPy's when
+python-control is not installed; the column header names it) over the runner's.
 
 Then: batch time against N (perturbed circles: random initial heading, +-20 %
 gains) and against the horizon; the 10,000-run batch's error on a sample and
 its peak RSS (in a child process); the JIT compile time, cold (empty cache)
 and warm (a second process loading the cache), each in a fresh process.
 
+    pip install -e ".[bench]"
     python benchmarks/bench_engine.py [--repeat 7] [--quick]
 """
 from __future__ import annotations
@@ -46,6 +48,14 @@ def median_time(fn, repeat):
         out = fn()
         ts.append(time.perf_counter() - t0)
     return statistics.median(ts), out
+
+
+def single_run_table(rows) -> str:
+    """The single-run table; ``rows`` are ``(runner, peer name, median time, error)``, the first is the peer."""
+    peer_name, peer = rows[0][1], rows[0][2]
+    lines = [f"| runner | median time [ms] | max abs error in q [m] | speed-up vs {peer_name} |", "|---|---|---|---|"]
+    lines += [f"| {name} | {tm * 1e3:.3f} | {e:.2e} | {peer / tm:.0f}x |" for name, _, tm, e in rows]
+    return "\n".join(lines)
 
 
 def perturbed(N, seed=1):
@@ -120,29 +130,25 @@ def main() -> None:
         tm, r = median_time(lambda: ct.input_output_response(
             sys_, GRID, 0, X0=np.zeros(5), solve_ivp_method="RK45",
             solve_ivp_kwargs=dict(rtol=RTOL, atol=ATOL)), a.repeat)
-        rows.append(("python-control input_output_response (RK45)", tm, err(r.states[:3].T)))
+        rows.append(("python-control input_output_response (RK45)", "python-control", tm, err(r.states[:3].T)))
     except ImportError:
-        print("python-control not installed: pip install 'nhtrack[control]'")
+        print("python-control not installed (pip install 'nhtrack[control]'): ratios are against SciPy")
     tm, r = median_time(lambda: solve_ivp(loop, (0, T), np.zeros(5), method="RK45", t_eval=GRID, rtol=RTOL,
                                           atol=ATOL), a.repeat)
-    rows.append(("SciPy solve_ivp, Python RHS (RK45)", tm, err(r.y[:3].T)))
+    rows.append(("SciPy solve_ivp, Python RHS (RK45)", "SciPy solve_ivp", tm, err(r.y[:3].T)))
     warm_up()
     pl, ctrl, rf = ReducedPlant(), GeometricController(), CircleReference()
     opt = EngineOptions(rtol=RTOL, atol=ATOL)
     tm, r = median_time(lambda: run_arrays(pl, ctrl, rf, [0] * 5, T, dt_out=DT, options=opt), a.repeat * 10)
-    rows.append(("nhtrack engine, single run (DP5)", tm, err(r[1][:, :3])))
+    rows.append(("nhtrack engine, single run (DP5)", "nhtrack", tm, err(r[1][:, :3])))
     tm, r = median_time(lambda: run_arrays(pl, ctrl, rf, [0] * 5, T, dt_out=DT,
                                            options=EngineOptions(method="rk4", h=0.01)), a.repeat * 10)
-    rows.append(("nhtrack engine, single run (RK4, h=0.01)", tm, err(r[1][:, :3])))
+    rows.append(("nhtrack engine, single run (RK4, h=0.01)", "nhtrack", tm, err(r[1][:, :3])))
     tm, r = median_time(lambda: simulate_batch(np.zeros((1, 5)), T, reference=rf, dt_out=DT, options=opt),
                         a.repeat * 10)
-    rows.append(("nhtrack batch engine, N=1 (DP5)", tm, err(r.X[0, :, :3])))
-    peer = rows[0][1]
+    rows.append(("nhtrack batch engine, N=1 (DP5)", "nhtrack", tm, err(r.X[0, :, :3])))
     print("\n## Single run: circle, 20 s, rtol 1e-6, atol 1e-8\n")
-    print("| runner | median time [ms] | max abs error in q [m] | speed-up vs python-control |")
-    print("|---|---|---|---|")
-    for name, tm, e in rows:
-        print(f"| {name} | {tm * 1e3:.3f} | {e:.2e} | {peer / tm:.0f}x |")
+    print(single_run_table(rows))
 
     print(f"\n## Batch: perturbed circles (random heading, +-20 % gains), T = 20 s, dt_out = 0.1, "
           f"DP5 rtol {BATCH_OPT.rtol:g}, atol {BATCH_OPT.atol:g}, 2 threads\n")
