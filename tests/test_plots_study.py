@@ -1,10 +1,12 @@
 """Study figures (plots.fig_study): what a figure cannot show is said in it, with no warning; files are atomic."""
 import io
+import types
 import warnings
 
 import numpy as np
 import pytest
 
+from nhtrack import fileio
 from nhtrack.plots import fig_study, save_png
 
 
@@ -29,6 +31,34 @@ def test_save_png_is_atomic(tmp_path, monkeypatch):
     monkeypatch.undo()
     save_png(fig, target, dpi=40)
     assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _recording_atomic_write(monkeypatch, *modules):
+    seen = []
+    real = fileio.atomic_write
+
+    def rec(path, mode="w", **kw):
+        seen.append((str(path), mode))
+        return real(path, mode, **kw)
+
+    for mod in modules:
+        monkeypatch.setattr(mod, "atomic_write", rec, raising=False)
+    return seen
+
+
+def test_study_figures_are_written_atomically(tmp_path, monkeypatch):
+    import nhtrack.analysis.study as study
+    import nhtrack.plots
+    seen = _recording_atomic_write(monkeypatch, nhtrack.plots, study)    # wherever the writing is done
+    n = 12
+    res = types.SimpleNamespace(
+        spec=types.SimpleNamespace(name="s", plots=({"type": "histogram", "metric": "rms_e1"},
+                                                    {"type": "line", "x": "a", "metric": "rms_e1"})),
+        table={"run": np.arange(n), "status": np.array(["OK"] * n), "a": np.repeat([1.0, 2.0], n // 2),
+               "rms_e1": np.linspace(0.1, 1, n)}, n=n, path=tmp_path / "s.parquet")
+    files = study.save_study_figures(res, dpi=40)
+    assert len(files) == 2 and sorted(p for p, _ in seen) == sorted(str(f) for f in files)
+    assert all(f.read_bytes()[:4] == b"\x89PNG" for f in files)
 
 
 # -- study figures: what is not shown is said, and no warning ------------------------------------------
