@@ -78,13 +78,24 @@ def test_malformed_study_names_the_key(data, key):
     assert key in str(e.value) and "\n" not in str(e.value)
 
 
-def test_bad_values_found_when_building_runs_name_the_key():
-    spec = StudySpec.from_mapping(small(vary={"gains.k2": {"values": [5.0, -1.0]}}))
-    with pytest.raises(ConfigError, match="gains.k2"):
-        run_inputs(spec, 0, spec.n)
-    spec = StudySpec.from_mapping(small(vary={"plant.m": {"values": [-1.5]}}))
-    with pytest.raises(ConfigError, match="plant.m"):
-        run_inputs(spec, 0, spec.n)
+def test_bad_values_of_a_dimension_fail_when_the_study_is_read_by_key_and_value():
+    with pytest.raises(ConfigError, match=r"\[vary\] key 'gains.k2'.*at gains.k2 = -1\)$"):
+        StudySpec.from_mapping(small(vary={"gains.k2": {"values": [5.0, -1.0]}}))
+    with pytest.raises(ConfigError, match=r"\[vary\] key 'plant.m'.*invalid plant"):
+        StudySpec.from_mapping(small(vary={"plant.m": {"values": [-1.5]}}))
+    with pytest.raises(ConfigError, match=r"\[vary\] key 'options.delta_max'"):
+        StudySpec.from_mapping(small(vary={"options.delta_max": {"range": [1.0, 4.0], "n": 2}}))
+
+
+# each value is valid on its own; m = 3.04 * 0.5 < X_udot = 2.5 together (runs 2 and 3 only)
+JOINT = {"plant_value.X_udot": {"values": [-0.3852, 2.5]}, "plant.m": {"values": [0.0, -0.5]}}
+
+
+def test_bad_combinations_found_when_building_runs_name_the_keys_and_runs():
+    spec = StudySpec.from_mapping({**small(), "vary": JOINT})
+    assert run_inputs(spec, 0, 2)["plant_params"].shape[0] == 2
+    with pytest.raises(ConfigError, match=r"plant.m, plant_value.X_udot: gives an invalid plant.*in runs 2..3$"):
+        run_inputs(spec, 2, 4)
 
 
 def test_toml_errors_are_one_line(tmp_path, capsys):

@@ -8,6 +8,7 @@ A study is a TOML file (or a mapping of the same shape)::
     # n = 10000                # random designs only
     seed = 1                   # design sampling and per-run noise seeds
     chunk = 1000               # runs per chunk (one part file, one Dask task)
+    # max_runs = 20000000      # raise the size limit MAX_RUNS (10 million runs) for this study
     t_final = 30.0
     dt_out = 0.05
     t_transient = 20.0         # RMS / max |e1| from here on
@@ -48,7 +49,28 @@ for the current). A dimension is ``values = [...]``, ``range = [lo, hi]``
 with ``n`` (grid) or alone (random, uniform), or ``normal = [mean, std]``
 (random); ``log = true`` spaces a range geometrically.
 
-Every error names the offending key.
+Every error names the offending key, in one line. A value is checked when the
+study is read: every base value, and every ``[vary]`` dimension on its own
+(each listed value, both ends of a range, the mean of a normal law) with the
+other inputs at their base values. Combinations of dimensions are checked when
+a chunk's runs are built; a chunk that fails stops the study with the keys and
+the runs, and keeps the chunks already written.
+
+Size limit: a study has at most :data:`MAX_RUNS` runs (10 million) unless
+``[study] max_runs = N`` raises the limit for that study. The merged table
+holds about 25 columns per run (about 250 bytes in memory once loaded, 100-200
+on disk), so 10 million runs are 2-3 GB to load and, at 200-2000 runs/s on two
+cores, hours to a day to run. Sizes are computed exactly (Python integers), so a
+huge grid is refused by its sizes instead of overflowing.
+
+Designs: a grid's values are computed per run from its index, exactly
+``np.linspace(lo, hi, n)`` (or ``np.geomspace``) at that index. A random design
+draws, for dimension ``j`` and each block ``b`` of :data:`BLOCK` runs, from its
+own stream ``SeedSequence(seed, spawn_key=(2, j, b))``, so a chunk's values cost
+O(chunk size), do not depend on ``chunk``, and are fixed by the seed (per-run
+noise seeds use ``spawn_key=(1, run)``). Results of random studies carry
+:data:`DESIGN_VERSION` in their digest, so results drawn by an older design
+are never mixed with new ones.
 
 Examples
 --------
@@ -60,6 +82,12 @@ Examples
 Traceback (most recent call last):
 ...
 nhtrack.errors.ConfigError: study: [vary] key 'x0.q7': unknown field 'q7'; choose one of q1, q2, q3, v1, v2, theta0
+>>> StudySpec.from_mapping({"study": {"name": "big", "t_final": 5.0},
+...                         "vary": {f"x0.q{i}": {"range": [0, 1], "n": 3_000_000} for i in (1, 2, 3)}})
+... # doctest: +ELLIPSIS
+Traceback (most recent call last):
+...
+nhtrack.errors.ConfigError: study: [study]: the grid x0.q1 (3,000,000) x ... has 27,000,000,000,000,000,000 runs, ...
 """
 from __future__ import annotations
 
@@ -67,6 +95,8 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -80,7 +110,17 @@ from ..errors import ConfigError, NhtrackError
 from ..params import (G_K2, G_K3, G_K4, G_K11, G_K22, N_PACKED_GAINS, O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR,
                       O_NTH, O_NV, O_SEED, O_TAU, O_UMAX, AUVParams, PlantOptions)
 
-__all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS"]
+__all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS", "MAX_RUNS", "BLOCK",
+           "DESIGN_VERSION"]
+
+#: most runs a study may have unless its ``[study] max_runs`` says otherwise (see the module docstring)
+MAX_RUNS = 10_000_000
+#: runs per block of a random design; each (dimension, block) draws from its own seeded stream
+BLOCK = 2**16
+#: version of the random design, part of the digest of random studies (1: one stream per dimension over all n)
+DESIGN_VERSION = 2
+_DESIGN_TAG = 2                      # first spawn-key word of design streams; 1 is the per-run noise seeds
+_INDEX_LIMIT = 2**63 - 1             # run indices are int64
 
 X0_FIELDS = ("q1", "q2", "q3", "v1", "v2")
 #: ``x0.theta0`` sets the initial heading error theta(0) = q3 - q3r(0) instead of q3
@@ -92,10 +132,12 @@ _NUMERIC_PARAMS = tuple(f.name for f in dataclasses.fields(AUVParams) if f.name 
                                                                                         "sway_coriolis"))
 DIM_GROUPS = {"x0": X0_KEYS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "plant_value": _NUMERIC_PARAMS,
               "options": tuple(OPTION_COLUMNS)}
+_INFINITE_OK = ("options.u_max",)    # no thrust limit
 
 _SECTIONS = ("study", "scenario", "engine", "model", "base", "vary", "plot")
 _STUDY_KEYS = {"name": str, "description": str, "design": str, "n": int, "seed": int, "chunk": int,
-               "t_final": float, "dt_out": float, "t_transient": float, "tol": float}
+               "t_final": float, "dt_out": float, "t_transient": float, "tol": float, "max_runs": int}
+_NOT_IN_DIGEST = ("description", "max_runs")     # they do not change any run
 _REFS = {"point": (PointReference, ("point",)), "circle": (CircleReference, ("center", "radius", "omega", "phase")),
          "lemniscate": (LemniscateReference, ("center", "a", "omega", "phase"))}
 _PLANTS = ("reduced", "constrained", "unconstrained")
@@ -108,14 +150,23 @@ def _err(source: str, where: str, what: str) -> ConfigError:
     return ConfigError(f"{source}: {where}: {what}")
 
 
-def _number(source: str, where: str, v: Any, kind: type = float) -> Any:
+def _number(source: str, where: str, v: Any, kind: type = float, *, finite: bool = True) -> Any:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise _err(source, where, f"must be a number (got {v!r})")
     if kind is int:
         if not math.isfinite(v) or float(v) != int(v):
             raise _err(source, where, f"must be an integer (got {v!r})")
         return int(v)
-    return float(v)
+    v = float(v)
+    if finite and not math.isfinite(v):
+        raise _err(source, where, f"must be a finite number (got {v})")
+    return v
+
+
+def _blame(e: Exception, cls_name: str, fields) -> str | None:
+    """The field that a ``Class.field ...`` error message of ``cls_name`` is about, if it names one of ``fields``."""
+    m = re.search(rf"\b{cls_name}\.(\w+)", str(e))
+    return m.group(1) if m and m.group(1) in fields else None
 
 
 def _table(source: str, data: Mapping[str, Any], key: str) -> dict[str, Any]:
@@ -129,6 +180,22 @@ def _unknown(source: str, where: str, given, allowed) -> None:
     for k in given:
         if k not in allowed:
             raise _err(source, where, f"unknown key {k!r}; valid keys are {', '.join(allowed)}")
+
+
+def _linspace_at(lo: float, hi: float, n: int, idx: np.ndarray) -> np.ndarray:
+    """``np.linspace(lo, hi, n)[idx]``, bit for bit (the same operations), in O(len(idx))."""
+    i = np.asarray(idx, dtype=float)
+    if n > 1:
+        div = n - 1
+        delta = float(np.subtract(hi, lo, dtype=float))
+        step = delta / div
+        y = (i / div) * delta if step == 0 else i * step
+    else:
+        y = i * float(np.subtract(hi, lo, dtype=float))
+    y = y + lo
+    if n > 1:
+        y[np.asarray(idx) == n - 1] = hi
+    return y
 
 
 @dataclass(frozen=True)
@@ -150,11 +217,37 @@ class Dimension:
     def field(self) -> str:
         return self.key.split(".", 1)[1]
 
+    @property
+    def size(self) -> int:
+        """Number of grid points (a Python int)."""
+        return len(self.values) if self.values is not None else int(self.n or 0)
+
     def grid_values(self) -> np.ndarray:
+        return self.grid_at(np.arange(self.size))
+
+    def grid_at(self, idx: np.ndarray) -> np.ndarray:
+        """Grid values at point indices ``idx``: ``np.linspace`` (``np.geomspace``) ``(lo, hi, n)[idx]`` exactly."""
+        idx = np.asarray(idx, dtype=np.int64)
+        if self.values is not None:
+            return np.asarray(self.values, dtype=float)[idx]
+        lo, hi = self.range  # type: ignore[misc]
+        n = int(self.n)  # type: ignore[arg-type]
+        if not self.log:
+            return _linspace_at(lo, hi, n, idx)
+        # np.geomspace: 10 ** linspace(log10 lo, log10 hi, n), with both ends set exactly
+        y = np.power(10.0, _linspace_at(float(np.log10(np.float64(lo))), float(np.log10(np.float64(hi))), n, idx))
+        y[idx == 0] = lo
+        if n > 1:
+            y[idx == n - 1] = hi
+        return y
+
+    def probe_values(self) -> np.ndarray:
+        """The values checked when the study is read: every listed value, both ends of a range, a normal's mean."""
         if self.values is not None:
             return np.asarray(self.values, dtype=float)
-        lo, hi = self.range  # type: ignore[misc]
-        return np.geomspace(lo, hi, self.n) if self.log else np.linspace(lo, hi, self.n)  # type: ignore[arg-type]
+        if self.normal is not None:
+            return np.array([self.normal[0]])
+        return np.asarray(self.range, dtype=float)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.values is not None:
@@ -189,9 +282,13 @@ def _dimension(source: str, key: str, d: Any, design_kind: str) -> Dimension:
         vals = d["values"]
         if not isinstance(vals, list) or not vals:
             raise _err(source, f"{where}.values", "must be a non-empty list of numbers")
-        vv = tuple(_number(source, f"{where}.values", v) for v in vals)
+        vv = tuple(_number(source, f"{where}.values", v, finite=False) for v in vals)
         if any(math.isnan(v) for v in vv):
             raise _err(source, f"{where}.values", "must not contain nan")
+        if key not in _INFINITE_OK and not all(map(math.isfinite, vv)):
+            inf = next(v for v in vv if math.isinf(v))
+            raise _err(source, f"{where}.values", f"must be finite numbers (got {inf}); "
+                       f"only {', '.join(_INFINITE_OK)} takes inf")
         return Dimension(key, values=vv, log=log)
     if "normal" in d:
         if design_kind != "random":
@@ -199,14 +296,14 @@ def _dimension(source: str, key: str, d: Any, design_kind: str) -> Dimension:
         nv = d["normal"]
         if not (isinstance(nv, list) and len(nv) == 2):
             raise _err(source, f"{where}.normal", "must be [mean, std]")
-        mu, sd = (_number(source, f"{where}.normal", v) for v in nv)
+        mu, sd = (_number(source, f"{where}.normal", v, finite=False) for v in nv)
         if not (math.isfinite(mu) and math.isfinite(sd) and sd >= 0):
             raise _err(source, f"{where}.normal", "needs a finite mean and std >= 0")
         return Dimension(key, normal=(mu, sd))
     rv = d["range"]
     if not (isinstance(rv, list) and len(rv) == 2):
         raise _err(source, f"{where}.range", "must be [lo, hi]")
-    lo, hi = (_number(source, f"{where}.range", v) for v in rv)
+    lo, hi = (_number(source, f"{where}.range", v, finite=False) for v in rv)
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise _err(source, f"{where}.range", f"needs finite lo <= hi (got [{lo}, {hi}])")
     if log and lo <= 0:
@@ -251,6 +348,7 @@ class StudySpec:
     dims: tuple[Dimension, ...]
     plots: tuple[Mapping[str, Any], ...]
     description: str = ""
+    max_runs: int = MAX_RUNS
 
     # -- construction ---------------------------------------------------------------
     @classmethod
@@ -261,12 +359,20 @@ class StudySpec:
                 data = tomllib.load(fh)
         except FileNotFoundError:
             raise ConfigError(f"{path}: no such study file") from None
+        except IsADirectoryError:
+            raise ConfigError(f"{path}: is a directory; give the path of a study TOML file") from None
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"{path}: not valid TOML ({e})") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"{path}: not valid TOML (not UTF-8 text); give a study TOML file") from None
+        except OSError as e:
+            raise ConfigError(f"{path}: cannot read the study file ({e.strerror or type(e).__name__})") from None
         return cls.from_mapping(data, source=str(path))
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, source: str = "study") -> StudySpec:
+        if not isinstance(data, Mapping):
+            raise _err(source, "top level", f"must be a table of sections such as [study] (got {type(data).__name__})")
         _unknown(source, "top level", data, _SECTIONS)
         st = _table(source, data, "study")
         _unknown(source, "[study]", st, tuple(_STUDY_KEYS))
@@ -276,7 +382,7 @@ class StudySpec:
                     if not isinstance(st[k], str):
                         raise _err(source, f"[study] {k}", f"must be a string (got {st[k]!r})")
                 else:
-                    st[k] = _number(source, f"[study] {k}", st[k], typ)
+                    st[k] = _number(source, f"[study] {k}", st[k], typ, finite=False)
         if "name" not in st or not st["name"].strip():
             raise _err(source, "[study] name", "is required (it names the results)")
         kind = st.get("design", "grid")
@@ -293,14 +399,17 @@ class StudySpec:
         if not (0 <= t_tr <= t_final):
             raise _err(source, "[study] t_transient", f"must be in [0, t_final] (got {t_tr})")
         tol = st.get("tol", 1e-2)
-        if not tol > 0:
-            raise _err(source, "[study] tol", f"must be > 0 (got {tol})")
+        if not (math.isfinite(tol) and tol > 0):
+            raise _err(source, "[study] tol", f"must be a finite number > 0 (got {tol})")
         seed = st.get("seed", 0)
         if not 0 <= seed < 2**63:
             raise _err(source, "[study] seed", "must be a non-negative integer")
         chunk = st.get("chunk", 1000)
         if chunk < 1:
             raise _err(source, "[study] chunk", "must be >= 1")
+        max_runs = st.get("max_runs", MAX_RUNS)
+        if not 1 <= max_runs <= _INDEX_LIMIT:
+            raise _err(source, "[study] max_runs", f"must be an integer in [1, 2**63 - 1] (got {max_runs})")
 
         vary = _table(source, data, "vary")
         dims = tuple(_dimension(source, k, v, kind) for k, v in vary.items())
@@ -308,57 +417,109 @@ class StudySpec:
             if "n" not in st or st["n"] < 1:
                 raise _err(source, "[study] n", "a random design needs n >= 1 (the number of runs)")
             n = st["n"]
+            if n > max_runs:
+                raise _err(source, "[study] n", f"{n:,} runs is more than the limit of {max_runs:,}"
+                           f"{' (MAX_RUNS)' if 'max_runs' not in st else ' ([study] max_runs)'}; use a smaller n, "
+                           "or raise the limit with [study] max_runs = N")
         else:
             if "n" in st:
                 raise _err(source, "[study] n", "is for random designs; a grid has the product of its sizes")
-            n = int(np.prod([d.grid_values().size for d in dims])) if dims else 1
+            n = math.prod(d.size for d in dims)                    # Python ints: exact, never overflows
+            if n > max_runs:
+                sizes = " x ".join(f"{d.key} ({d.size:,})" for d in dims)
+                raise _err(source, "[study]", f"the grid {sizes} has {n:,} runs, more than the limit of "
+                           f"{max_runs:,}{' (MAX_RUNS)' if 'max_runs' not in st else ' ([study] max_runs)'}; "
+                           "use fewer points, or raise the limit with [study] max_runs = N")
 
         ref, plant, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
         engine = cls._engine(source, _table(source, data, "engine"))
+        model_t = _table(source, data, "model")
         try:
-            model = AUVParams.from_mapping(_table(source, data, "model"), source=f"{source}: [model]")
+            model = AUVParams.from_mapping(model_t, source=f"{source}: [model]")
         except ConfigError:
             raise
         except NhtrackError as e:
-            raise _err(source, "[model]", str(e)) from None
+            k = _blame(e, "AUVParams", model_t)
+            raise _err(source, f"[model] {k}" if k else "[model]", str(e)) from None
         x0, gains, prel, pabs, options = cls._base(source, _table(source, data, "base"))
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
             raise _err(source, "[scenario] terminal_tol", "needs a point reference")
-        return cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=kind, n=int(n),
+        spec = cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=kind, n=int(n),
                    seed=int(seed), chunk=int(chunk), t_final=t_final, dt_out=dt_out, t_transient=t_tr, tol=tol,
                    reference=ref, plant=plant, terminal_tol=tt, release=rel, engine=engine, model=model, x0=x0,
                    gains=gains, plant_rel=prel, plant_abs=pabs, options=options, dims=dims, plots=plots,
-                   description=st.get("description", ""))
+                   description=st.get("description", ""), max_runs=int(max_runs))
+        spec._check_values(source)
+        return spec
+
+    def _check_values(self, source: str) -> None:
+        """Build runs from the base values, then from each dimension alone: a bad value fails here, by its key."""
+        try:
+            _build(self, {}, 0, 1)
+        except _BadRows as e:
+            raise _err(source, e.keys, e.what) from None
+        for d in self.dims:
+            vals = d.probe_values()
+            try:
+                _build(self, {d.key: vals}, 0, vals.size)
+                continue
+            except _BadRows as e:
+                first = e
+            for v in vals:                                  # name the first bad value
+                try:
+                    _build(self, {d.key: np.array([v])}, 0, 1)
+                except _BadRows as e:
+                    raise _err(source, f"[vary] key {d.key!r}", f"{e.what} (at {d.key} = {v:g})") from None
+            raise _err(source, f"[vary] key {d.key!r}", first.what) from None
 
     @staticmethod
     def _scenario(source: str, sc: dict[str, Any]):
         name = sc.pop("reference", "circle")
-        if name not in _REFS:
+        if not isinstance(name, str) or name not in _REFS:
             raise _err(source, "[scenario] reference", f"must be one of {', '.join(_REFS)} (got {name!r})")
         cls_, fields = _REFS[name]
         plant = sc.pop("plant", "reduced")
-        if plant not in _PLANTS:
+        if not isinstance(plant, str) or plant not in _PLANTS:
             raise _err(source, "[scenario] plant", f"must be one of {', '.join(_PLANTS)} (got {plant!r})")
         tt = _number(source, "[scenario] terminal_tol", sc.pop("terminal_tol", 0.0))
         rel = _number(source, "[scenario] release", sc.pop("release", 10.0))
-        if tt < 0 or rel <= 1:
-            raise _err(source, "[scenario] terminal_tol/release", "need terminal_tol >= 0 and release > 1")
+        if tt < 0:
+            raise _err(source, "[scenario] terminal_tol", f"must be >= 0 (got {tt}); 0 disables the terminal hold")
+        if rel <= 1:
+            raise _err(source, "[scenario] release", f"must be > 1 (got {rel})")
         _unknown(source, f"[scenario] ({name})", sc, ("reference", "plant", "terminal_tol", "release") + fields)
+        kw: dict[str, Any] = {}
+        for k, v in sc.items():
+            where = f"[scenario] {k}"
+            if k in ("center", "point"):
+                if not (isinstance(v, list) and len(v) == 2):
+                    raise _err(source, where, f"must be [x, y], two finite numbers (got {v!r})")
+                kw[k] = tuple(_number(source, where, x) for x in v)
+            else:
+                kw[k] = _number(source, where, v)
         try:
-            ref = cls_(**{k: tuple(v) if isinstance(v, list) else v for k, v in sc.items()})
+            ref = cls_(**kw)
         except (TypeError, ValueError) as e:
-            raise _err(source, "[scenario]", str(e)) from None
+            k = _blame(e, cls_.__name__, fields)
+            raise _err(source, f"[scenario] {k}" if k else "[scenario]", str(e)) from None
         return ref, plant, tt, rel
 
     @staticmethod
     def _engine(source: str, en: dict[str, Any]):
         from ..sim.fast import EngineOptions
         _unknown(source, "[engine]", en, _ENGINE_KEYS)
+        for k, v in en.items():
+            if k == "method":
+                if not isinstance(v, str):
+                    raise _err(source, "[engine] method", f"must be a string such as \"dp5\" (got {v!r})")
+            else:
+                en[k] = _number(source, f"[engine] {k}", v, int if k == "max_steps" else float)
         try:
             return EngineOptions(**en)
         except (TypeError, ValueError) as e:
-            raise _err(source, "[engine]", str(e)) from None
+            k = _blame(e, "EngineOptions", _ENGINE_KEYS)
+            raise _err(source, f"[engine] {k}" if k else "[engine]", str(e)) from None
 
     @staticmethod
     def _base(source: str, b: dict[str, Any]):
@@ -374,6 +535,8 @@ class StudySpec:
         if not (isinstance(g, list) and len(g) == 4):
             raise _err(source, "[base] gains", "must be [k1, k2, k3, k4] or a table of them")
         gains = tuple(_number(source, "[base] gains", v) for v in g)
+        if not all(v > 0 for v in gains):
+            raise _err(source, "[base] gains", f"must be positive (got {list(gains)})")
         out = []
         for key in ("plant", "plant_value"):
             t = b.get(key, {})
@@ -381,15 +544,19 @@ class StudySpec:
                 raise _err(source, f"[base] {key}", "must be a table of AUVParams fields")
             _unknown(source, f"[base] {key}", t, _NUMERIC_PARAMS)
             out.append({k: _number(source, f"[base] {key}.{k}", v) for k, v in t.items()})
-        opts = dict(b.get("options", {}))
-        _unknown(source, "[base] options", opts, tuple(f.name for f in dataclasses.fields(PlantOptions)
-                                                       if f.name != "seed"))
+        opts = b.get("options", {})
+        if not isinstance(opts, Mapping):
+            raise _err(source, "[base] options", f"must be a table of PlantOptions fields (got {opts!r})")
+        opts = dict(opts)
+        fields = tuple(f.name for f in dataclasses.fields(PlantOptions) if f.name != "seed")
+        _unknown(source, "[base] options", opts, fields)
         if "current" in opts and isinstance(opts["current"], list):
             opts["current"] = tuple(opts["current"])
         try:
             options = PlantOptions(**opts)
         except (TypeError, ValueError) as e:
-            raise _err(source, "[base] options", str(e)) from None
+            k = _blame(e, "PlantOptions", fields)
+            raise _err(source, f"[base] options.{k}" if k else "[base] options", str(e)) from None
         return x0, gains, out[0], out[1], options
 
     @staticmethod
@@ -418,7 +585,7 @@ class StudySpec:
             for k, v in sel.items():
                 if k not in keys:
                     raise _err(source, f"{where} where", f"{k!r} is not a [vary] key ({', '.join(sorted(keys))})")
-                _number(source, f"{where} where.{k}", v)
+                _number(source, f"{where} where.{k}", v, finite=False)
             if p.get("type") not in _PLOT_TYPES:
                 raise _err(source, f"{where} type", f"must be one of {', '.join(_PLOT_TYPES)}")
             for k in ("x", "y", "by"):
@@ -445,10 +612,16 @@ class StudySpec:
 
     @property
     def digest(self) -> str:
-        """Hash of everything that decides the runs (figures and description excluded): results carry it."""
+        """Hash of everything that decides the runs (figures, description, max_runs excluded): results carry it.
+
+        A random design also hashes :data:`DESIGN_VERSION`, so that results drawn by another version of the
+        design are refused instead of mixed.
+        """
         d = {k: v for k, v in self.raw.items() if k != "plot"}
         if "study" in d:
-            d["study"] = {k: v for k, v in d["study"].items() if k != "description"}
+            d["study"] = {k: v for k, v in d["study"].items() if k not in _NOT_IN_DIGEST}
+        if self.design == "random":
+            d["nhtrack.design"] = DESIGN_VERSION       # not a valid section name: cannot clash with the file
         return hashlib.sha256(json.dumps(d, default=str).encode()).hexdigest()[:16]
 
     @property
@@ -470,24 +643,40 @@ def load_spec(path_or_mapping: Any) -> StudySpec:
     if isinstance(path_or_mapping, Mapping):
         return StudySpec.from_mapping(path_or_mapping)
     if isinstance(path_or_mapping, str) and path_or_mapping.lstrip().startswith("{"):
-        return StudySpec.from_mapping(json.loads(path_or_mapping))
-    return StudySpec.from_toml(path_or_mapping)
+        try:
+            data = json.loads(path_or_mapping)
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"study given as JSON text: not valid JSON ({e})") from None
+        return StudySpec.from_mapping(data)
+    if isinstance(path_or_mapping, (str, os.PathLike)):
+        return StudySpec.from_toml(path_or_mapping)
+    raise ConfigError("a study is a StudySpec, a mapping of the study file's tables, or the path of a TOML study "
+                      f"file (got {type(path_or_mapping).__name__})")
 
 
 def design(spec: StudySpec, start: int = 0, stop: int | None = None) -> dict[str, np.ndarray]:
-    """Values of every varied key for runs ``start:stop`` (deterministic in the spec and its seed)."""
+    """Values of every varied key for runs ``start:stop`` (deterministic in the spec and its seed).
+
+    Costs O(stop - start), whatever the size of the study.
+    """
     stop = spec.n if stop is None else stop
     if not spec.dims:
         return {}
     if spec.design == "grid":
-        axes = [d.grid_values() for d in spec.dims]
-        shape = tuple(a.size for a in axes)
-        idx = np.unravel_index(np.arange(start, stop), shape)      # first key varies slowest
-        return {d.key: a[i] for d, a, i in zip(spec.dims, axes, idx)}
-    ss = np.random.SeedSequence(spec.seed)
+        shape = tuple(d.size for d in spec.dims)
+        idx = np.unravel_index(np.arange(start, stop, dtype=np.int64), shape)     # first key varies slowest
+        return {d.key: d.grid_at(i) for d, i in zip(spec.dims, idx)}
     out = {}
-    for d, child in zip(spec.dims, ss.spawn(len(spec.dims))):     # one stream per dimension
-        out[d.key] = d.sample(np.random.default_rng(child), spec.n)[start:stop]
+    for j, d in enumerate(spec.dims):
+        vals = np.empty(stop - start)
+        for b in range(start // BLOCK, (stop - 1) // BLOCK + 1) if stop > start else ():
+            b0 = b * BLOCK
+            count = min(BLOCK, spec.n - b0)               # fixed by n and b: the same whatever the chunk
+            rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(_DESIGN_TAG, j, b)))
+            block = d.sample(rng, count)
+            lo, hi = max(start, b0), min(stop, b0 + count)
+            vals[lo - start:hi - start] = block[lo - b0:hi - b0]
+        out[d.key] = vals
     return out
 
 
@@ -497,12 +686,29 @@ def noise_seeds(spec: StudySpec, start: int, stop: int) -> np.ndarray:
                      for i in range(start, stop)], dtype=float)
 
 
+class _BadRows(Exception):
+    """Inputs that cannot be run: the keys responsible and what is wrong (formatted by the caller)."""
+
+    def __init__(self, keys: str, what: str):
+        super().__init__(keys, what)
+        self.keys, self.what = keys, what
+
+
 def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
-    """Keyword arguments of :func:`nhtrack.sim.fast.simulate_batch` for runs ``start:stop``."""
+    """Keyword arguments of :func:`nhtrack.sim.fast.simulate_batch` for runs ``start:stop``.
+
+    A combination of values that cannot be run raises :class:`ConfigError` naming the keys and the runs.
+    """
+    try:
+        return _build(spec, design(spec, start, stop), start, stop)
+    except _BadRows as e:
+        raise _err(f"study {spec.name!r}", e.keys, f"{e.what}, in runs {start}..{stop - 1}") from None
+
+
+def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) -> dict[str, Any]:
+    """Batch inputs of runs ``start:stop`` whose varied values are ``D``; bad values raise :class:`_BadRows`."""
     from ..sim.fast import _option_rows
-    D = design(spec, start, stop)
     N = stop - start
-    src = f"study {spec.name!r}"
     X0 = np.tile(np.asarray(spec.x0, float), (N, 1))
     G = np.tile(np.asarray(spec.gains, float), (N, 1))
     PO = np.tile(spec.options.to_array(), (N, 1))
@@ -516,7 +722,7 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
             PO[:, OPTION_COLUMNS[f]] = vals
     if np.any(G <= 0) or not np.all(np.isfinite(G)):
         bad = [k for k in D if k.startswith("gains.")] or ["[base] gains"]
-        raise _err(src, ", ".join(bad), "gains must be positive and finite")
+        raise _BadRows(", ".join(bad), "gains must be positive and finite")
     if "x0.theta0" in D:
         X0[:, 2] = heading_reference(spec.reference, X0, G[:, 0]) + D["x0.theta0"]
     gains = np.zeros((N, N_PACKED_GAINS))             # Gains.to_array() layout, K1 = k1 I
@@ -527,7 +733,7 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
     try:
         PO = _option_rows(PO, N)
     except NhtrackError as e:
-        raise _err(src, "options", str(e)) from None
+        raise _BadRows(", ".join([k for k in D if k.startswith("options.")] or ["[base] options"]), str(e)) from None
     rel_keys = [k for k in D if k.startswith("plant.")]
     abs_keys = [k for k in D if k.startswith("plant_value.")]
     if rel_keys or abs_keys:
@@ -537,9 +743,9 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
             rel.update({k.split(".", 1)[1]: float(D[k][i]) for k in rel_keys})
             ab = dict(spec.plant_abs)
             ab.update({k.split(".", 1)[1]: float(D[k][i]) for k in abs_keys})
-            PP[i] = _plant(spec, rel, ab, src, rel_keys + abs_keys)
+            PP[i] = _plant(spec, rel, ab, rel_keys + abs_keys)
     else:
-        PP = _plant(spec, spec.plant_rel, spec.plant_abs, src, ["[base] plant"])[None, :]
+        PP = _plant(spec, spec.plant_rel, spec.plant_abs, ["[base] plant"])[None, :]
     return dict(x0=X0, plant_params=PP, controller_params=spec.model.to_array()[None, :], gains=gains,
                 reference=spec.reference, terminal_tol=spec.terminal_tol, release=spec.release, plant=spec.plant,
                 plant_options=PO, t_final=spec.t_final, dt_out=spec.dt_out, options=spec.engine)
@@ -552,8 +758,8 @@ def heading_reference(ref: Reference, X0: np.ndarray, k1: np.ndarray) -> np.ndar
     return np.arctan2(w[:, 1], w[:, 0])
 
 
-def _plant(spec: StudySpec, rel, ab, src: str, keys) -> np.ndarray:
+def _plant(spec: StudySpec, rel, ab, keys) -> np.ndarray:
     try:
         return spec.model.perturbed(rel).replace(**ab).to_array()
     except NhtrackError as e:
-        raise _err(src, ", ".join(keys), f"gives an invalid plant ({e})") from None
+        raise _BadRows(", ".join(keys), f"gives an invalid plant ({e})") from None
