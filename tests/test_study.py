@@ -226,6 +226,7 @@ def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
     assert res.n_ran == 80 - 8 * len(before)
     assert res["run"].tolist() == list(range(80))
     assert not parts.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["killme.parquet", "killme.toml"]   # the kill's lock too
     fresh = run_study(StudySpec.from_toml(f), tmp_path / "fresh.parquet")
     assert_tables_equal(res, fresh)
     for name in before:                                   # finished chunks were kept as they were
@@ -233,21 +234,25 @@ def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
         assert np.array_equal(partial["final_e1"][partial["run"] // 8 == i], res["final_e1"][8 * i:8 * i + 8])
 
 
-def test_dask_local_cluster_equals_local_run_bitwise(tmp_path):
+def test_dask_local_cluster_equals_local_run_bitwise(tmp_path, monkeypatch):
     distributed = pytest.importorskip("dask.distributed", reason="needs the optional extra nhtrack[dask]")
+    import nhtrack.analysis.study as study_mod
     spec = small(study={"chunk": 2})
     local = run_study(spec, tmp_path / "local.parquet")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         assert len(client.scheduler_info()["workers"]) == 2
         by_address = run_study(spec, tmp_path / "addr.parquet", scheduler=cluster.scheduler_address)
+        monkeypatch.setattr(study_mod, "DASK_WINDOW", 1)          # 4 in flight (2 per thread) of 5 chunks: refills
+        by_window = run_study(spec, tmp_path / "window.parquet", scheduler=client)
         by_client = run_study(small(study={"chunk": 3}), tmp_path / "client.parquet", scheduler=client)
         workers = client.run(os.getpid)
         tasks = client.run(lambda dask_worker: len(dask_worker.data) + dask_worker.state.executed_count)
     assert len(set(workers.values())) == 2 and os.getpid() not in workers.values()
     assert all(n > 0 for n in tasks.values())                  # both workers ran chunks
-    assert by_address.n_ran == by_client.n_ran == 9
+    assert by_address.n_ran == by_client.n_ran == by_window.n_ran == 9
     assert_tables_equal(local, by_address)
+    assert_tables_equal(local, by_window)
     assert_tables_equal(local, by_client)
 
 

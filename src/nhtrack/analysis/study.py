@@ -9,11 +9,20 @@ DuckDB and Spark without nhtrack), where NetCDF is made for gridded arrays and
 would need HDF5 and an unlimited dimension to grow. A Parquet file's footer is
 written when it closes, so a file being appended is unreadable after a
 SIGKILL. nhtrack therefore writes each finished chunk as its own small Parquet
-file, atomically (temporary name, fsync, rename), into ``OUT.parts/`` beside
-the result. A chunk is either wholly there or absent; resuming skips the
-chunks present. When all are in, they are merged into the single file ``OUT``
+file, atomically (:func:`nhtrack.fileio.atomic_write`: a ``.nhtrack-tmp-``
+temporary, fsync, rename), into ``OUT.parts/`` beside the result. A chunk is
+either wholly there or absent; resuming skips the chunks present. When all are
+in, they are streamed, one row group at a time, into the single file ``OUT``
 (again atomically) and the parts are removed. Every file carries the hash of
 the study, so results of an edited study are never mixed with old ones.
+
+A chunk's inputs are built when it runs, so memory does not grow with the
+number of runs. During a run the lock file ``.OUT.lock`` keeps a second runner
+out; it is removed at the end. A run first removes the temporaries that killed
+writers of this output left, and nothing else. A study leaves ``OUT`` (or,
+unfinished, ``OUT.parts/``) and no other file; a rejected one leaves nothing.
+``restart=True`` deletes only what nhtrack wrote: a results file with
+nhtrack's metadata and a parts directory of chunk files.
 
 Examples
 --------
@@ -30,9 +39,12 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
+import re
 import time
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, NhtrackError
+from ..fileio import TEMP_PREFIX, atomic_write, check_output_path
 from ..sim.result import Status
 from .spec import StudySpec, design, load_spec, run_inputs
 
@@ -51,15 +64,29 @@ _META_SPEC, _META_HASH, _META_CHUNK, _META_DONE = (b"nhtrack.spec", b"nhtrack.di
 
 #: seconds to wait for a Dask scheduler given by address
 CONNECT_TIMEOUT = 30
+#: chunks submitted to Dask at a time (at least two per worker thread): results wait in memory only that long
+DASK_WINDOW = 64
+#: rows per row group of the merged file; the merge holds about this many rows in memory
+ROW_GROUP = 2**17
+
+_PART_RE = re.compile(r"chunk-\d{6,}\.parquet")
+_RAND = r"[a-z0-9_]{8}"                           # the random part of a tempfile.mkstemp name
+_PART_TMP_RE = re.compile(rf"{re.escape(TEMP_PREFIX)}chunk-\d{{6,}}\.parquet\.{_RAND}"
+                          r"|\.chunk-\d{6,}\.parquet\.tmp-\d+")            # the second: nhtrack <= 0.x temporaries
 
 
 class StudyConflictError(ConfigError):
     """Results on disk belong to a different version of the study."""
 
 
+@functools.lru_cache(maxsize=8)
+def _spec_from_json(spec_json: str) -> StudySpec:
+    return load_spec(spec_json)
+
+
 def run_chunk(spec_json: str, i: int) -> dict[str, np.ndarray]:
     """Run chunk ``i`` of a study (a pure function of the spec: what a Dask task executes)."""
-    spec = load_spec(spec_json)
+    spec = _spec_from_json(spec_json)
     return _chunk_table(spec, i, run_inputs(spec, *spec.chunk_range(i)))
 
 
@@ -83,11 +110,16 @@ def _chunk_table(spec: StudySpec, i: int, inputs: dict[str, Any]) -> dict[str, n
 
 @dataclass
 class StudyResult:
-    """The table of a study (one row per run) and how it was obtained."""
+    """The table of a study (one row per run) and how it was obtained.
+
+    ``table`` maps column names to arrays. For a results file, columns are read
+    when first used, from the file as it was when the result was made, so a
+    large study need not fit in memory to be summarised.
+    """
 
     spec: StudySpec
     path: Path
-    table: dict[str, np.ndarray]
+    table: Mapping[str, np.ndarray]
     n_ran: int = 0
     wall: float = 0.0
     complete: bool = True
@@ -130,28 +162,65 @@ def _to_table(cols: dict[str, np.ndarray], meta: dict[bytes, bytes]):
     return t.replace_schema_metadata(meta)
 
 
-def _atomic_write(table, path: Path) -> None:
+def _write_part(table, path: Path) -> None:
+    """One chunk's file, atomically (a temporary beside it, fsync, rename)."""
     _, pq = _pa()
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    with atomic_write(path, "wb") as fh:
+        pq.write_table(table, fh)
+
+
+def _numpy(column) -> np.ndarray:
+    a = column.to_numpy(zero_copy_only=False)
+    return a.astype(object) if a.dtype.kind in "OUS" else a
 
 
 def _read(path: Path) -> tuple[dict[str, np.ndarray], dict[bytes, bytes]]:
     _, pq = _pa()
     t = pq.read_table(path)
-    cols = {}
-    for name in t.column_names:
-        a = t.column(name).to_numpy(zero_copy_only=False)
-        cols[name] = a.astype(object) if a.dtype.kind in "OUS" else a
-    return cols, dict(t.schema.metadata or {})
+    return {name: _numpy(t.column(name)) for name in t.column_names}, dict(t.schema.metadata or {})
+
+
+class _Columns(Mapping):
+    """The columns of a results file, each read on first use and kept."""
+
+    def __init__(self, path: Path):
+        _, pq = _pa()
+        self._file = pq.ParquetFile(path)          # holds the file open: later replacements do not show
+        self._names = list(self._file.schema_arrow.names)
+        self._cache: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._cache:
+            if key not in self._names:
+                raise KeyError(key)
+            self._cache[key] = _numpy(self._file.read(columns=[key]).column(0))
+        return self._cache[key]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+_FIX_OUT = "choose another --out, or move the file away"
+_FIX_RESTART = ("--restart deletes only results written by nhtrack, so nothing was deleted; move it away, "
+                "or choose another --out")
+
+
+def _study_meta(path: Path, fix: str = _FIX_OUT) -> dict[bytes, bytes]:
+    """The nhtrack metadata of a results file; a one-line error if it is not one."""
+    _, pq = _pa()
+    try:
+        meta = dict(pq.read_schema(path).metadata or {})
+    except PermissionError:
+        raise ConfigError(f"{path}: cannot be read (permission denied); {fix}") from None
+    except (OSError, ValueError):                   # pyarrow.ArrowInvalid is a ValueError
+        raise ConfigError(f"{path}: is not a study result (not a Parquet file); {fix}") from None
+    if _META_HASH not in meta or _META_SPEC not in meta:
+        raise ConfigError(f"{path}: is not a study result written by nhtrack (a Parquet file without nhtrack's "
+                          f"metadata); {fix}")
+    return meta
 
 
 def _parts_dir(out: Path) -> Path:
@@ -165,44 +234,91 @@ def _part_path(parts: Path, i: int) -> Path:
 def _check_digest(meta: dict[bytes, bytes], spec: StudySpec, where: Path) -> None:
     got = meta.get(_META_HASH, b"").decode()
     if got != spec.digest:
+        why = ""
+        with contextlib.suppress(ValueError, KeyError):
+            if json.loads(meta[_META_SPEC].decode()) == json.loads(spec.to_json()):
+                why = ", the same study file drawn by an earlier nhtrack design"
         raise StudyConflictError(f"{where}: written by a different version of study {spec.name!r} "
-                                 f"(digest {got or 'none'} != {spec.digest}); pass restart=True (--restart) "
+                                 f"(digest {got} != {spec.digest}{why}); pass restart=True (--restart) "
                                  "to discard it, or choose another output path")
 
 
+def _temporaries(out: Path, parts: Path) -> list[Path]:
+    """Temporaries of killed writers of this output only: the merge's beside ``out``, the chunks' in ``parts``."""
+    mine = re.compile(rf"{re.escape(TEMP_PREFIX + out.name)}\.{_RAND}|\.{re.escape(out.name)}\.tmp-\d+")
+    found = [p for p in out.parent.iterdir() if p.name.startswith(".") and mine.fullmatch(p.name)]
+    if parts.is_dir():
+        found += [p for p in parts.iterdir() if _PART_TMP_RE.fullmatch(p.name)]
+    return found
+
+
+def _remove_temporaries(out: Path, parts: Path) -> None:
+    for p in _temporaries(out, parts):
+        p.unlink(missing_ok=True)
+
+
+def _remove_if_empty(parts: Path) -> None:
+    with contextlib.suppress(OSError):                # missing, or holds files: kept
+        parts.rmdir()
+
+
 def _done_chunks(parts: Path, spec: StudySpec) -> set[int]:
-    done = set()
+    done: set[int] = set()
     if not parts.is_dir():
         return done
     for f in parts.iterdir():
-        if f.name.startswith("."):                     # a temporary left by a killed writer
-            f.unlink(missing_ok=True)
-            continue
-        if not (f.name.startswith("chunk-") and f.suffix == ".parquet"):
-            continue
-        _, pq = _pa()
-        meta = dict(pq.read_schema(f).metadata or {})
-        _check_digest(meta, spec, f)
-        done.add(int(meta[_META_CHUNK]))
+        if _PART_RE.fullmatch(f.name):
+            meta = _study_meta(f, "pass restart=True (--restart) to discard the study's parts")
+            _check_digest(meta, spec, f)
+            done.add(int(meta[_META_CHUNK]))
     return done
 
 
-def _merge(parts: Path, out: Path, spec: StudySpec, meta: dict[bytes, bytes]) -> dict[str, np.ndarray]:
-    pieces = [_read(_part_path(parts, i))[0] for i in range(spec.n_chunks)]
-    cols = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
-    runs = cols["run"]
-    if runs.size != spec.n or not np.array_equal(runs, np.arange(spec.n)):
-        raise NhtrackError(f"{parts}: the parts do not hold runs 0..{spec.n - 1} exactly once")  # pragma: no cover
-    _atomic_write(_to_table(cols, {**meta, _META_DONE: b"1"}), out)
+def _merge(parts: Path, out: Path, spec: StudySpec, meta: dict[bytes, bytes]) -> None:
+    """Stream the parts, in run order, into ``out`` (atomically); then remove them. Memory: one row group."""
+    pa, pq = _pa()
+    schema, buf, n_buf = None, [], 0
+    with atomic_write(out, "wb") as fh:
+        writer = None
+        try:
+            for i in range(spec.n_chunks):
+                t = pq.read_table(_part_path(parts, i)).replace_schema_metadata(None)
+                a, b = spec.chunk_range(i)
+                if not np.array_equal(t.column("run").to_numpy(), np.arange(a, b)):
+                    raise NhtrackError(f"{_part_path(parts, i)}: does not hold runs {a}..{b - 1}; "  # pragma: no cover
+                                       "pass restart=True (--restart) to run the study again")
+                if schema is None:
+                    schema = t.schema
+                    writer = pq.ParquetWriter(fh, schema.with_metadata({**meta, _META_DONE: b"1"}))
+                elif not t.schema.equals(schema):
+                    t = t.cast(schema)
+                buf.append(t)
+                n_buf += t.num_rows
+                if n_buf >= ROW_GROUP or i == spec.n_chunks - 1:
+                    writer.write_table(pa.concat_tables(buf), row_group_size=max(n_buf, 1))
+                    buf, n_buf = [], 0
+        finally:
+            if writer is not None:
+                writer.close()
     for i in range(spec.n_chunks):
         _part_path(parts, i).unlink()
-    parts.rmdir()
-    return cols
+    _remove_temporaries(out, parts)
+    _remove_if_empty(parts)
 
 
-def _clear(out: Path) -> None:
+def _check_ours(out: Path, parts: Path) -> None:
+    """What --restart would delete is nhtrack's: a results file with our metadata, a parts dir of our files."""
+    if out.exists():
+        _study_meta(out, _FIX_RESTART)
+    if parts.exists():
+        for f in parts.iterdir():
+            if f.is_symlink() or not f.is_file() or not (_PART_RE.fullmatch(f.name) or _PART_TMP_RE.fullmatch(f.name)):
+                raise ConfigError(f"{parts}: holds {f.name!r}, which is not a chunk file written by nhtrack; "
+                                  f"{_FIX_RESTART}")
+
+
+def _clear(out: Path, parts: Path) -> None:
     out.unlink(missing_ok=True)
-    parts = _parts_dir(out)
     if parts.is_dir():
         for f in parts.iterdir():
             f.unlink()
@@ -228,19 +344,38 @@ def _client(scheduler: Any, n_workers: int | None, stack: contextlib.ExitStack):
         raise ConfigError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({e})") from None
 
 
-def _chunks_local(spec: StudySpec, inputs: dict[int, dict[str, Any]]):
-    """Chunks in this process, from inputs already built (and validated); each is dropped once run."""
-    for i in list(inputs):
-        yield i, _chunk_table(spec, i, inputs.pop(i))
+def _chunks_local(spec: StudySpec, pending: Iterator[int]):
+    """Chunks in this process; each one's inputs are built when it runs, so memory does not grow with n."""
+    for i in pending:
+        yield i, _chunk_table(spec, i, run_inputs(spec, *spec.chunk_range(i)))
 
 
-def _chunks_dask(spec_json: str, pending: list[int], client):
+def _chunks_dask(spec: StudySpec, spec_json: str, pending: Iterator[int], client):
+    """One task per chunk, at most a window of them submitted at a time; each result is dropped once yielded."""
     from dask.distributed import as_completed
-    futures = [client.submit(run_chunk, spec_json, i, key=f"nhtrack-chunk-{i}-{spec_json.__hash__()}")
-               for i in pending]
-    order = {f.key: i for f, i in zip(futures, pending)}
-    for fut in as_completed(futures):
-        yield order[fut.key], fut.result()
+    window = max(DASK_WINDOW, 2 * sum(client.nthreads().values()))
+    flying: dict[str, tuple[int, Any]] = {}
+    stream = as_completed()
+
+    def submit() -> None:
+        i = next(pending, None)
+        if i is not None:
+            fut = client.submit(run_chunk, spec_json, i, key=f"nhtrack-chunk-{i}-{spec.digest}")
+            flying[fut.key] = (i, fut)
+            stream.add(fut)
+
+    for _ in range(window):
+        submit()
+    try:
+        for fut in stream:
+            i, _ = flying.pop(fut.key)
+            cols = fut.result()
+            del fut
+            submit()
+            yield i, cols
+    finally:
+        for _, fut in flying.values():               # a failed study: stop what is still queued
+            fut.cancel()
 
 
 def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bool = False,
@@ -252,10 +387,12 @@ def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bo
     spec : StudySpec, mapping, or path to a TOML study file
     out : path
         The Parquet file of the results; finished chunks go to ``OUT.parts/``
-        first, so an interrupted study resumes where it stopped.
+        first, so an interrupted study resumes where it stopped. Its directory
+        must exist. A file already at ``out`` must be a result of this study.
     restart : bool
         Discard results of another version of the study instead of raising
-        :class:`StudyConflictError`.
+        :class:`StudyConflictError`. Only files written by nhtrack are deleted:
+        anything else at ``out`` or in ``OUT.parts/`` is refused, and kept.
     progress : bool
         Show a tqdm progress bar (on stderr).
     scheduler : None, "local", an address, or a ``dask.distributed.Client``
@@ -263,77 +400,127 @@ def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bo
         starts a ``LocalCluster`` of ``n_workers`` processes; an address such as
         ``tcp://host:8786`` uses a running scheduler whose workers have nhtrack
         installed. One task per chunk; results are bitwise those of a local run.
+
+    Every check that can fail (the spec, the output path, results already at
+    ``out``, the first chunk's inputs) is made before any run. A rejected study
+    leaves no file behind, and a study leaves only ``out`` (or, unfinished,
+    ``OUT.parts/``).
     """
     spec = load_spec(spec)
     _pa()                                   # fail before any run if the storage extra is missing
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    if not isinstance(out, (str, os.PathLike)):
+        raise ConfigError(f"--out: the results file must be a path (got {type(out).__name__})")
+    out = check_output_path(out, "--out")
     with _lock(out):
         return _run_locked(spec, out, restart, progress, scheduler, n_workers)
 
 
 @contextlib.contextmanager
 def _lock(out: Path):
-    """One runner per results file: a second process gets a clear error instead of racing the merge."""
+    """One runner per results file: a second process gets a clear error instead of racing the merge.
+
+    The lock file is removed on the way out, while still locked. A runner that opened it just before
+    that finds, once it holds the lock, that the name no longer points to its file, and starts again.
+    """
     import fcntl
     path = out.with_name(f".{out.name}.lock")
-    with open(path, "w") as fh:
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
+            os.close(fd)
             raise ConfigError(f"{out}: another process is running this study (lock {path.name}); "
                               "wait for it, or choose another output path") from None
         try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+            st, held = os.stat(path), os.fstat(fd)
+            mine = (st.st_dev, st.st_ino) == (held.st_dev, held.st_ino)
+        except FileNotFoundError:
+            mine = False
+        if mine:
+            break
+        os.close(fd)                         # removed by the runner that held it: take a fresh one
+    try:
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        os.close(fd)
 
 
 def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, scheduler: Any,
                 n_workers: int | None) -> StudyResult:
+    t0 = time.perf_counter()
+    parts = _parts_dir(out)
+    if parts.exists() and (parts.is_symlink() or not parts.is_dir()):
+        raise ConfigError(f"{parts}: is not a directory (nhtrack keeps a study's finished chunks under this name); "
+                          "move it away, or choose another --out")
+    if restart:
+        _check_ours(out, parts)             # before anything is deleted
+        _clear(out, parts)
+    elif out.exists():
+        _check_digest(_study_meta(out), spec, out)
+        for f in (parts.iterdir() if parts.is_dir() else ()):    # left by a merge killed before it removed them
+            with contextlib.suppress(ConfigError):
+                if _PART_RE.fullmatch(f.name) and _study_meta(f).get(_META_HASH) == spec.digest.encode():
+                    f.unlink()
+        _remove_temporaries(out, parts)
+        _remove_if_empty(parts)
+        return StudyResult(spec, out, _Columns(out), 0, time.perf_counter() - t0)
+    _remove_temporaries(out, parts)
+    done = _done_chunks(parts, spec)
     spec_json = spec.to_json()
     meta = {_META_SPEC: spec_json.encode(), _META_HASH: spec.digest.encode()}
-    t0 = time.perf_counter()
-    if restart:
-        _clear(out)
-    if out.exists():
-        cols, m = _read(out)
-        _check_digest(m, spec, out)
-        return StudyResult(spec, out, cols, 0, time.perf_counter() - t0)
-    parts = _parts_dir(out)
-    done = _done_chunks(parts, spec)
-    pending = [i for i in range(spec.n_chunks) if i not in done]
-    # every chunk's inputs are built now, so a bad value fails by its key before any run
-    inputs = {i: run_inputs(spec, *spec.chunk_range(i)) for i in pending}
-    parts.mkdir(exist_ok=True)
+    pending = (i for i in range(spec.n_chunks) if i not in done)
     from tqdm.auto import tqdm
     n_done = sum(b - a for a, b in map(spec.chunk_range, done))
-    bar = tqdm(total=spec.n, initial=n_done, unit="run", desc=spec.name, disable=not progress)
     n_ran = 0
-    with contextlib.ExitStack() as stack:
-        stack.callback(bar.close)
-        if scheduler is None:
-            stream = _chunks_local(spec, inputs)
-        else:
-            inputs.clear()                  # workers rebuild their chunk's inputs from the spec
-            stream = _chunks_dask(spec_json, pending, _client(scheduler, n_workers, stack))
-        for i, cols in stream:
-            _atomic_write(_to_table(cols, {**meta, _META_CHUNK: str(i).encode()}), _part_path(parts, i))
-            k = int(cols["run"].size)
-            n_ran += k
-            bar.update(k)
-    cols = _merge(parts, out, spec, meta)
-    return StudyResult(spec, out, cols, n_ran, time.perf_counter() - t0)
+    try:
+        with contextlib.ExitStack() as stack:
+            bar = tqdm(total=spec.n, initial=n_done, unit="run", desc=spec.name, disable=not progress)
+            stack.callback(bar.close)
+            if scheduler is None:
+                stream = _chunks_local(spec, pending)         # the first chunk's inputs are checked before it runs
+            else:
+                first = next(pending, None)
+                if first is not None:
+                    run_inputs(spec, *spec.chunk_range(first))     # check here what workers will build
+                    pending = _prepend(first, pending)
+                stream = _chunks_dask(spec, spec_json, pending, _client(scheduler, n_workers, stack))
+            for i, cols in stream:
+                parts.mkdir(exist_ok=True)
+                _write_part(_to_table(cols, {**meta, _META_CHUNK: str(i).encode()}), _part_path(parts, i))
+                done.add(i)
+                k = int(cols["run"].size)
+                n_ran += k
+                bar.update(k)
+    except ConfigError as e:
+        _remove_if_empty(parts)
+        if not done:
+            raise
+        raise type(e)(f"{e}; the {len(done)} finished chunk(s) are kept in {parts.name}/") from None
+    except BaseException:
+        _remove_if_empty(parts)
+        raise
+    _merge(parts, out, spec, meta)
+    return StudyResult(spec, out, _Columns(out), n_ran, time.perf_counter() - t0)
+
+
+def _prepend(first: int, rest: Iterator[int]) -> Iterator[int]:
+    yield first
+    yield from rest
 
 
 def load_study(path: str | Path) -> StudyResult:
     """Read a study's results: the merged file, or the finished parts of an interrupted study."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory; give the results file of a study (NAME.parquet)")
     if path.exists():
-        cols, meta = _read(path)
-        return StudyResult(load_spec(meta[_META_SPEC].decode()), path, cols, complete=True)
+        meta = _study_meta(path, "give the results file of a study")
+        return StudyResult(load_spec(meta[_META_SPEC].decode()), path, _Columns(path), complete=True)
     parts = _parts_dir(path)
-    files = sorted(parts.glob("chunk-*.parquet")) if parts.is_dir() else []
+    files = sorted(f for f in parts.glob("chunk-*.parquet") if _PART_RE.fullmatch(f.name)) if parts.is_dir() else []
     if not files:
         raise ConfigError(f"{path}: no study results here (neither the file nor {parts.name}/)")
     pieces = [_read(f) for f in files]
@@ -346,11 +533,11 @@ def load_study(path: str | Path) -> StudyResult:
 
 def spec_of(path: str | Path) -> dict[str, Any]:
     """The study mapping stored in a results file."""
-    return json.loads(_read(Path(path))[1][_META_SPEC].decode())
+    return json.loads(_study_meta(Path(path))[_META_SPEC].decode())
 
 
 def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi: int = 120) -> list[Path]:
-    """Draw the study's ``[[plot]]`` figures as PNGs (default: beside the results file)."""
+    """Draw the study's ``[[plot]]`` figures as PNGs (default: beside the results file); each written atomically."""
     from ..plots import fig_study
     out_dir = Path(out_dir) if out_dir is not None else res.path.parent
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -358,6 +545,7 @@ def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi:
     for i, p in enumerate(res.spec.plots):
         name = p.get("file") or f"{res.spec.name}_{i + 1}_{p['type']}.png"
         fig = fig_study(res.table, p, title=f"{res.spec.name} ({res.n} runs)")
-        fig.savefig(out_dir / name, dpi=dpi)
+        with atomic_write(out_dir / name, "wb") as fh:
+            fig.savefig(fh, dpi=dpi, format=Path(name).suffix.lstrip(".") or "png")
         files.append(out_dir / name)
     return files
