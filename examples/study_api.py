@@ -24,6 +24,7 @@ study = {
               "title": "median steady RMS |e1| [m] under +-20 % yaw-drag error"}],
 }
 
+out_dir.mkdir(parents=True, exist_ok=True)
 res = run_study(study, out_dir / "gain_tuning.parquet", progress=True)
 print(res.summary())
 df = res.to_pandas()

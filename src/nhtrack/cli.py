@@ -207,7 +207,7 @@ def _add_study(sub) -> None:
 
 
 def _add_reproduce(sub) -> None:
-    r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6 and summary.md", epilog=EXIT_CODES)
+    r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6, Fig. 5b (model mismatch) and summary.md", epilog=EXIT_CODES)
     r.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR",
                    help="directory of the figures (created if missing)")
     r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4", help="controller gains")

@@ -151,6 +151,18 @@ def _row(name: str, r: SimResult, wall: float) -> str:
             f"{np.abs(r.u[:, 0]).max():.4g} | {np.abs(r.theta).max():.3f} | {r.n_steps} | {wall:.2f} |")
 
 
+def _no_overshoot_text(point: SimResult, gains: Gains) -> str:
+    """Why the paper's point case cannot overshoot, with V(0) of this run and these gains (35)."""
+    v0, k3 = float(point.V[0]), gains.k3
+    if not v0 < 2.0 * k3:
+        return (f"Here V(0) = {v0:.3g} >= 2 k3 = {2 * k3:g}: the Lyapunov bound does not keep theta away from pi, "
+                "so nothing rules out an overshoot of the point in this run.")
+    return ("The paper's own point case cannot overshoot in exact arithmetic: v(0) = 0 gives "
+            "e2(t) = e2(0) exp(-k2 t) <= 0, so v1 <= v1r = k1 |e1|; "
+            f"V(0) = {v0:.3g} < 2 k3 = {2 * k3:g} keeps cos(theta) >= 1 - V(0)/k3 = {1 - v0 / k3:.2f}; "
+            "hence d|e1|/dt = -v1 cos(theta) >= -k1 |e1| and |e1(t)| >= |e1(t0)| exp(-k1 (t - t0)) > 0.")
+
+
 def _summary_text(runs, wall, gains: Gains, params: AUVParams, hold_tol: float) -> str:
     mis = _mismatch_label()
     rms, emax = steady_error(runs["circle_mismatch"])
@@ -207,9 +219,7 @@ def _summary_text(runs, wall, gains: Gains, params: AUVParams, hold_tol: float) 
         "and q3r' = (w x w')/|w|^2 blows up: the adaptive integrator cannot step across and the run "
         "stops with a status (it never returns NaNs). The terminal hold reverses along the held axis instead.",
         "",
-        "The paper's own point case cannot overshoot in exact arithmetic: v(0) = 0 gives "
-        "e2(t) = e2(0) exp(-k2 t) <= 0, so v1 <= v1r = k1 |e1|; V(0) = 7.57 < 2 k3 keeps cos(theta) >= 0.70; "
-        "hence d|e1|/dt = -v1 cos(theta) >= -k1 |e1| and |e1(t)| >= |e1(t0)| exp(-k1 (t - t0)) > 0.",
+        _no_overshoot_text(runs["point"], gains),
         "",
     ]
     return "\n".join(lines)
