@@ -1,135 +1,267 @@
-"""Evaluate the one source of hot math on other number types.
+"""One source of hot math, evaluated on floats, NumPy, SymPy, CasADi, or compiled by numba.
 
-The hot math (``nhtrack.model.auv``, ``nhtrack.control.geometric``) is written
-as plain Python over floats, calling only the module-level names ``sin``,
-``cos``, ``sqrt`` and ``atan2``. :func:`rebind` returns a copy of such a
-function whose globals point those names at another namespace, recursively for
-the nhtrack functions it calls. The same code then runs on NumPy arrays
-(element-wise), SymPy symbols or CasADi expressions, and numba compiles the
-original. No second copy of the model exists.
+The hot functions of nhtrack (the vehicles' models, the laws, the references,
+the closed loop, the stepper) are plain Python over floats that call only the
+module-level names ``sin``, ``cos``, ``sqrt``, ``atan2`` (...) and other hot
+functions. Three operations make copies of such a function, never a second
+source:
+
+* :func:`bind` fills the names a generic function leaves open (``plant_rhs``,
+  ``controller_law``, ...) with a composition's components;
+* :func:`rebind` points the math names at NumPy, SymPy or CasADi, recursively
+  through the callees, so the same code runs on arrays or symbols;
+* :func:`jit` compiles with numba, recursively: every callee is compiled and
+  inlined at the numba-IR level (one LLVM function per kernel).
+
+The compiled code is cached on disk by numba under a name that carries
+:func:`digest`, a hash of everything that is compiled: the code of the
+function and of every function it reaches, and every constant it reads. An
+edit to any of them gives a new name, so stale machine code is never run.
 
 Examples
 --------
 >>> import sympy as sp
->>> from nhtrack.model.auv import thrust_allocation
+>>> from nhtrack.vehicles.auv.model import thrust_allocation
 >>> a, b = sp.symbols("a b", positive=True)
 >>> rebind(thrust_allocation, "sympy")(a, b)[0]
 sqrt(a**2 + b**2)
+>>> def twice(x):
+...     return 2.0 * inner(x)
+>>> bind(twice, inner=abs)(-3.0)
+6.0
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import types
+import weakref
 from collections.abc import Callable, Mapping
 from typing import Any
 
-__all__ = ["rebind", "namespace", "MATH_NAMES", "jit"]
+import numpy as np
 
-MATH_NAMES = ("sin", "cos", "tan", "sqrt", "atan2", "exp", "log")
+__all__ = ["bind", "bind_used", "rebind", "namespace", "MATH_NAMES", "jit", "digest", "FASTMATH"]
+
+MATH_NAMES = ("sin", "cos", "tan", "sqrt", "atan2", "exp", "log", "floor", "isfinite")
+
+#: modules whose functions are library code, never copied or compiled as hot math
+_LIBRARY = ("numpy", "scipy", "numba", "math", "builtins", "sympy", "casadi", "typing", "functools")
 
 
 def namespace(name: str) -> dict[str, Any]:
     """The math functions of backend ``name``: math, numpy, sympy or casadi."""
+    if name == "numpy":
+        return {"sin": np.sin, "cos": np.cos, "tan": np.tan, "sqrt": np.sqrt, "atan2": np.arctan2,
+                "exp": np.exp, "log": np.log, "floor": np.floor, "isfinite": np.isfinite}
     if name == "math":
         mod: Any = math
-    elif name == "numpy":
-        import numpy as mod  # type: ignore[no-redef]
-        return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt, "atan2": mod.arctan2,
-                "exp": mod.exp, "log": mod.log}
     elif name == "sympy":
         import sympy as mod  # type: ignore[no-redef]
+        return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt, "atan2": mod.atan2,
+                "exp": mod.exp, "log": mod.log, "floor": mod.floor, "isfinite": lambda x: True}
     elif name == "casadi":
         import casadi as mod  # type: ignore[no-redef]
+        return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt, "atan2": mod.atan2,
+                "exp": mod.exp, "log": mod.log, "floor": mod.floor, "isfinite": lambda x: True}
     else:
         raise ValueError(f"unknown backend {name!r}; choose math, numpy, sympy or casadi")
     return {k: getattr(mod, k) for k in MATH_NAMES}
 
 
-_CACHE: dict[tuple[int, str], Callable[..., Any]] = {}
+def _is_hot(obj: Any) -> bool:
+    """A plain Python function of nhtrack or of a user (not library code): it is copied with its caller."""
+    if not isinstance(obj, types.FunctionType):
+        return False
+    mod = obj.__module__ or ""
+    return mod.split(".", 1)[0] not in _LIBRARY
 
 
-def rebind(func: Callable[..., Any], backend: str | Mapping[str, Any]) -> Callable[..., Any]:
-    """Return ``func`` with its math names (and its nhtrack callees) rebound."""
-    key_name = backend if isinstance(backend, str) else str(id(backend))
-    key = (id(func), key_name)
-    if key in _CACHE:
-        return _CACHE[key]
-    ns = namespace(backend) if isinstance(backend, str) else dict(backend)
-    new = _copy_with_globals(func, ns, lambda callee: rebind(callee, backend))
-    new.__doc__ = func.__doc__
-    _CACHE[key] = new
+def _copy(func: types.FunctionType, extra: Mapping[str, Any], callee: Callable[[Any], Any]) -> types.FunctionType:
+    """A copy of ``func`` whose globals get ``extra`` and ``callee(f)`` for each hot function it names."""
+    g = dict(func.__globals__)
+    g.update(extra)
+    for name in _names(func.__code__):
+        obj = g.get(name)
+        if _is_hot(obj):
+            g[name] = callee(obj)
+        elif hasattr(obj, "py_func") and _is_hot(getattr(obj, "py_func")):   # a user's numba dispatcher
+            g[name] = callee(obj.py_func)
+    new = types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
+    new.__qualname__, new.__doc__, new.__module__ = func.__qualname__, func.__doc__, func.__module__
+    new.__dict__.update(func.__dict__)
     return new
 
 
-def _copy_with_globals(func: Callable[..., Any], extra: Mapping[str, Any],
-                       callee: Callable[[Callable[..., Any]], Any]) -> types.FunctionType:
-    """A copy of ``func`` whose globals get ``extra`` and ``callee(f)`` for each nhtrack function it calls."""
-    g = dict(func.__globals__)
-    g.update(extra)
-    for name in func.__code__.co_names:
-        obj = func.__globals__.get(name)
-        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("nhtrack"):
-            g[name] = callee(obj)
-    return types.FunctionType(func.__code__, g, func.__name__, func.__defaults__, func.__closure__)
+def _names(code: types.CodeType) -> set[str]:
+    """Global names used by a code object and the code objects nested in it (comprehensions)."""
+    out = set(code.co_names)
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            out |= _names(c)
+    return out
 
 
-_JIT: dict[tuple[int, bool, bool], Any] = {}
-_DIGEST: list[str] = []
+def _uses(func: types.FunctionType, names: frozenset, memo: dict[int, set]) -> set:
+    """The ``names`` that ``func`` or any hot function it reaches reads as globals."""
+    if id(func) in memo:
+        return memo[id(func)]
+    memo[id(func)] = set()
+    code_names = _names(func.__code__)
+    out = code_names & names
+    for n in code_names - names:
+        obj = func.__globals__.get(n)
+        if _is_hot(obj):
+            out |= _uses(obj, names, memo)
+    memo[id(func)] = out
+    return out
 
 
-def source_digest() -> str:
-    """Hash of nhtrack's hot-math sources.
+def bind(func: Callable[..., Any], **names: Any) -> types.FunctionType:
+    """A copy of ``func`` whose global ``names`` are the given objects (a composition's components).
 
-    numba's cache tracks only the file of the function it compiles, not the
-    files of its callees. Every function compiled by :func:`jit` carries this
-    digest in its qualified name, so editing any hot source recompiles all.
+    Binding is deep: every hot function ``func`` reaches that reads one of the
+    names is copied with it bound too, so a generic kernel and its helpers are
+    bound at once. The copy is plain Python: it runs as it is (the SciPy path),
+    and :func:`rebind` and :func:`jit` follow it into the bound functions.
+    Names nothing reads are an error.
     """
-    if not _DIGEST:
-        import hashlib
-        from pathlib import Path
-        root = Path(__file__).resolve().parent
-        h = hashlib.sha1()
-        for rel in ("backend.py", "model/auv.py", "control/geometric.py", "control/references.py",
-                    "sim/engine.py", "sim/noise.py", "params.py"):
-            f = root / rel
-            if f.exists():
-                h.update(f.read_bytes())
-        _DIGEST.append(h.hexdigest()[:12])
-    return _DIGEST[0]
+    if not isinstance(func, types.FunctionType):
+        raise TypeError(f"bind needs a plain Python function (got {type(func).__name__})")
+    keys = frozenset(names)
+    uses: dict[int, set] = {}
+    missing = keys - _uses(func, keys, uses)
+    if missing:
+        raise ValueError(f"{func.__qualname__} does not use the name(s) {sorted(missing)}")
+    copies: dict[int, types.FunctionType] = {}
+
+    def rec(f: types.FunctionType) -> types.FunctionType:
+        if id(f) in copies:
+            return copies[id(f)]
+        used = _uses(f, keys, uses)
+        if not used:
+            return f
+        direct = _names(f.__code__)
+        new = _copy(f, {k: names[k] for k in direct & keys}, lambda callee: callee)
+        copies[id(f)] = new
+        for n in direct - keys:
+            obj = new.__globals__.get(n)
+            if _is_hot(obj):
+                new.__globals__[n] = rec(obj)
+        return new
+
+    out = rec(func)
+    out.__nhtrack_bound__ = dict(names)  # type: ignore[attr-defined]
+    return out
 
 
+def bind_used(func: Callable[..., Any], names: Mapping[str, Any]) -> types.FunctionType:
+    """:func:`bind` with those of ``names`` that ``func`` (or what it reaches) reads; the others are ignored."""
+    keys = frozenset(names)
+    used = _uses(func, keys, {})
+    return bind(func, **{k: names[k] for k in used}) if used else func
+
+
+_REBOUND: dict[tuple[str, str], Any] = {}
+
+
+def rebind(func: Callable[..., Any], backend: str | Mapping[str, Any]) -> Callable[..., Any]:
+    """Return ``func`` with its math names (and those of every hot callee) pointed at ``backend``."""
+    ns = namespace(backend) if isinstance(backend, str) else dict(backend)
+    key = (digest(func), backend if isinstance(backend, str) else str(sorted(ns)))
+    if key in _REBOUND:
+        return _REBOUND[key]
+    new = _copy(func, ns, lambda callee: rebind(callee, backend))
+    _REBOUND[key] = new
+    return new
+
+
+# -- the digest of what is compiled ----------------------------------------------------------------------
+_DIGESTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _value_token(obj: Any, seen: dict[int, str]) -> str:
+    """A stable token for a global a hot function reads (a constant is compiled in, so it is hashed)."""
+    if _is_hot(obj):
+        return _digest(obj, seen)
+    if hasattr(obj, "py_func") and _is_hot(obj.py_func):
+        return "dispatcher:" + _digest(obj.py_func, seen)
+    if isinstance(obj, np.ndarray):
+        return f"array:{obj.dtype.str}:{obj.shape}:{hashlib.sha1(np.ascontiguousarray(obj).tobytes()).hexdigest()}"
+    if isinstance(obj, (bool, int, float, complex, str, bytes, type(None))):
+        return f"{type(obj).__name__}:{obj!r}"
+    if isinstance(obj, tuple):
+        return "(" + ",".join(_value_token(v, seen) for v in obj) + ")"
+    if isinstance(obj, types.ModuleType):
+        return f"module:{obj.__name__}"
+    if isinstance(obj, type):
+        fields = getattr(obj, "_fields", ())
+        dt = getattr(obj, "dtype", None)
+        return f"type:{obj.__module__}.{obj.__qualname__}:{fields}:{dt}"
+    if callable(obj):                                     # builtins, ufuncs, library functions
+        return f"callable:{getattr(obj, '__module__', '')}.{getattr(obj, '__qualname__', repr(obj))}"
+    return f"object:{type(obj).__qualname__}"
+
+
+def _code_token(code: types.CodeType, seen: dict[int, str]) -> str:
+    consts = []
+    for c in code.co_consts:
+        consts.append(_code_token(c, seen) if isinstance(c, types.CodeType) else repr(c))
+    return f"{code.co_code.hex()}|{code.co_names}|{code.co_varnames}|{code.co_argcount}|{consts}"
+
+
+def _digest(func: types.FunctionType, seen: dict[int, str]) -> str:
+    if id(func) in seen:
+        return seen[id(func)] or f"recursive:{func.__qualname__}"
+    cached = _DIGESTS.get(func)
+    if cached is not None:
+        return cached
+    seen[id(func)] = ""
+    h = hashlib.sha1(_code_token(func.__code__, seen).encode())
+    h.update(repr(func.__defaults__).encode())
+    for name in sorted(_names(func.__code__)):
+        if name in func.__globals__:
+            h.update(f"{name}={_value_token(func.__globals__[name], seen)};".encode())
+    out = h.hexdigest()[:16]
+    seen[id(func)] = out
+    _DIGESTS[func] = out
+    return out
+
+
+def digest(func: Callable[..., Any]) -> str:
+    """Hash of everything compiling ``func`` compiles: its code, its callees' code, the constants read."""
+    if hasattr(func, "py_func"):
+        func = func.py_func
+    return _digest(func, {})
+
+
+# -- numba ----------------------------------------------------------------------------------------
 #: LLVM fast-math flags of the compiled code: fused multiply-add, reciprocals and
 #: reassociation, but *not* nnan/ninf, so the engines still see non-finite values.
 FASTMATH = {"contract", "arcp", "reassoc", "nsz"}
 
-_HOT_MODULES = ("nhtrack.model.auv", "nhtrack.control.geometric", "nhtrack.control.references",
-                "nhtrack.control.terminal", "nhtrack.sim.noise")
-
-
-def _inlinable(f: Callable[..., Any]) -> bool:
-    """Hot math and the helpers a module lists in ``INLINE`` are inlined; kernels are not."""
-    import sys
-    mod = sys.modules.get(f.__module__)
-    return f.__module__ in _HOT_MODULES or f.__name__ in getattr(mod, "INLINE", ())
+_JIT: dict[tuple[str, bool, bool], Any] = {}
 
 
 def jit(func: Callable[..., Any], parallel: bool = False, inline: bool = False) -> Any:
-    """numba-compile a hot function and, recursively, the nhtrack functions it calls.
+    """numba-compile a hot function and, recursively, every hot function it calls.
 
-    The callees are replaced in a copy of the globals by their compiled
-    versions, inlined at numba-IR level (``inline="always"``: one LLVM function
-    per kernel, no per-call reference counting of array views), so the source
-    stays plain Python. Compiled with
-    ``error_model="numpy"`` (1/0 gives inf, which the engines report as a
-    status) and ``cache=True`` (a second process loads the machine code).
+    Callees are inlined at the numba-IR level, except those marked
+    ``f.inline = False`` (the closed loop's functions, called from many places
+    in the stepper: compiled once, called).
+
+    Compiled with ``error_model="numpy"`` (1/0 gives inf, which the engine
+    reports as a status) and ``cache=True`` under a name carrying
+    :func:`digest`, so a second process loads the machine code and an edited
+    source is recompiled.
     """
-    key = (id(func), parallel, inline)
+    d = digest(func)
+    key = (d, parallel, inline)
     if key in _JIT:
         return _JIT[key]
     import numba
-    new = _copy_with_globals(func, {}, lambda callee: jit(callee, inline=_inlinable(callee)))
-    new.__module__ = func.__module__
-    new.__qualname__ = f"{func.__qualname__}_{source_digest()}"
+    new = _copy(func, {}, lambda callee: jit(callee, inline=getattr(callee, "inline", True)))
+    new.__qualname__ = f"{func.__qualname__}_{d}"
     out = numba.njit(cache=True, error_model="numpy", parallel=parallel, fastmath=FASTMATH,
                      inline="always" if inline else "never")(new)
     _JIT[key] = out

@@ -1,9 +1,11 @@
-"""One result type with named time series, a status and exports."""
+"""Results with named series, a status and exports: one run (:class:`SimResult`), N runs (:class:`BatchResult`).
+
+Every path (SciPy, the compiled engine, IDAS) builds the same result through
+its :class:`~nhtrack.loop.compose.ClosedLoop`.
+"""
 from __future__ import annotations
 
 import csv
-import dataclasses
-import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,26 +13,17 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..fileio import atomic_write
+from .fileio import atomic_write
+from .solvers.status import STATUS_TEXT, Status
 
-__all__ = ["Status", "SimResult", "CSV_COLUMNS", "TrackingVerdict", "DEFAULT_TRACKING_TOL"]
+__all__ = ["Status", "SimResult", "BatchResult", "CSV_COLUMNS", "TrackingVerdict", "DEFAULT_TRACKING_TOL"]
 
-#: |e1| [m] below which a run that reached its horizon counts as tracking (:meth:`SimResult.tracking`)
-DEFAULT_TRACKING_TOL = 1e-2
-
-#: Exact column order of :meth:`SimResult.to_csv` (relied upon by later tools).
+#: Exact column order of :meth:`SimResult.to_csv` for the AUV under the geometric law (relied upon by tools).
 CSV_COLUMNS = ("t", "q1", "q2", "q3", "v1", "v2", "eta2", "e1x", "e1y", "uhat1", "uhat2",
                "ubar1", "ubar2", "u1", "u2", "lambda", "theta", "V")
 
-
-class Status(enum.IntEnum):
-    """Outcome of a run. Batches store the integer value per run."""
-
-    OK = 0
-    DIVERGED = 1      # state left the divergence bound or became non-finite
-    SINGULAR = 2      # the law is undefined (|w| = 0 in tracking mode)
-    MAX_STEPS = 3     # step budget exhausted
-    FAILED = 4        # the integrator gave up (step size underflow), or the reference failed
+#: |e1| [m] below which a run that reached its horizon counts as tracking (:meth:`SimResult.tracking`)
+DEFAULT_TRACKING_TOL = 1e-2
 
 
 class TrackingVerdict(NamedTuple):
@@ -57,35 +50,21 @@ class TrackingVerdict(NamedTuple):
 class SimResult:
     """Named time series of one closed-loop run, on the output grid.
 
-    Series (first axis is time): ``t``, ``q`` (N,3), ``v`` (N,2), ``eta2``,
-    ``lam`` (reaction force), ``e1`` (N,2), ``uhat``, ``ubar``, ``u`` (N,2;
-    ``u = (u1, u2)`` of (8)), ``v1r``, ``q3r``, ``theta``, ``theta_dot``, ``V``,
-    ``W``, ``w_norm`` and ``mode`` (terminal mode per sample); ``ubar`` is the
-    commanded value and ``ubar_applied`` what the actuator delivered (after
-    the thrust limits and lag of :class:`~nhtrack.params.PlantOptions`). When the run
-    stopped early the series end at the last good sample, ``status`` says why
-    and ``t_stop`` when.
+    ``t`` and ``x`` (the loop's states, columns ``state_names``) come with
+    ``signals``, the named series a user reads as attributes: ``q`` (N,3),
+    ``v`` (N,2), ``e1`` (N,2), ``ubar`` (the commanded input), ``eta2``,
+    ``lam`` (reaction force), ``constraint_error`` and ``mode``, then what the
+    controller reports (for the geometric law: ``uhat``, ``u`` = (u1, u2) of
+    (8), ``v1r``, ``q3r``, ``theta``, ``theta_dot``, ``V``, ``W``, ``w_norm``),
+    ``ubar_applied`` when actuators shape the input, and every loop output as
+    ``out:NAME``. When the run stopped early the series end at the last good
+    sample; ``status`` says why and ``t_stop`` when. Every sample is finite.
     """
 
     t: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
-    eta2: np.ndarray
-    lam: np.ndarray
-    e1: np.ndarray
-    uhat: np.ndarray
-    ubar: np.ndarray
-    u: np.ndarray
-    v1r: np.ndarray
-    q3r: np.ndarray
-    theta: np.ndarray
-    theta_dot: np.ndarray
-    V: np.ndarray
-    W: np.ndarray
-    w_norm: np.ndarray
-    mode: np.ndarray
-    constraint_error: np.ndarray | None = None   # A(q) q' per sample
-    ubar_applied: np.ndarray | None = None       # (N,2) ubar after limits and lag, when they differ
+    x: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    state_names: tuple[str, ...] = ()
     status: Status = Status.OK
     message: str = ""
     t_stop: float = float("nan")
@@ -94,36 +73,47 @@ class SimResult:
     n_rhs: int = 0
     meta: dict[str, Any] = field(default_factory=dict)
 
+    def __getattr__(self, name: str) -> Any:
+        signals = self.__dict__.get("signals")
+        if signals is not None and name in signals:
+            return signals[name]
+        raise AttributeError(f"SimResult has no series {name!r}; it has {sorted(signals or ())}")
+
+    @property
+    def ubar_applied(self) -> np.ndarray | None:
+        """The input the plant received (after limits and lag), or None when it is the command."""
+        return self.signals.get("ubar_applied")
+
     @classmethod
     def finite(cls, **fields: Any) -> SimResult:
-        """Build a result from its series, keeping only the samples where every series is finite.
+        """Build a result, keeping only the samples where every series is finite.
 
         The first sample with a non-finite value (in the state or in any
-        controller output) ends the result there: the run gets a failure status
+        output) ends the result there: the run gets a failure status
         (``DIVERGED`` if the state is not finite, else ``SINGULAR``), a message
         naming the series, and ``t_stop`` at that sample. A result therefore
         never holds NaN or inf.
         """
-        series = {f.name: fields[f.name] for f in dataclasses.fields(cls)
-                  if isinstance(fields.get(f.name), np.ndarray) and fields[f.name].ndim >= 1}
-        n = fields["t"].size
+        t = fields["t"]
+        series = {"x": fields["x"], **fields.get("signals", {})}
+        n = t.size
         bad_at, bad_name = n, ""
         for name, a in series.items():
+            a = np.asarray(a)
             ok = np.isfinite(a) if a.ndim == 1 else np.all(np.isfinite(a), axis=tuple(range(1, a.ndim)))
-            i = int(np.argmin(ok)) if not ok.all() else n
+            i = int(np.argmin(ok)) if ok.size and not ok.all() else n
             if i < bad_at:
                 bad_at, bad_name = i, name
-        if bad_at == n:
-            return cls(**fields)
-        state = bad_name in ("q", "v", "eta2")
-        t_bad = float(fields["t"][bad_at])
-        out = {k: (v[:bad_at] if k in series else v) for k, v in fields.items()}
-        if fields.get("status", Status.OK) == Status.OK:
-            out["status"] = Status.DIVERGED if state else Status.SINGULAR
-            what = "the state" if state else "the control law"
-            out["message"] = f"{what} gave a non-finite {bad_name} at t={t_bad:.6g}"
-            out["t_stop"] = t_bad
-        return cls(**out)
+        if bad_at < n:
+            fields = dict(fields, t=t[:bad_at], x=fields["x"][:bad_at],
+                          signals={k: v[:bad_at] for k, v in fields.get("signals", {}).items()})
+            if fields.get("status", Status.OK) == Status.OK:
+                state = bad_name in ("x", "q", "v")
+                what = "the state" if state else "the control law"
+                name = bad_name.removeprefix("out:")
+                fields.update(status=Status.DIVERGED if state else Status.SINGULAR, t_stop=float(t[bad_at]),
+                              message=f"{what} gave a non-finite {name} at t={float(t[bad_at]):.6g}")
+        return cls(**fields)
 
     @property
     def ok(self) -> bool:
@@ -141,17 +131,16 @@ class SimResult:
         """
         if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
             raise ValueError(f"tracking tol must be a positive length in m (got {tol!r})")
-        from ..analysis.metrics import settling_time
+        from .studies.metrics import settling_time
         e = self.e1_norm
         if e.size == 0:
             return TrackingVerdict(False, float("nan"), float(tol), float("nan"))
-        ts = settling_time(self.t, e, tol)
-        return TrackingVerdict(bool(self.ok and e[-1] < tol), float(e[-1]), float(tol), ts)
+        return TrackingVerdict(bool(self.ok and e[-1] < tol), float(e[-1]), float(tol), settling_time(self.t, e, tol))
 
     @property
     def drift(self) -> float:
         """``max_t |A(q) q'|``: how far the run left the constraint (0 for reduced plants)."""
-        ce = self.constraint_error
+        ce = self.signals.get("constraint_error")
         return float(np.max(np.abs(ce))) if ce is not None and ce.size else 0.0
 
     @property
@@ -160,19 +149,26 @@ class SimResult:
         return np.hypot(self.e1[:, 0], self.e1[:, 1])
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The CSV columns as a dict, in :data:`CSV_COLUMNS` order."""
-        return {
-            "t": self.t, "q1": self.q[:, 0], "q2": self.q[:, 1], "q3": self.q[:, 2],
-            "v1": self.v[:, 0], "v2": self.v[:, 1], "eta2": self.eta2,
-            "e1x": self.e1[:, 0], "e1y": self.e1[:, 1],
-            "uhat1": self.uhat[:, 0], "uhat2": self.uhat[:, 1],
-            "ubar1": self.ubar[:, 0], "ubar2": self.ubar[:, 1],
-            "u1": self.u[:, 0], "u2": self.u[:, 1], "lambda": self.lam,
-            "theta": self.theta, "V": self.V,
-        }
+        """The CSV columns as a dict: :data:`CSV_COLUMNS` for the geometric law on the AUV, else
+        ``t``, the states and every loop output."""
+        s = self.signals
+        if {"uhat", "u", "theta", "V"} <= s.keys() and s["q"].shape[1] == 3 and s["v"].shape[1] == 2:
+            return {
+                "t": self.t, "q1": s["q"][:, 0], "q2": s["q"][:, 1], "q3": s["q"][:, 2],
+                "v1": s["v"][:, 0], "v2": s["v"][:, 1], "eta2": s["eta2"],
+                "e1x": s["e1"][:, 0], "e1y": s["e1"][:, 1],
+                "uhat1": s["uhat"][:, 0], "uhat2": s["uhat"][:, 1],
+                "ubar1": s["ubar"][:, 0], "ubar2": s["ubar"][:, 1],
+                "u1": s["u"][:, 0], "u2": s["u"][:, 1], "lambda": s["lam"],
+                "theta": s["theta"], "V": s["V"],
+            }
+        cols = {"t": self.t}
+        cols.update({n: self.x[:, j] for j, n in enumerate(self.state_names)})
+        cols.update({k[4:]: v for k, v in s.items() if k.startswith("out:")})
+        return cols
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write the series to CSV with the header :data:`CSV_COLUMNS`.
+        """Write the series to CSV (header: the :meth:`columns`).
 
         Only the rows computed are written; check :attr:`status` for early stops.
         The file is replaced atomically: an interrupted write leaves the old
@@ -180,21 +176,23 @@ class SimResult:
         """
         path = Path(path)
         cols = self.columns()
-        data = np.column_stack([cols[c] for c in CSV_COLUMNS])
+        names = list(cols)
+        data = np.column_stack([cols[c] for c in names]) if self.t.size else np.zeros((0, len(names)))
         with atomic_write(path, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(CSV_COLUMNS)
+            w.writerow(names)
             for row in data:
                 w.writerow([repr(float(x)) for x in row])
         return path
 
     def to_pandas(self):
-        """A :class:`pandas.DataFrame` indexed by t (needs pandas)."""
+        """A :class:`pandas.DataFrame` indexed by t (needs pandas): the CSV columns and the other scalar series."""
         import pandas as pd
         cols = self.columns()
         df = pd.DataFrame({k: v for k, v in cols.items() if k != "t"}, index=pd.Index(self.t, name="t"))
-        df["theta_dot"], df["W"], df["v1r"], df["q3r"], df["mode"] = (
-            self.theta_dot, self.W, self.v1r, self.q3r, self.mode)
+        for k, v in self.signals.items():
+            if np.ndim(v) == 1 and k not in df and not k.startswith("out:"):
+                df[k] = v
         df.attrs.update(status=self.status.name, message=self.message, **self.meta)
         return df
 
@@ -203,3 +201,98 @@ class SimResult:
         e = self.e1_norm
         fin = f"{e[-1]:.3e}" if e.size else "n/a"
         return f"{self.status.name} t_end={self.t[-1] if self.t.size else 0:.3f} |e1|_final={fin} {self.message}".strip()
+
+
+def status_message(status: Status, t_stop: float) -> str:
+    """The message of a compiled run's status."""
+    return "" if status == Status.OK else f"{STATUS_TEXT[status]} at t={t_stop:.6g}"
+
+
+@dataclass
+class BatchResult:
+    """N runs of one closed loop on one output grid. Arrays have the run as first axis.
+
+    ``X`` (N, M, n) states; ``CS`` (N, M, n_discrete) discrete states;
+    ``status`` (N,) :class:`Status` values; ``t_stop``, ``n_steps``, ``n_rhs``,
+    ``n_events``, ``t_event`` (N,); ``n_done`` (N,) samples written (a failed
+    run's later rows are unset). ``args`` holds the runs' parameter records.
+    """
+
+    t: np.ndarray
+    X: np.ndarray
+    CS: np.ndarray
+    info: np.ndarray
+    n_done: np.ndarray
+    loop: Any
+    args: np.ndarray
+    method: str = "dp5"
+
+    @property
+    def N(self) -> int:
+        return self.X.shape[0]
+
+    @property
+    def status(self) -> np.ndarray:
+        return self.info[:, 0].astype(np.int64)
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == Status.OK
+
+    @property
+    def t_stop(self) -> np.ndarray:
+        return self.info[:, 1]
+
+    @property
+    def n_steps(self) -> np.ndarray:
+        return self.info[:, 2].astype(np.int64)
+
+    @property
+    def n_events(self) -> np.ndarray:
+        return self.info[:, 4].astype(np.int64)
+
+    @property
+    def mode(self) -> np.ndarray:
+        return self.CS[:, :, 0].astype(np.int64) if self.CS.shape[2] else np.zeros(self.X.shape[:2], np.int64)
+
+    def outputs(self, i: int) -> np.ndarray:
+        """Run ``i``'s output rows (:attr:`ClosedLoop.output_names`), from the compiled outputs kernel."""
+        n = int(self.n_done[i])
+        OUT = np.empty((n, len(self.loop.output_names)))
+        self.loop.kernels(self.method).outputs(self.X[i], self.CS[i], self.t, n, self.args[i], OUT)
+        return OUT
+
+    def e1_norm(self) -> np.ndarray:
+        """``|e1|`` (N, M); nan after a run's last sample."""
+        out = np.full(self.X.shape[:2], np.nan)
+        for i in range(self.N):
+            o = self.outputs(i)
+            out[i, :o.shape[0]] = np.hypot(o[:, 0], o[:, 1])
+        return out
+
+    def metrics(self, t_transient: float = 10.0, tol: float = 1e-3) -> dict[str, np.ndarray]:
+        """Per-run metrics (:data:`nhtrack.solvers.engine.METRIC_COLUMNS`), computed in parallel.
+
+        Adds ``status``, ``t_stop`` and ``t_event``; ``converged`` and ``visited_pi`` are bool arrays.
+        """
+        from .solvers.engine import METRIC_COLUMNS
+        OUT = np.empty((self.N, len(METRIC_COLUMNS)))
+        self.loop.kernels(self.method).metrics_batch(self.X, self.CS, self.n_done, self.status, self.t, self.args,
+                                                     float(t_transient), float(tol), OUT)
+        out = {name: OUT[:, j].copy() for j, name in enumerate(METRIC_COLUMNS)}
+        out["converged"] = out["converged"] > 0.5
+        out["visited_pi"] = out["visited_pi"] > 0.5
+        out["t_event"] = self.info[:, 5].copy()
+        out["status"] = self.status.copy()
+        out["t_stop"] = self.t_stop.copy()
+        return out
+
+    def run(self, i: int) -> SimResult:
+        """Run ``i`` as a :class:`SimResult`, with every series."""
+        n = int(self.n_done[i])
+        st = Status(int(self.status[i]))
+        info = self.info[i]
+        return self.loop.result(self.t[:n].copy(), self.X[i, :n].copy(), self.CS[i, :n].copy(), self.outputs(i),
+                                status=st, message=status_message(st, float(info[1])), t_stop=float(info[1]),
+                                n_steps=int(info[2]), n_rhs=int(info[3]),
+                                meta={"plant": self.loop.plant.name, "engine": f"numba {self.method}"})

@@ -1,11 +1,7 @@
-"""References, the hierarchical geometric controller and terminal policies."""
-from .geometric import (MODE_HOLD, MODE_TRACK, ControllerState, ControlOutput,
-                        GeometricController, geometric_law, lyapunov_V, lyapunov_W)
-from .references import (CallableReference, CircleReference, LemniscateReference,
-                         PointReference, Reference, as_reference)
-from .terminal import TERMINAL_POLICIES, NoTerminal, TerminalHold, TerminalPolicy
+"""Controllers: the paper's geometric law (27)-(37), its gains and terminal policies."""
+from .gains import DEFAULT_GAINS, Gains
+from .geometric import GeometricController, geometric_law, lyapunov_V, lyapunov_W
+from .terminal import TERMINAL_POLICIES, NoTerminal, TerminalHold
 
-__all__ = ["MODE_HOLD", "MODE_TRACK", "ControllerState", "ControlOutput", "GeometricController",
-           "geometric_law", "lyapunov_V", "lyapunov_W", "CallableReference", "CircleReference",
-           "LemniscateReference", "PointReference", "Reference", "as_reference",
-           "TERMINAL_POLICIES", "NoTerminal", "TerminalHold", "TerminalPolicy"]
+__all__ = ["Gains", "DEFAULT_GAINS", "GeometricController", "geometric_law", "lyapunov_V", "lyapunov_W",
+           "NoTerminal", "TerminalHold", "TERMINAL_POLICIES"]

@@ -1,71 +1,80 @@
-"""Terminal behaviour at a constant reference (point stabilization).
+"""Terminal behaviour at a constant reference (point stabilization); docs/paper-notes.md §16.
 
 For a constant reference ``w = -K1 e1 -> 0`` as the vehicle arrives, and the
-heading reference ``q3r = angle(w)`` of (30) becomes undefined. The law as
-printed then overshoots the target, ``w`` turns around, ``theta`` lands near
-the unstable equilibrium pi and the vehicle drives away before it turns back
-(NOTES, *A behaviour to know*). :class:`NoTerminal` keeps that behaviour.
+heading reference ``q3r = angle(w)`` of (30) has no value at the target. From
+rest the law as printed does not overshoot, but in floating point it cannot
+hold the point: past ``|e1| ~ 1e-9`` the direction ``w/|w|`` is rounding noise,
+and an arrival that does overshoot must pass ``w = 0``. :class:`NoTerminal` keeps
+the law as printed.
 
 :class:`TerminalHold` is nhtrack's terminal design, a two-mode hybrid law
-whose discrete state (mode, held heading) is carried explicitly in
-:class:`nhtrack.control.geometric.ControllerState`:
+whose discrete state ``cs = (mode, q3h)`` the engine carries explicitly:
 
-* **track** - the law as printed, until ``|e1| <= tol``;
-* **hold** - at that instant the heading reference is frozen at the current
-  heading ``q3h``, and the speed reference becomes the *signed* projection
-  ``v1r = (cos q3h, sin q3h) . w``. Reversing is allowed, so no turn-around is
-  needed. The inner loops stay (34), (36) with ``q3r' = q3r'' = 0``.
+* **track** (mode 0) - the law as printed, until ``|e1| <= tol``;
+* **hold** (mode 1) - at that instant the heading reference is frozen at the
+  measured heading ``q3h``, and the speed reference becomes the *signed*
+  projection ``v1r = (cos q3h, sin q3h) . w``. Reversing is allowed, so no
+  turn-around is needed. The inner loops stay (34), (36) with ``q3r' = q3r'' = 0``.
 
 In hold mode the error along the held axis obeys ``e_par' = -k1 e_par`` once
-the inner loops settle, and the error across it can only change through the
-small heading deviation. Started at rest-like arrival speeds, ``|e1|`` stays at
-or below its value at the switch: it is brought below ``tol`` and kept there,
-the thrust is bounded, and the singular direction of ``w`` is never used. A
-fast arrival overshoots along the held axis and comes back, reversing, with no
-turn-around. Only the error *across* the held axis is out of reach of the hold,
-so if a disturbance pushes it above ``release * tol``, the policy returns to
-*track*.
+the inner loops settle; the error across it can only change through the
+small heading deviation. If a disturbance pushes it above ``release * tol``,
+the policy returns to *track*.
 
-Policies are plain frozen objects; the simulation asks them for a guard value
-(an event fires when it crosses zero from above) and for the state after the
-event. Nothing here picks a mode by string.
+A policy is a frozen object with two hot functions (the :class:`nhtrack.protocols.TerminalPolicy`
+interface): ``hot_guard(t, m, r, cs, p)``, whose zero crossing from above is
+the event, and ``hot_jump(t, m, r, cs, p)``, the discrete state after it, on
+the measurement ``m`` and the reference values ``r``.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from math import cos, sin, sqrt
+from typing import ClassVar
 
 from ..errors import ParameterError
+from ..structs import struct
+from ..validate import finite
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .geometric import ControllerState
+__all__ = ["NoTerminal", "TerminalHold", "TERMINAL_POLICIES", "hold_guard", "TerminalHot", "MODE_TRACK",
+           "MODE_HOLD"]
 
-__all__ = ["TerminalPolicy", "NoTerminal", "TerminalHold", "TERMINAL_POLICIES", "hold_guard"]
+MODE_TRACK = 0.0
+MODE_HOLD = 1.0
+
+#: a terminal policy's parameters as the hot functions read them (``tol <= 0``: never fires)
+TerminalHot = struct("TerminalHot", ("tol", "release"))
 
 
 def hold_guard(e1x, e1y, mode, q3h, tol, release):
-    """Guard of :class:`TerminalHold` as a hot function (shared with the compiled engine).
+    """Guard of :class:`TerminalHold`: ``|e1| - tol`` while tracking, ``release tol - |e_cross|`` in hold.
 
-    In tracking mode (0): ``|e1| - tol``; in hold mode (1): ``release tol - |e_cross|``
-    with ``e_cross`` the error across the held axis. An event fires where it
-    crosses zero from above.
+    ``e_cross`` is the error across the held axis; ``tol <= 0`` disables the policy.
     """
-    if mode == 1:
-        return release * tol - abs(-math.sin(q3h) * e1x + math.cos(q3h) * e1y)
-    return math.sqrt(e1x * e1x + e1y * e1y) - tol
+    if not tol > 0.0:
+        return 1.0
+    if mode == MODE_HOLD:
+        return release * tol - abs(-sin(q3h) * e1x + cos(q3h) * e1y)
+    return sqrt(e1x * e1x + e1y * e1y) - tol
 
 
-class TerminalPolicy(Protocol):
-    """Interface of a terminal policy."""
+def hold_terminal_guard(t, m, r, cs, p):
+    return hold_guard(m[0] - r[0], m[1] - r[1], cs[0], cs[1], p.tol, p.release)
 
-    requires_constant_reference: bool
 
-    def guard(self, e1x: float, e1y: float, state: ControllerState) -> float:
-        """Event function of the output error; an event fires where it crosses zero from above."""
+def hold_terminal_jump(t, m, r, cs, p):
+    """Track -> hold freezes the measured heading; hold -> track releases it."""
+    if cs[0] == MODE_HOLD:
+        return MODE_TRACK, 0.0 * m[2]
+    return MODE_HOLD, m[2]
 
-    def on_event(self, q3: float, state: ControllerState) -> ControllerState:
-        """Controller state right after the event."""
+
+def no_terminal_guard(t, m, r, cs, p):
+    return 1.0
+
+
+def no_terminal_jump(t, m, r, cs, p):
+    return cs[0], cs[1]
 
 
 @dataclass(frozen=True)
@@ -74,18 +83,16 @@ class NoTerminal:
 
     Examples
     --------
-    >>> from nhtrack.control.geometric import ControllerState
-    >>> NoTerminal().guard(1e-9, 0.0, ControllerState())
-    inf
+    >>> NoTerminal().hot_guard(0.0, (1e-9, 0.0, 0.0), (0.0,) * 8, (0.0, 0.0), NoTerminal().hot_params())
+    1.0
     """
 
-    requires_constant_reference: bool = False
+    requires_constant_reference: ClassVar[bool] = False
+    hot_guard = staticmethod(no_terminal_guard)
+    hot_jump = staticmethod(no_terminal_jump)
 
-    def guard(self, e1x: float, e1y: float, state: ControllerState) -> float:
-        return math.inf
-
-    def on_event(self, q3: float, state: ControllerState) -> ControllerState:  # pragma: no cover
-        return state
+    def hot_params(self):
+        return TerminalHot(0.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -102,33 +109,33 @@ class TerminalHold:
 
     Examples
     --------
-    >>> from nhtrack.control.geometric import ControllerState, MODE_HOLD
     >>> pol = TerminalHold(tol=1e-3)
-    >>> pol.guard(2e-3, 0.0, ControllerState()) > 0, pol.guard(5e-4, 0.0, ControllerState()) < 0
+    >>> p, r = pol.hot_params(), (0.0,) * 8
+    >>> pol.hot_guard(0.0, (2e-3, 0, 0), r, (0.0, 0.0), p) > 0, pol.hot_guard(0.0, (5e-4, 0, 0), r, (0.0, 0.0), p) < 0
     (True, True)
-    >>> pol.on_event(0.5, ControllerState()).mode == MODE_HOLD
-    True
+    >>> pol.hot_jump(0.0, (0, 0, 0.5), r, (0.0, 0.0), p)
+    (1.0, 0.5)
     """
 
     tol: float = 1e-3
     release: float = 10.0
-    requires_constant_reference: bool = True
+    requires_constant_reference: ClassVar[bool] = True
+    hot_guard = staticmethod(hold_terminal_guard)
+    hot_jump = staticmethod(hold_terminal_jump)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.tol) and self.tol > 0):
+        tol = finite("TerminalHold", "tol", self.tol)
+        if not tol > 0:
             raise ParameterError(f"TerminalHold.tol must be a positive finite length (got {self.tol})")
-        if not (math.isfinite(self.release) and self.release > 1):
+        rel = finite("TerminalHold", "release", self.release)
+        if not rel > 1:
             raise ParameterError(f"TerminalHold.release must be > 1 (got {self.release})")
+        object.__setattr__(self, "tol", tol)
+        object.__setattr__(self, "release", rel)
 
-    def guard(self, e1x: float, e1y: float, state: ControllerState) -> float:
-        return hold_guard(e1x, e1y, state.mode, state.q3_hold, self.tol, self.release)
-
-    def on_event(self, q3: float, state: ControllerState) -> ControllerState:
-        from .geometric import MODE_HOLD, MODE_TRACK, ControllerState
-        if state.mode == MODE_HOLD:
-            return ControllerState(MODE_TRACK, 0.0)
-        return ControllerState(MODE_HOLD, float(q3))
+    def hot_params(self):
+        return TerminalHot(self.tol, self.release)
 
 
-# CLI names -> policy factories (the library itself never branches on these strings)
+#: CLI names -> policy factories (the library itself never branches on these strings)
 TERMINAL_POLICIES = {"none": NoTerminal, "hold": TerminalHold}

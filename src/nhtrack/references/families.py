@@ -1,9 +1,10 @@
-"""Reference output trajectories with three time derivatives.
+"""Reference output trajectories with three time derivatives: the closed-form families.
 
-Every reference gives ``y_r, y_r', y_r'', y_r'''`` at time t. The closed-form
-families (point, circle, lemniscate) are hot scalar functions of a parameter
-vector, ``ref_*(prm, t) -> 8 floats``, so a batch engine can draw a whole
-family from parameter arrays. Any user callable can be wrapped too.
+Every reference gives ``(y1, y2, y1', y2', y1'', y2'', y1''', y2''')`` at time t.
+A family is a hot function ``ref_*(t, p)`` of its parameters (a
+:mod:`nhtrack.structs` struct), so the SciPy path, the DAE path (on CasADi
+symbols) and the compiled engine (single runs and batches, one parameter
+record per run) evaluate the same source.
 
 Examples
 --------
@@ -15,51 +16,54 @@ Examples
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from math import cos, sin
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import InvalidReferenceError, ParameterError
+from ..errors import ParameterError
+from ..structs import struct
+from ..validate import finite
 
 __all__ = ["Reference", "PointReference", "CircleReference", "LemniscateReference", "SplineReference",
-           "CallableReference", "ref_point", "ref_circle", "ref_lemniscate", "ref_spline", "as_reference"]
+           "ref_point", "ref_circle", "ref_lemniscate", "ref_spline", "PointHot", "CircleHot", "LemniscateHot"]
+
+PointHot = struct("PointHot", ("x", "y"))
+CircleHot = struct("CircleHot", ("cx", "cy", "r", "omega", "phase"))
+LemniscateHot = struct("LemniscateHot", ("cx", "cy", "a", "omega", "phase"))
 
 
-def ref_point(prm, t):
-    """Constant point ``prm = (x, y)``."""
+def ref_point(t, p):
+    """Constant point ``(p.x, p.y)``."""
     z = 0.0 * t
-    return prm[0] + z, prm[1] + z, z, z, z, z, z, z
+    return p.x + z, p.y + z, z, z, z, z, z, z
 
 
-def ref_circle(prm, t):
-    """Circle ``prm = (cx, cy, r, omega, phase)``: ``c + r (cos s, sin s)``, ``s = omega t + phase``."""
-    cx, cy, r, om, ph = prm[0], prm[1], prm[2], prm[3], prm[4]
-    sa, ca = sin(om * t + ph), cos(om * t + ph)
-    ro, ro2, ro3 = r * om, r * om * om, r * om * om * om
-    return (cx + r * ca, cy + r * sa, -ro * sa, ro * ca,
+def ref_circle(t, p):
+    """Circle ``c + r (cos s, sin s)``, ``s = omega t + phase``."""
+    sa, ca = sin(p.omega * t + p.phase), cos(p.omega * t + p.phase)
+    ro, ro2, ro3 = p.r * p.omega, p.r * p.omega * p.omega, p.r * p.omega * p.omega * p.omega
+    return (p.cx + p.r * ca, p.cy + p.r * sa, -ro * sa, ro * ca,
             -ro2 * ca, -ro2 * sa, ro3 * sa, -ro3 * ca)
 
 
-def ref_lemniscate(prm, t):
-    """Lemniscate of Gerono ``prm = (cx, cy, a, omega, phase)``: ``c + a (sin s, sin(2s)/2)``.
+def ref_lemniscate(t, p):
+    """Lemniscate of Gerono ``c + a (sin s, sin(2s)/2)``, ``s = omega t + phase``.
 
     Its velocity never vanishes (``cos s`` and ``cos 2s`` are never both zero),
     so every point of it is consistent in the sense of Assumption 2.
     """
-    cx, cy, a, om, ph = prm[0], prm[1], prm[2], prm[3], prm[4]
-    s = om * t + ph
+    s = p.omega * t + p.phase
     s1, c1, s2, c2 = sin(s), cos(s), sin(2.0 * s), cos(2.0 * s)
-    o1, o2, o3 = a * om, a * om * om, a * om * om * om
-    return (cx + a * s1, cy + 0.5 * a * s2, o1 * c1, o1 * c2,
+    o1, o2, o3 = p.a * p.omega, p.a * p.omega * p.omega, p.a * p.omega * p.omega * p.omega
+    return (p.cx + p.a * s1, p.cy + 0.5 * p.a * s2, o1 * c1, o1 * c2,
             -o2 * s1, -2.0 * o2 * s2, -o3 * c1, -4.0 * o3 * c2)
 
 
-def _horner3(prm, base, d, dt):
+def _horner3(c, base, d, dt):
     """Value and first three derivatives of one quintic piece (coefficients highest first)."""
-    p = prm[base + d]
+    p = c[base + d]
     d1 = 0.0 * dt
     d2 = 0.0 * dt
     d3 = 0.0 * dt
@@ -67,38 +71,52 @@ def _horner3(prm, base, d, dt):
         d3 = d3 * dt + d2
         d2 = d2 * dt + d1
         d1 = d1 * dt + p
-        p = p * dt + prm[base + 2 * j + d]
+        p = p * dt + c[base + 2 * j + d]
     return p, d1, 2.0 * d2, 6.0 * d3
 
 
-def ref_spline(prm, t):
-    """Piecewise-quintic reference; ``prm = [n, t_0..t_n, coefficients]`` (see :class:`SplineReference`).
+def ref_spline(t, p):
+    """Piecewise-quintic reference: ``p.data = (t_0 .. t_n, coefficients)`` with ``n = p.n`` pieces.
 
     Outside ``[t_0, t_n]`` the end pieces are extrapolated.
     """
-    n = int(prm[0])
+    c = p.data
+    n = int(p.n)
     lo, hi = 0, n - 1
     while lo < hi:                       # last break <= t
         mid = (lo + hi + 1) // 2
-        if prm[1 + mid] <= t:
+        if c[mid] <= t:
             lo = mid
         else:
             hi = mid - 1
-    dt = t - prm[1 + lo]
-    base = 2 + n + 12 * lo
-    a0, a1, a2, a3 = _horner3(prm, base, 0, dt)
-    b0, b1, b2, b3 = _horner3(prm, base, 1, dt)
+    dt = t - c[lo]
+    base = 1 + n + 12 * lo
+    a0, a1, a2, a3 = _horner3(c, base, 0, dt)
+    b0, b1, b2, b3 = _horner3(c, base, 1, dt)
     return a0, b0, a1, b1, a2, b2, a3, b3
 
 
 class Reference:
-    """Base class: ``evaluate(t)`` gives 8 floats, ``__call__(t)`` four 2-arrays."""
+    """A reference: a hot function ``hot_eval(t, p)`` of its parameters ``hot_params()``.
 
-    is_constant: bool = False
-    name: str = "reference"
+    ``evaluate(t)`` gives the 8 floats, ``__call__(t)`` four 2-arrays;
+    ``compilable`` says whether the engine can compile it (a Python callable
+    cannot). See :class:`nhtrack.protocols.Reference`.
+    """
 
-    def evaluate(self, t: float) -> tuple[float, ...]:  # pragma: no cover - abstract
+    is_constant: ClassVar[bool] = False
+    compilable: ClassVar[bool] = True
+    name: ClassVar[str] = "reference"
+
+    def hot_params(self) -> Any:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    @property
+    def hot_eval(self):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def evaluate(self, t: float) -> tuple[float, ...]:
+        return tuple(float(v) for v in self.hot_eval(float(t), self.hot_params()))
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         r = np.asarray(self.evaluate(t), dtype=float).reshape(4, 2)
@@ -110,118 +128,109 @@ class Reference:
 
 
 def _vec(name: str, v: Any, n: int) -> tuple[float, ...]:
-    a = np.asarray(v, dtype=float).ravel()
-    if a.size != n or not np.all(np.isfinite(a)):
+    try:
+        items = list(v)
+    except TypeError:
+        items = [v]
+    if len(items) != n:
         raise ParameterError(f"{name} must be {n} finite numbers (got {v!r})")
-    return tuple(float(x) for x in a)
+    owner, _, field = name.rpartition(".")
+    return tuple(finite(owner, field, x) for x in items)
 
 
-def _pos(name: str, v: float) -> float:
-    if not (math.isfinite(v) and v > 0):
+def _pos(name: str, v: Any) -> float:
+    owner, _, field = name.rpartition(".")
+    x = finite(owner, field, v)
+    if not x > 0:
         raise ParameterError(f"{name} must be positive and finite (got {v})")
-    return float(v)
+    return x
+
+
+def _rate(name: str, v: Any) -> float:
+    owner, _, field = name.rpartition(".")
+    x = finite(owner, field, v)
+    if x == 0:
+        raise ParameterError(f"{name} must be finite and non-zero (got {v}); use PointReference for a constant "
+                             "reference")
+    return x
 
 
 @dataclass(frozen=True)
-class _Family(Reference):
-    """A closed-form family: ``hot(params, t)`` is its scalar source function."""
-
-    @property
-    def params(self) -> np.ndarray:
-        """Parameter vector of the family (a cached array, do not modify)."""
-        if "_params" not in self.__dict__:
-            object.__setattr__(self, "_params", np.asarray(self._prm(), dtype=float))
-        return self.__dict__["_params"]
-
-    @property
-    def hot(self):
-        """The hot function ``ref_*(prm, t)`` of this family (rebindable, compilable)."""
-        return type(self)._hot
-
-    def _prm(self) -> tuple[float, ...]:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-
-@dataclass(frozen=True)
-class PointReference(_Family):
+class PointReference(Reference):
     """Constant reference, the paper's stabilization case ``(5, -5)``."""
 
     point: tuple[float, float] = (5.0, -5.0)
-    is_constant = True
-    name = "point"
-    _hot = staticmethod(ref_point)
+    is_constant: ClassVar[bool] = True
+    name: ClassVar[str] = "point"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", _vec("PointReference.point", self.point, 2))
 
-    def _prm(self):
-        return self.point
+    def hot_params(self):
+        return PointHot(*self.point)
 
-    def evaluate(self, t):
-        return ref_point(self.point, t)
+    @property
+    def hot_eval(self):
+        return ref_point
 
 
 @dataclass(frozen=True)
-class CircleReference(_Family):
+class CircleReference(Reference):
     """Circle, the paper's tracking case ``(5 cos t, 5 sin t)`` by default."""
 
     center: tuple[float, float] = (0.0, 0.0)
     radius: float = 5.0
     omega: float = 1.0
     phase: float = 0.0
-    name = "circle"
-    _hot = staticmethod(ref_circle)
+    name: ClassVar[str] = "circle"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec("CircleReference.center", self.center, 2))
-        _pos("CircleReference.radius", self.radius)
-        if not math.isfinite(self.omega) or self.omega == 0:
-            raise ParameterError(f"CircleReference.omega must be finite and non-zero (got {self.omega}); "
-                                 "use PointReference for a constant reference")
-        if not math.isfinite(self.phase):
-            raise ParameterError("CircleReference.phase must be finite")
+        object.__setattr__(self, "radius", _pos("CircleReference.radius", self.radius))
+        object.__setattr__(self, "omega", _rate("CircleReference.omega", self.omega))
+        object.__setattr__(self, "phase", finite("CircleReference", "phase", self.phase))
 
-    def _prm(self):
-        return (*self.center, self.radius, self.omega, self.phase)
+    def hot_params(self):
+        return CircleHot(*self.center, self.radius, self.omega, self.phase)
 
-    def evaluate(self, t):
-        return ref_circle(self._prm(), t)
+    @property
+    def hot_eval(self):
+        return ref_circle
 
 
 @dataclass(frozen=True)
-class LemniscateReference(_Family):
+class LemniscateReference(Reference):
     """Figure-eight (lemniscate of Gerono) of half-width ``a``."""
 
     center: tuple[float, float] = (0.0, 0.0)
     a: float = 5.0
     omega: float = 0.5
     phase: float = 0.0
-    name = "lemniscate"
-    _hot = staticmethod(ref_lemniscate)
+    name: ClassVar[str] = "lemniscate"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec("LemniscateReference.center", self.center, 2))
-        _pos("LemniscateReference.a", self.a)
-        if not math.isfinite(self.omega) or self.omega == 0:
-            raise ParameterError(f"LemniscateReference.omega must be finite and non-zero (got {self.omega})")
-        if not math.isfinite(self.phase):
-            raise ParameterError("LemniscateReference.phase must be finite")
+        object.__setattr__(self, "a", _pos("LemniscateReference.a", self.a))
+        object.__setattr__(self, "omega", _rate("LemniscateReference.omega", self.omega))
+        object.__setattr__(self, "phase", finite("LemniscateReference", "phase", self.phase))
 
-    def _prm(self):
-        return (*self.center, self.a, self.omega, self.phase)
+    def hot_params(self):
+        return LemniscateHot(*self.center, self.a, self.omega, self.phase)
 
-    def evaluate(self, t):
-        return ref_lemniscate(self._prm(), t)
+    @property
+    def hot_eval(self):
+        return ref_lemniscate
 
 
 @dataclass(frozen=True, eq=False)
-class SplineReference(_Family):
+class SplineReference(Reference):
     """A smooth reference through sampled points: a quintic interpolating spline.
 
     Quintic (C^4) so that the third derivative is continuous, as the law needs
     it. Built with :func:`scipy.interpolate.make_interp_spline` (k = 5,
-    not-a-knot) and stored as a piecewise polynomial in one flat parameter
-    vector, so the compiled engine evaluates it like the closed-form families.
+    not-a-knot) and stored as a piecewise polynomial in one flat field of its
+    parameters, so the compiled engine evaluates it like the closed-form
+    families (a batch's splines share their number of pieces).
 
     Examples
     --------
@@ -234,13 +243,15 @@ class SplineReference(_Family):
 
     t: Any = None
     y: Any = None
-    name = "spline"
-    _hot = staticmethod(ref_spline)
+    name: ClassVar[str] = "spline"
 
     def __post_init__(self) -> None:
         from scipy.interpolate import PPoly, make_interp_spline
-        t = np.asarray(self.t, dtype=float).ravel()
-        y = np.asarray(self.y, dtype=float)
+        try:
+            t = np.asarray(self.t, dtype=float).ravel()
+            y = np.asarray(self.y, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("SplineReference needs numbers: t of length >= 6 and y of shape (len(t), 2)") from None
         if t.ndim != 1 or t.size < 6 or y.shape != (t.size, 2):
             raise ParameterError("SplineReference needs t of length >= 6 and y of shape (len(t), 2)")
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y)) and np.all(np.diff(t) > 0)):
@@ -250,61 +261,13 @@ class SplineReference(_Family):
         x = np.r_[pps[0].x[keep], pps[0].x[keep[-1] + 1]]
         c = np.stack([pp.c[:, keep] for pp in pps], axis=-1)        # (6, n, 2), highest power first
         coef = np.transpose(c, (1, 0, 2)).ravel()                   # segment, power, dim
-        object.__setattr__(self, "_flat", tuple(np.r_[float(x.size - 1), x, coef].tolist()))
+        data = tuple(np.r_[x, coef].tolist())
+        object.__setattr__(self, "_hot", struct("SplineHot", ("n", "data"), {"data": len(data)})(
+            float(x.size - 1), data))
 
-    def _prm(self):
-        return self._flat
+    def hot_params(self):
+        return self._hot
 
-    def evaluate(self, t):
-        return ref_spline(self._flat, t)
-
-
-class CallableReference(Reference):
-    """Wrap a user callable ``t -> (y, y', y'', y''')``, each of length 2.
-
-    Every value is checked: a wrong shape or a non-finite entry raises
-    :class:`~nhtrack.errors.InvalidReferenceError` naming t.
-
-    Examples
-    --------
-    >>> ref = CallableReference(lambda t: ((t, 0), (1, 0), (0, 0), (0, 0)))
-    >>> ref.evaluate(2.0)[:3]
-    (2.0, 0.0, 1.0)
-    >>> CallableReference(lambda t: ((float("nan"), 0), (1, 0), (0, 0), (0, 0))).evaluate(0.5)
-    Traceback (most recent call last):
-    ...
-    nhtrack.errors.InvalidReferenceError: reference 'lambda' returned a non-finite value at t=0.5; it must give finite y, y', y'', y'''
-    """
-
-    def __init__(self, func: Callable[[float], Sequence[Sequence[float]]], *,
-                 is_constant: bool = False, name: str | None = None) -> None:
-        if not callable(func):
-            raise ParameterError(f"reference must be callable (got {type(func).__name__})")
-        self.func = func
-        self.is_constant = bool(is_constant)
-        self.name = name or getattr(func, "__name__", "callable").strip("<>")
-
-    def evaluate(self, t: float) -> tuple[float, ...]:
-        try:
-            a = np.asarray(self.func(t), dtype=float)
-        except InvalidReferenceError:
-            raise
-        except (Exception, SystemExit) as exc:  # a user callable may raise anything, even sys.exit()
-            raise InvalidReferenceError(
-                f"reference {self.name!r} raised {type(exc).__name__} at t={t}: {exc}") from exc
-        if a.shape != (4, 2):
-            raise InvalidReferenceError(
-                f"reference {self.name!r} must return four length-2 sequences y, y', y'', y''' "
-                f"(got shape {a.shape} at t={t})")
-        if not np.all(np.isfinite(a)):
-            raise InvalidReferenceError(
-                f"reference {self.name!r} returned a non-finite value at t={t}; "
-                "it must give finite y, y', y'', y'''")
-        return tuple(a.ravel().tolist())
-
-
-def as_reference(obj: Any) -> Reference:
-    """Accept a :class:`Reference` or a callable."""
-    if isinstance(obj, Reference):
-        return obj
-    return CallableReference(obj)
+    @property
+    def hot_eval(self):
+        return ref_spline

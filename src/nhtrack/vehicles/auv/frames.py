@@ -1,4 +1,4 @@
-"""SE(2) helpers and the AUV's matrices (7), (10), (14), (16).
+"""The AUV's matrices (7), (10), (14), (16), and angle wrapping.
 
 The matrix functions return nested tuples built from the module-level ``sin``
 and ``cos``, so :func:`nhtrack.backend.rebind` evaluates them on SymPy symbols
@@ -16,10 +16,8 @@ from math import cos, pi, sin
 
 import numpy as np
 
-from ..params import P_A1, P_A2, P_A3
 
-__all__ = ["rotation", "constraint_form", "kernel_basis", "control_matrix", "wrap_angle",
-           "se2_act", "se2_act_heading", "se2_rotate"]
+__all__ = ["rotation", "constraint_form", "kernel_basis", "control_matrix", "wrap_angle"]
 
 
 def rotation(q3):
@@ -41,7 +39,7 @@ def kernel_basis(q3):
 def control_matrix(q3, p):
     """C(q) = [R B1, R B2] of Eq. (14), with B of (9)."""
     c, s = cos(q3), sin(q3)
-    a1, a2, a3 = p[P_A1], p[P_A2], p[P_A3]
+    a1, a2, a3 = p.alpha1, p.alpha2, p.alpha3
     return ((a1 * c, -a2 * s), (a1 * s, a2 * c), (0.0, a3))
 
 
@@ -54,24 +52,3 @@ def wrap_angle(a):
     -1.5707963267948966
     """
     return (np.asarray(a) + pi) % (2 * pi) - pi
-
-
-def se2_act(g, y):
-    """Apply ``g = (x, y, phi)`` in SE(2) to points ``y`` of shape (..., 2)."""
-    x0, y0, phi = g
-    c, s = np.cos(phi), np.sin(phi)
-    y = np.asarray(y, dtype=float)
-    return np.stack([x0 + c * y[..., 0] - s * y[..., 1], y0 + s * y[..., 0] + c * y[..., 1]],
-                    axis=-1)
-
-
-def se2_rotate(g, y):
-    """Rotate vectors ``y`` (..., 2) by the rotation part of ``g`` (no translation)."""
-    return se2_act((0.0, 0.0, g[2]), y)
-
-
-def se2_act_heading(g, q3):
-    """Heading of a configuration after the action of ``g``."""
-    return np.asarray(q3) + g[2]
-
-

@@ -1,122 +1,143 @@
-"""Plants: what the controller drives. Each right-hand side is pure, ``f(t, x, ubar, p)``.
+"""The AUV's plants and its model for the controller, behind the :class:`nhtrack.protocols.Plant` interface.
 
 * :class:`ReducedPlant` - the reduced state equations (18), (20) in
   ``x = (q1, q2, q3, v1, v2)``. With the controller's model equal to the
   plant's, (22) turns them into the chained form (24)-(25), ``v' = uhat``.
 * :class:`ConstrainedPlant` - the full model (6) in ``x = (q, eta)`` with the
-  reaction force lambda eliminated (NOTES 12); ``eta2`` and lambda are carried
-  in the result.
+  reaction force lambda eliminated (docs/paper-notes.md §12); the sway speed
+  ``eta2`` (the constraint error) and lambda are its outputs.
+* :class:`UnconstrainedPlant` - the vehicle without the constraint: sway is
+  only damped.
+* :class:`AUVModel` - the controller's model of the vehicle: the feedback (22)
+  and the thrust allocation (8).
 
-Both plants take the physical control ``ubar`` of (8)-(9), so the controller's
-model may differ from the plant's.
+Each plant takes the physical control ``ubar`` of (8)-(9), so the controller's
+model may differ from the plant's; each is a set of hot functions of
+:mod:`nhtrack.vehicles.auv.model` and its parameters, and runs on every path.
+
+Examples
+--------
+>>> pl = ReducedPlant()
+>>> pl.hot_rhs(0.0, (0, 0, 0, 1.0, 0), (0.0, 0.0), pl.hot_params())[:3]
+(1.0, 0.0, 0.0)
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..model.auv import (constrained_rhs, reaction_force, reduced_rhs, saturate_thrust,
-                         unconstrained_rhs)
-from ..params import AUVParams
+from ...backend import rebind
+from ...errors import ParameterError
+from ...structs import struct
+from ...validate import finite
+from . import model
+from .params import AUVHot, AUVParams
 
-__all__ = ["ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "SymbolicPlant", "SymbolicConstrainedPlant", "Plant"]
+__all__ = ["ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "AUVModel", "AUVBodyHot", "as_state"]
+
+#: the constrained plant's parameters: the AUV's and the Baumgarte gain gamma
+AUVBodyHot = struct("AUVBodyHot", AUVHot._fields + ("baumgarte",))
+
+MEASUREMENT = ("q1", "q2", "q3", "v1", "v2", "eta2")
+
+
+def as_state(x0, n: int, what: str) -> np.ndarray:
+    """``x0`` as ``n`` finite floats, or a one-line error naming ``what``."""
+    try:
+        a = np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what}: not numeric (got {x0!r})") from None
+    if a.size != n:
+        raise ParameterError(f"{what}: needs {n} numbers (got {a.size})")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{what}: must be finite (got {a.tolist()})")
+    return a
 
 
 @dataclass(frozen=True)
-class _PlantBase:
+class AUVModel:
+    """The controller's model of the AUV: (22) with its own parameters, and the thrust allocation (8)."""
+
     params: AUVParams = field(default_factory=AUVParams)
-    name: ClassVar[str] = ""
-    n_state: ClassVar[int] = 0
+    name: ClassVar[str] = "auv"
+    input_names: ClassVar[tuple[str, ...]] = ("ubar1", "ubar2")
+    requires: ClassVar[tuple[str, ...]] = MEASUREMENT
+    hot_feedback = staticmethod(model.auv_feedback)
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, AUVParams):
-            raise ParameterError(f"{type(self).__name__}.params must be an AUVParams")
-        object.__setattr__(self, "p", tuple(self.params.to_array().tolist()))
+            raise ParameterError(f"AUVModel.params must be an AUVParams (got {type(self.params).__name__})")
 
-    def initial_state(self, x0) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    def hot_params(self):
+        return self.params.hot()
+
+    @staticmethod
+    def physical(ubar: np.ndarray) -> np.ndarray:
+        """``(u1, u2)`` of (8): thrust magnitude and angle (0 where ubar = 0, docs/paper-notes.md §13)."""
+        return np.column_stack([np.hypot(ubar[:, 0], ubar[:, 1]), np.arctan2(ubar[:, 1], ubar[:, 0])])
 
 
 @dataclass(frozen=True)
-class ReducedPlant(_PlantBase):
-    """Reduced model (18), (20): ``q' = G(q) v``, ``v' = G^T F + G^T C ubar``.
+class _AUVPlant:
+    params: AUVParams = field(default_factory=AUVParams)
+    input_names: ClassVar[tuple[str, ...]] = ("ubar1", "ubar2")
+    measurement_names: ClassVar[tuple[str, ...]] = MEASUREMENT
+    output_names: ClassVar[tuple[str, ...]] = ("eta2", "lambda")
+    constraint_output: ClassVar[str] = "eta2"
+    unicycle: ClassVar[bool] = True
+    measures_sway: ClassVar[bool] = True
+    name: ClassVar[str] = ""
 
-    Examples
-    --------
-    >>> import numpy as np
-    >>> pl = ReducedPlant()
-    >>> pl.rhs(0.0, np.array([0, 0, 0, 1.0, 0]), (0.0, 0.0), pl.p)[:3].tolist()
-    [1.0, 0.0, 0.0]
-    """
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, AUVParams):
+            raise ParameterError(f"{type(self).__name__}.params must be an AUVParams (got "
+                                 f"{type(self.params).__name__})")
+
+    @property
+    def n_state(self) -> int:
+        return len(self.state_names)  # type: ignore[attr-defined]
+
+    def hot_params(self):
+        return self.params.hot()
+
+
+@dataclass(frozen=True)
+class ReducedPlant(_AUVPlant):
+    """Reduced model (18), (20): ``q' = G(q) v``, ``v' = G^T F + G^T C ubar``."""
 
     name: ClassVar[str] = "reduced"
-    n_state: ClassVar[int] = 5
-
-    @staticmethod
-    def rhs(t, x, ubar, p) -> np.ndarray:
-        return np.array(reduced_rhs(x[2], x[3], x[4], ubar[0], ubar[1], p))
-
-    @staticmethod
-    def split(x):
-        """``(q, v, eta2)`` views of a state or a stack of states."""
-        x = np.asarray(x)
-        return x[..., 0:3], x[..., 3:5], np.zeros(x.shape[:-1])
-
-    @staticmethod
-    def qv(x):
-        """``(q, v, eta2)`` of one state, as the controller reads it."""
-        return (x[0], x[1], x[2]), (x[3], x[4]), 0.0
-
-    @staticmethod
-    def constraint_error(X) -> np.ndarray:
-        """Zero: the reduced coordinates satisfy the constraint by construction."""
-        return np.zeros(np.asarray(X).shape[:-1])
-
-    def reaction(self, x, ubar) -> float:
-        """lambda the constrained plant would need at this state (``eta2 = 0``)."""
-        return reaction_force(x[3], 0.0, x[4], ubar[1], self.p)  # type: ignore[attr-defined]
+    state_names: ClassVar[tuple[str, ...]] = ("q1", "q2", "q3", "v1", "v2")
+    measures_sway: ClassVar[bool] = False
+    hot_rhs = staticmethod(model.reduced_plant_rhs)
+    hot_measure = staticmethod(model.reduced_measure)
+    hot_outputs = staticmethod(model.reduced_outputs)
 
     def initial_state(self, x0) -> np.ndarray:
-        x0 = _as_state(x0, (5,), "x0 for the reduced plant (q1,q2,q3,v1,v2)")
-        return x0
+        return as_state(x0, 5, "x0 for the reduced plant (q1,q2,q3,v1,v2)")
 
 
 @dataclass(frozen=True)
-class _BodyVelocityPlant(_PlantBase):
-    """Shared by the plants with state ``(q, eta)``: the controller reads ``v = (eta1, eta3)``."""
+class _BodyPlant(_AUVPlant):
+    """Plants with state ``(q, eta)``; a 5-vector start ``(q1, q2, q3, v1, v2)`` is on the constraint."""
 
-    n_state: ClassVar[int] = 6
-
-    @staticmethod
-    def split(x):
-        x = np.asarray(x)
-        return x[..., 0:3], x[..., [3, 5]], x[..., 4]
-
-    @staticmethod
-    def qv(x):
-        return (x[0], x[1], x[2]), (x[3], x[5]), x[4]
-
-    @staticmethod
-    def constraint_error(X) -> np.ndarray:
-        """``A(q) q' = eta2`` per sample: the sway speed, zero under the constraint (10)."""
-        return np.asarray(X)[..., 4]
+    state_names: ClassVar[tuple[str, ...]] = ("q1", "q2", "q3", "eta1", "eta2", "eta3")
+    hot_measure = staticmethod(model.body_measure)
 
     def initial_state(self, x0) -> np.ndarray:
-        a = np.asarray(x0, dtype=float).ravel()
+        try:
+            a = np.asarray(x0, dtype=float).ravel()
+        except (TypeError, ValueError):
+            a = np.asarray([np.nan])
         if a.size == 5:
             a = np.array([a[0], a[1], a[2], a[3], 0.0, a[4]])
-        return _as_state(a, (6,), f"x0 for the {self.name} plant (q1,q2,q3,v1,v2[,...])")
+        return as_state(a if a.size == 6 else x0, 6, f"x0 for the {self.name} plant (q1,q2,q3,v1,v2[,...])")
 
 
 @dataclass(frozen=True)
-class ConstrainedPlant(_BodyVelocityPlant):
-    """Full constrained model (6) as an ODE in ``(q, eta)``, lambda eliminated (NOTES 12).
-
-    A 5-vector x0 ``(q1, q2, q3, v1, v2)`` starts on the constraint,
-    ``eta = (v1, 0, v2)``; a 6-vector gives ``eta`` directly.
+class ConstrainedPlant(_BodyPlant):
+    """Full constrained model (6) as an ODE in ``(q, eta)``, lambda eliminated (docs/paper-notes.md §12).
 
     Parameters
     ----------
@@ -131,196 +152,59 @@ class ConstrainedPlant(_BodyVelocityPlant):
 
     baumgarte: float = 0.0
     name: ClassVar[str] = "constrained"
+    hot_rhs = staticmethod(model.constrained_plant_rhs)
+    hot_outputs = staticmethod(model.constrained_outputs)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (np.isfinite(self.baumgarte) and self.baumgarte >= 0):
+        gamma = finite("ConstrainedPlant", "baumgarte", self.baumgarte)
+        if gamma < 0:
             raise ParameterError(f"ConstrainedPlant.baumgarte must be >= 0 (got {self.baumgarte})")
+        object.__setattr__(self, "baumgarte", gamma)
 
-    def rhs(self, t, x, ubar, p) -> np.ndarray:
-        return np.array(constrained_rhs(x[2], x[3], x[4], x[5], ubar[0], ubar[1], p, self.baumgarte))
-
-    def reaction(self, x, ubar) -> float:
-        return reaction_force(x[3], x[4], x[5], ubar[1], self.p)  # type: ignore[attr-defined]
+    def hot_params(self):
+        return AUVBodyHot(*self.params.hot(), self.baumgarte)
 
 
 @dataclass(frozen=True)
-class UnconstrainedPlant(_BodyVelocityPlant):
-    """The AUV without the ideal constraint: sway is only damped, in a constant current.
+class UnconstrainedPlant(_BodyPlant):
+    """The AUV without the ideal constraint: sway is only damped (by ``D_v``).
 
     State ``(q, eta_r)``, ``eta_r`` relative to the water; see
-    :func:`nhtrack.model.auv.unconstrained_rhs`. The controller is the one
-    designed on the constrained model; it reads ``v = (eta1, eta3)`` and the
-    measured sway ``eta2``. ``constraint_error`` is the sway speed ``eta2``,
-    how far the vehicle is from the paper's constraint; ``lambda`` is 0.
+    :func:`nhtrack.vehicles.auv.model.unconstrained_rhs`. The controller is the
+    one designed on the constrained model; it reads ``v = (eta1, eta3)`` and the
+    measured sway ``eta2``. Its output ``eta2`` is how far the vehicle is from the
+    paper's constraint; ``lambda`` is 0. A current and thrust limits are loop
+    options (:class:`nhtrack.loop.options.PlantOptions`).
 
-    Parameters
-    ----------
-    params : AUVParams
-        Use the physical drag reading (the default): with the printed one the
-        sway is *undamped*.
-    current : (float, float)
-        Constant ocean current in the inertial frame [m/s].
-    u_max, delta_max : float
-        Thrust limit ``u1 <= u_max`` [N] and deflection limit ``|u2| <= delta_max``
-        [rad] of (8); the result's ``ubar`` is the *commanded* value.
+    Use the physical drag reading (the default): with the printed one the sway
+    is *undamped*.
     """
 
-    current: tuple[float, float] = (0.0, 0.0)
-    u_max: float = float("inf")
-    delta_max: float = float(np.pi)
     name: ClassVar[str] = "unconstrained"
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        c = np.asarray(self.current, dtype=float).ravel()
-        if c.size != 2 or not np.all(np.isfinite(c)):
-            raise ParameterError(f"UnconstrainedPlant.current must be 2 finite numbers (got {self.current!r})")
-        object.__setattr__(self, "current", (float(c[0]), float(c[1])))
-        if not (self.u_max > 0):
-            raise ParameterError(f"UnconstrainedPlant.u_max must be > 0 (got {self.u_max})")
-        if not (0 < self.delta_max <= np.pi):
-            raise ParameterError(f"UnconstrainedPlant.delta_max must be in (0, pi] (got {self.delta_max})")
-
-    def rhs(self, t, x, ubar, p) -> np.ndarray:
-        ub = saturate_thrust(ubar[0], ubar[1], self.u_max, self.delta_max)
-        return np.array(unconstrained_rhs(x[2], x[3], x[4], x[5], ub[0], ub[1], p, *self.current))
-
-    def reaction(self, x, ubar) -> float:
-        return 0.0
+    hot_rhs = staticmethod(model.unconstrained_plant_rhs)
+    hot_outputs = staticmethod(model.unconstrained_outputs)
 
 
 @dataclass(frozen=True)
-class SymbolicPlant:
-    """Reduced model generated by the symbolic toolkit, ``x = (q, v)``.
+class DAEPlant(ConstrainedPlant):
+    """The AUV DAE (6): state ``(q, eta)``, algebraic ``lambda``, index reduced once (docs/paper-notes.md §12).
 
-    Parameters
-    ----------
-    model : CompiledModel
-        From :func:`nhtrack.model.codegen.compile_model`.
-    params : sequence or mapping
-        Values of ``model.param_names``.
-
-    Controllers of Section 5 read ``q[:3]`` and ``v[:2]``; they apply where the
-    reduced kinematics are the unicycle's (``model.fits_unicycle``).
+    ``baumgarte`` gamma turns the algebraic equation into ``eta2' + gamma eta2 = 0``.
+    Integrated by IDAS (:mod:`nhtrack.solvers.dae`, extra ``nhtrack[dae]``).
     """
 
-    model: Any
-    params: Any = None
-    name: ClassVar[str] = "symbolic"
+    name: ClassVar[str] = "dae"
+    is_dae: ClassVar[bool] = True
+    n_alg: ClassVar[int] = 1
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "p", self.model.bind(self.params).p)
+    @staticmethod
+    def casadi_dae(ca, x, z, u, p):
+        """ODE and algebraic residual on CasADi symbols: the hot math of (6), rebound."""
+        ode = rebind(model.dae_rhs, "casadi")(x[2], x[3], x[4], x[5], z[0], u[0], u[1], p)
+        alg = rebind(model.dae_residual, "casadi")(x[3], x[4], x[5], z[0], u[1], p)
+        return list(ode), alg + p.baumgarte * x[4]                 # eta2' + gamma eta2 = 0
 
-    @property
-    def n_state(self) -> int:
-        return self.model.n + self.model.k
-
-    def rhs(self, t, x, ubar, p) -> np.ndarray:
-        n = self.model.n
-        return np.array(self.model.rhs(x[:n], x[n:], ubar, p))
-
-    def qv(self, x):
-        n = self.model.n
-        return (x[0], x[1], x[2]), (x[n], x[n + 1]), 0.0
-
-    def split(self, X):
-        X = np.asarray(X)
-        n = self.model.n
-        return X[..., :n], X[..., n:], np.zeros(X.shape[:-1])
-
-    def constraint_error(self, X) -> np.ndarray:
-        return np.zeros(np.asarray(X).shape[:-1])
-
-    def reaction(self, x, ubar) -> float:
-        n = self.model.n
-        q, v = list(x[:n]), list(x[n:])
-        qd = self.model.kinematics(q, v, self.p)  # type: ignore[attr-defined]
-        return self.model.lam(q, qd, ubar, self.p)[0]  # type: ignore[attr-defined]
-
-    def initial_state(self, x0) -> np.ndarray:
-        return _as_state(x0, (self.n_state,), f"x0 for the {self.model.name} plant (q, v)")
-
-
-@dataclass(frozen=True)
-class SymbolicConstrainedPlant:
-    """A symbolic system's form (1) as an ODE in ``x = (q, q')``, lambda eliminated.
-
-    ``lambda(q, q', u)`` comes from the differentiated constraint; ``baumgarte``
-    gamma >= 0 subtracts ``gamma (A M^-1 A^T)^-1 A q'``, so that the constraint
-    error obeys ``(A q')' = -gamma A q'``. A start ``(q, v)`` (n + k numbers)
-    is lifted to ``q' = G(q) v``.
-    """
-
-    model: Any
-    params: Any = None
-    baumgarte: float = 0.0
-    name: ClassVar[str] = "symbolic-constrained"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "p", self.model.bind(self.params).p)
-        if not (np.isfinite(self.baumgarte) and self.baumgarte >= 0):
-            raise ParameterError(f"{type(self).__name__}.baumgarte must be >= 0 (got {self.baumgarte})")
-
-    @property
-    def n_state(self) -> int:
-        return 2 * self.model.n
-
-    def _lam(self, q, qd, ubar):
-        lam = self.model.lam(q, qd, ubar, self.p)
-        if self.baumgarte:
-            st = self.model.lam_stab(q, qd, self.p)
-            lam = tuple(a - self.baumgarte * b for a, b in zip(lam, st))
-        return lam
-
-    def rhs(self, t, x, ubar, p) -> np.ndarray:
-        n = self.model.n
-        q, qd = x[:n], x[n:]
-        return np.concatenate([qd, self.model.accel(q, qd, self._lam(q, qd, ubar), ubar, p)])
-
-    def qv(self, x):
-        n = self.model.n
-        v = self.model.v_of_qd(x[:n], x[n:], self.p)
-        return (x[0], x[1], x[2]), (v[0], v[1]), 0.0
-
-    def split(self, X):
-        X = np.asarray(X)
-        n = self.model.n
-        V = np.array([self.model.v_of_qd(r[:n], r[n:], self.p) for r in X.reshape(-1, 2 * n)])
-        return X[..., :n], V.reshape(X.shape[:-1] + (self.model.k,)), np.zeros(X.shape[:-1])
-
-    def reaction_vector(self, x, ubar):
-        n = self.model.n
-        return list(self._lam(list(x[:n]), list(x[n:]), ubar))
-
-    def reaction(self, x, ubar) -> float:
-        return self.reaction_vector(x, ubar)[0]
-
-    def constraint_error(self, X) -> np.ndarray:
-        """``|A(q) q'|`` per sample."""
-        n = self.model.n
-        X = np.asarray(X).reshape(-1, 2 * n)
-        return np.array([np.linalg.norm(self.model.constraint(r[:n], r[n:], self.p)) for r in X])
-
-    def initial_state(self, x0) -> np.ndarray:
-        n, k = self.model.n, self.model.k
-        a = np.asarray(x0, dtype=float).ravel()
-        if a.size == n + k:
-            qd = np.asarray(self.model.kinematics(a[:n], a[n:], self.p), dtype=float)
-            a = np.concatenate([a[:n], qd])
-        return _as_state(a, (2 * n,), f"x0 for the {self.model.name} plant (q, v) or (q, q')")
-
-
-def _as_state(x0, shape, what: str) -> np.ndarray:
-    try:
-        a = np.asarray(x0, dtype=float).ravel()
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what}: not numeric (got {x0!r})") from None
-    if a.shape != shape:
-        raise ParameterError(f"{what}: needs {shape[0]} numbers (got {a.size})")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"{what}: must be finite (got {a.tolist()})")
-    return a
-
-
-Plant = ReducedPlant | ConstrainedPlant | SymbolicPlant | SymbolicConstrainedPlant
+    @staticmethod
+    def initial_algebraic(x, u, p):
+        return [model.reaction_force(x[3], x[4], x[5], u[1], p)]

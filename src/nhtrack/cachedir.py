@@ -1,0 +1,52 @@
+"""Where nhtrack keeps generated code: ``$NHTRACK_CACHE_DIR``, else ``~/.cache/nhtrack``.
+
+Generated modules (the symbolic toolkit's models, the structs' unpackers) are
+written once per content hash and imported from there; numba caches their
+machine code beside them.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from pathlib import Path
+from types import ModuleType
+
+__all__ = ["cache_dir", "load_generated"]
+
+_MEMO: dict[str, ModuleType] = {}
+
+
+def cache_dir(sub: str = "codegen") -> Path:
+    """The folder ``sub`` of the cache, created if missing (a temporary folder if the home one is read-only)."""
+    root = os.environ.get("NHTRACK_CACHE_DIR")
+    d = Path(root) / sub if root else Path.home() / ".cache" / "nhtrack" / sub
+    if root and sub == "codegen":
+        d = Path(root)                     # the documented layout: generated models at the top
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        return d
+    except OSError:
+        d = Path(tempfile.gettempdir()) / f"nhtrack-{sub}"
+        d.mkdir(parents=True, exist_ok=True)
+        return d
+
+
+def load_generated(source: str, stem: str, sub: str = "codegen") -> ModuleType:
+    """Write ``source`` (once per content hash) as ``STEM_HASH.py`` in the cache and import it."""
+    key = hashlib.sha256(source.encode()).hexdigest()[:16]
+    if key in _MEMO:
+        return _MEMO[key]
+    path = cache_dir(sub) / f"{stem}_{key}.py"
+    if not path.exists() or path.read_text() != source:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(f"nhtrack_generated_{stem}_{key}", path)
+    mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    sys.modules[spec.name] = mod  # type: ignore[union-attr]
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    _MEMO[key] = mod
+    return mod

@@ -1,0 +1,348 @@
+"""One composition object: any plant x controller x reference, with the loop options, on every path.
+
+:func:`compose` (or :class:`ClosedLoop` directly) checks that the components fit
+(the controller's inputs are the plant's, its model reads the plant's
+measurement, options apply to this plant), and binds the closed loop written
+once in :mod:`nhtrack.loop.hot` to their hot functions. The result exposes
+
+* ``rhs``, ``guard``, ``jump``, ``outputs``: the hot functions of the loop
+  (plain Python, the SciPy path's right-hand side);
+* ``args``: the parameters of every component, one nested named struct
+  (``args.plant.d_r``, ``args.controller.gains.k3``), and ``records`` for the
+  compiled engine, one record per run;
+* ``kernels(method)``: the engine compiled for this loop and an explicit RK
+  method (:mod:`nhtrack.solvers.engine`), cached on disk under the loop's digest;
+* ``result(...)``: a :class:`~nhtrack.results.SimResult` with named series.
+
+Nothing in the engine names a vehicle, a law or a reference: a new component
+implementing the protocols of :mod:`nhtrack.protocols` runs on every path
+without an edit.
+
+Examples
+--------
+>>> from nhtrack import CircleReference, GeometricController, ReducedPlant
+>>> loop = compose(ReducedPlant(), GeometricController(), CircleReference())
+>>> loop.state_names, loop.output_names[:4]
+(('q1', 'q2', 'q3', 'v1', 'v2'), ('e1x', 'e1y', 'ubar1_cmd', 'ubar2_cmd'))
+>>> round(loop.args.controller.gains.k3, 1), round(loop.args.plant.d_r, 2)
+(25.0, 1.8)
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from ..backend import bind_used, digest, jit, rebind
+from ..errors import ParameterError
+from ..structs import compound, records
+from . import actuators, hot
+from .options import PlantOptions
+
+__all__ = ["ClosedLoop", "compose", "Kernels"]
+
+_AUV_INPUTS = ("ubar1", "ubar2")
+_UNICYCLE5 = 5
+
+
+@dataclass(frozen=True)
+class Kernels:
+    """The engine compiled for one loop and one method."""
+
+    integrate: Any
+    integrate_batch: Any
+    outputs: Any
+    metrics_batch: Any
+
+
+def _sense(plant, noise: bool):
+    """The sensor model: the measurement as it is, or with the options' seeded noise (unicycle-type plants)."""
+    if not noise:
+        return actuators.sense_none
+    m = plant.measurement_names
+    if not getattr(plant, "unicycle", False):
+        raise ParameterError(f"measurement noise needs a unicycle-type plant (q1, q2, heading, v1, v2); "
+                             f"plant {plant.name!r} measures {m}")
+    if len(m) == _UNICYCLE5:
+        return actuators.sense5
+    return actuators.sense6_sway if getattr(plant, "measures_sway", False) else actuators.sense6_no_sway
+
+
+def _actuate(plant, lag: bool, limits: bool):
+    """The actuators: the command as it is, limited (8), or limited and lagged."""
+    if tuple(plant.input_names) != _AUV_INPUTS:
+        if limits or lag:
+            raise ParameterError(f"thrust limits and lag act on the thrust (8) of ubar = (ubar1, ubar2); plant "
+                                 f"{plant.name!r} takes {tuple(plant.input_names)}")
+        return actuators.actuate_none
+    if lag:
+        return actuators.actuate_thrust_lag
+    return actuators.actuate_thrust if limits else actuators.actuate_none
+
+
+def _has_limits(options: PlantOptions) -> bool:
+    return options.u_max < np.inf or options.delta_max < np.pi
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """``plant`` driven by ``controller`` to follow ``reference``, with the loop ``options``.
+
+    Parameters
+    ----------
+    plant, controller, reference
+        Objects implementing :class:`nhtrack.protocols.Plant`, ``Controller``
+        and ``Reference``.
+    options : PlantOptions
+        Actuator limits and lag, measurement noise, current.
+    lag, noise, limits : bool or None
+        The loop's structure: carry the two lag states, the sensors' noise,
+        the thrust limits (default: as ``options`` has them). A batch whose
+        runs differ needs the union; a run without them then integrates as it
+        would alone (unlagged runs ignore the lag states, zero noise adds
+        nothing). A loop without them compiles without their code.
+    """
+
+    plant: Any
+    controller: Any
+    reference: Any
+    options: PlantOptions = field(default_factory=PlantOptions)
+    lag: bool | None = None
+    noise: bool | None = None
+    limits: bool | None = None
+
+    def __post_init__(self) -> None:
+        p, c, r = self.plant, self.controller, self.reference
+        for what, obj, attrs in (("plant", p, ("hot_rhs", "hot_measure", "hot_outputs", "hot_params",
+                                               "state_names", "input_names", "measurement_names",
+                                               "output_names", "initial_state")),
+                                 ("controller", c, ("hot_law", "hot_initial", "hot_params", "input_names",
+                                                    "requires", "diag_names", "n_state", "n_discrete",
+                                                    "terminal", "signals", "initial_state")),
+                                 ("reference", r, ("hot_eval", "hot_params", "is_constant"))):
+            missing = [a for a in attrs if not hasattr(obj, a)]
+            if missing:
+                raise ParameterError(f"the {what} {type(obj).__name__} does not implement the {what} protocol "
+                                     f"(missing {', '.join(missing)}); see nhtrack.protocols")
+        if not isinstance(self.options, PlantOptions):
+            raise ParameterError(f"options must be a PlantOptions (got {type(self.options).__name__})")
+        if tuple(c.input_names) != tuple(p.input_names):
+            raise ParameterError(f"controller {c.name!r} commands {tuple(c.input_names)} but plant {p.name!r} "
+                                 f"takes {tuple(p.input_names)}")
+        req = tuple(c.requires)
+        if tuple(p.measurement_names[:len(req)]) != req:
+            raise ParameterError(f"controller {c.name!r} reads the measurement {req} but plant {p.name!r} "
+                                 f"gives {tuple(p.measurement_names)}")
+        if getattr(c, "requires_unicycle", False) and not getattr(p, "unicycle", False):
+            raise ParameterError(f"controller {c.name!r} needs unicycle kinematics (v1 cos q3, v1 sin q3, v2); "
+                                 f"plant {p.name!r} does not have them")
+        terminal = c.terminal
+        if getattr(terminal, "requires_constant_reference", False) and not r.is_constant:
+            raise ParameterError(f"terminal policy {type(terminal).__name__} needs a constant reference (a point); "
+                                 "use NoTerminal for moving references")
+        lag = self.options.tau > 0 if self.lag is None else bool(self.lag)
+        noise = self.options.has_noise if self.noise is None else bool(self.noise)
+        limits = _has_limits(self.options) if self.limits is None else bool(self.limits)
+        for name, value in (("lag", lag), ("noise", noise), ("limits", limits)):
+            object.__setattr__(self, name, value)
+        sizes = {"NP": len(p.state_names), "NC": int(c.n_state), "NA": 2 if lag else 0,
+                 "NU": len(p.input_names), "NPO": len(p.output_names), "ND": len(c.diag_names)}
+        names = dict(sizes, plant_rhs=p.hot_rhs, plant_measure=p.hot_measure, plant_outputs=p.hot_outputs,
+                     reference_eval=r.hot_eval, controller_law=c.hot_law, controller_initial=c.hot_initial,
+                     terminal_guard=terminal.hot_guard, terminal_jump=terminal.hot_jump,
+                     sense=_sense(p, noise), actuate=_actuate(p, lag, limits))
+        object.__setattr__(self, "_names", names)
+        for fn in ("loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
+                   "loop_thrust_limit"):
+            object.__setattr__(self, "_" + fn, bind_used(getattr(hot, fn), names))
+        args = self.args_for()
+        object.__setattr__(self, "args", args)
+        object.__setattr__(self, "Args", type(args))
+
+    # -- sizes and names --------------------------------------------------------------------------
+    @property
+    def sizes(self) -> dict[str, int]:
+        return {k: v for k, v in self._names.items() if k.isupper()}
+
+    @property
+    def n_state(self) -> int:
+        s = self.sizes
+        return s["NP"] + s["NC"] + s["NA"]
+
+    @property
+    def n_discrete(self) -> int:
+        return int(self.controller.n_discrete)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        ctrl = tuple(f"xc{i + 1}" for i in range(self.sizes["NC"]))
+        lag = tuple(f"{n}_applied" for n in self.plant.input_names) if self.lag else ()
+        return tuple(self.plant.state_names) + ctrl + lag
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        u = tuple(self.plant.input_names)
+        return (("e1x", "e1y") + tuple(f"{n}_cmd" for n in u) + u + tuple(self.plant.output_names)
+                + tuple(self.controller.diag_names))
+
+    # -- the hot functions --------------------------------------------------------------------------
+    @property
+    def rhs(self):
+        """``rhs(t, y, cs, a, dy)``: the closed loop's derivative, written into ``dy``."""
+        return self._loop_rhs
+
+    @property
+    def guard(self):
+        return self._loop_guard
+
+    @property
+    def jump(self):
+        return self._loop_jump
+
+    @property
+    def outputs(self):
+        """``outputs(t, y, cs, a, row)``: one row of :attr:`output_names`."""
+        return self._loop_outputs
+
+    def python_functions(self) -> SimpleNamespace:
+        """``rhs``, ``guard``, ``jump``, ``outputs`` for the SciPy path: the bound loop, with the sensor's
+        noise generator compiled when noise is on (its 64-bit hashing is slow in Python)."""
+        names = self._names
+        if self.noise:
+            names = dict(names, sense=jit(names["sense"]))
+        return SimpleNamespace(**{k: bind_used(getattr(hot, f"loop_{k}"), names)
+                                  for k in ("rhs", "guard", "jump", "outputs")})
+
+    def initial_cs(self, a=None) -> tuple[float, ...]:
+        return tuple(float(v) for v in self._loop_initial_cs(self.args if a is None else a))
+
+    def rebound(self, backend: str) -> dict[str, Any]:
+        """The components' hot functions rebound to ``backend`` (the DAE path builds CasADi expressions)."""
+        keys = ("plant_measure", "reference_eval", "controller_law", "controller_initial")
+        return {k: rebind(self._names[k], backend) for k in keys}
+
+    @property
+    def digest(self) -> str:
+        """Hash of everything the engine compiles for this loop (the on-disk cache key)."""
+        return digest(self._loop_rhs) + digest(self._loop_outputs)
+
+    # -- parameters -------------------------------------------------------------------------------
+    def args_for(self, plant=None, controller=None, reference=None, options=None):
+        """The loop's arguments with some components replaced (a batch row), checked to fit this loop."""
+        parts = {"plant": (plant or self.plant).hot_params(),
+                 "controller": (controller or self.controller).hot_params(),
+                 "reference": (reference or self.reference).hot_params(),
+                 "options": (options or self.options).hot()}
+        Args = compound("LoopArgs", {k: type(v) for k, v in parts.items()})
+        if "args" in self.__dict__ and Args is not self.Args:
+            raise ParameterError("a batch row must have the same kind of plant, controller and reference as the "
+                                 "loop (only their parameters may change)")
+        for name, obj in (("plant", plant), ("controller", controller), ("reference", reference)):
+            base = getattr(self, name)
+            if obj is not None and type(obj) is not type(base):
+                raise ParameterError(f"a batch row's {name} must be a {type(base).__name__} like the loop's "
+                                     f"(got {type(obj).__name__})")
+        if options is not None and not isinstance(options, PlantOptions):
+            raise ParameterError(f"options must be a PlantOptions (got {type(options).__name__})")
+        if options is not None:
+            for flag, on in (("lag", options.tau > 0), ("noise", options.has_noise), ("limits", _has_limits(options))):
+                if on and not getattr(self, flag):
+                    raise ParameterError(f"a run with {flag} needs a loop built with it: "
+                                         f"compose(..., {flag}=True) (the loop has none)")
+        return Args(**parts)
+
+    def records(self, rows: list[Any] | None = None, n: int = 1) -> np.ndarray:
+        """Structured records of the arguments: ``rows`` (from :meth:`args_for`), or ``n`` copies of :attr:`args`."""
+        return records(rows if rows is not None else [self.args] * n, self.Args)
+
+    def initial_state(self, x0) -> np.ndarray:
+        """The loop's state: the plant's start, then zero controller and actuator states."""
+        x = self.plant.initial_state(x0)
+        xc = np.asarray(self.controller.initial_state(), dtype=float) if self.sizes["NC"] else np.zeros(0)
+        return np.concatenate([x, xc, np.zeros(self.sizes["NA"])])
+
+    # -- the compiled engine ----------------------------------------------------------------------
+    def kernels(self, method: str = "dp5") -> Kernels:
+        """The engine for this loop and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`)."""
+        from ..solvers import engine
+        from ..solvers.tableaux import TABLEAUX
+        if not getattr(self.reference, "compilable", True):
+            raise ParameterError(f"the compiled engine cannot run reference {self.reference.name!r}: a Python "
+                                 "callable cannot be compiled; give a closed-form family, a SplineReference or a "
+                                 "NumbaReference, or use the SciPy path")
+        cache = self.__dict__.setdefault("_kernels", {})
+        if method not in cache:
+            if method not in TABLEAUX:
+                raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(TABLEAUX)}")
+            s = self.sizes
+            names = dict(TABLEAUX[method].constants(), NY=self.n_state, NCS=self.n_discrete,
+                         NOUT=len(self.output_names), NU=s["NU"], COS_THETA=self._cos_theta(),
+                         loop_unpack=self.Args.unpack, loop_rhs=self._loop_rhs, loop_guard=self._loop_guard, loop_jump=self._loop_jump,
+                         loop_outputs=self._loop_outputs, loop_initial_cs=self._loop_initial_cs,
+                         loop_error_states=self._loop_error_states, loop_thrust_limit=self._loop_thrust_limit)
+            cache[method] = Kernels(
+                jit(bind_used(engine.integrate, names)),
+                jit(bind_used(engine.integrate_batch, names), parallel=True),
+                jit(bind_used(engine.outputs, names)),
+                jit(bind_used(engine.metrics_batch, names), parallel=True))
+        return cache[method]
+
+    def _cos_theta(self) -> int:
+        names = self.output_names
+        return names.index("cos_th") if "cos_th" in names else -1
+
+    # -- results ----------------------------------------------------------------------------------
+    def result(self, t, X, CS, OUT, **run) -> Any:
+        """A :class:`~nhtrack.results.SimResult` from stored states, discrete states and output rows."""
+        from ..results import SimResult
+        return SimResult.finite(t=t, x=X, signals=self.signals(X, CS, OUT), state_names=self.state_names, **run)
+
+    def signals(self, X: np.ndarray, CS: np.ndarray, OUT: np.ndarray) -> dict[str, np.ndarray]:
+        """The named series of a run: states seen as (q, v), outputs, and the controller's own signals."""
+        names = self.output_names
+        col = {n: OUT[:, j] for j, n in enumerate(names)}
+        nu = self.sizes["NU"]
+        u_cmd, u_app = OUT[:, 2:2 + nu], OUT[:, 2 + nu:2 + 2 * nu]
+        meas = rebind(self.plant.hot_measure, "numpy")(X.T, self.args.plant)
+        meas = [np.broadcast_to(np.asarray(m, dtype=float), (X.shape[0],)) for m in meas]
+        zero = np.zeros(X.shape[0])
+        out: dict[str, np.ndarray] = {"q": np.column_stack(meas[:3]) if len(meas) >= 3 else np.column_stack(meas),
+                                      "v": np.column_stack(meas[3:5]) if len(meas) >= 5 else np.zeros((X.shape[0], 0)),
+                                      "e1": OUT[:, 0:2], "ubar": u_cmd, "eta2": col.get("eta2", zero),
+                                      "lam": col.get("lambda", zero),
+                                      "mode": (CS[:, 0] if CS.shape[1] else zero).astype(np.int64)}
+        constraint = getattr(self.plant, "constraint_output", None)
+        out["constraint_error"] = col[constraint] if constraint in col else zero
+        if self.lag or self.limits:
+            out["ubar_applied"] = u_app
+        diag = {n: col[n] for n in self.controller.diag_names}
+        out.update(self.controller.signals(diag, u_cmd))
+        out.update({f"out:{n}": col[n] for n in names})
+        return out
+
+    def replace(self, **changes: Any) -> ClosedLoop:
+        return dataclasses.replace(self, **changes)
+
+
+def compose(plant, controller, reference, options: PlantOptions | None = None, *, lag: bool | None = None,
+            noise: bool | None = None, limits: bool | None = None) -> ClosedLoop:
+    """The closed loop of ``plant``, ``controller`` and ``reference`` (see :class:`ClosedLoop`).
+
+    Components are immutable, so the loop of equal components is built once per
+    process and reused (with its compiled kernels).
+    """
+    key = (plant, controller, reference, options if options is not None else PlantOptions(), lag, noise, limits)
+    try:
+        return _composed(*key)
+    except TypeError:                           # a component that cannot be hashed: build it afresh
+        return ClosedLoop(*key)
+
+
+@functools.lru_cache(maxsize=128)
+def _composed(plant, controller, reference, options: PlantOptions, lag, noise, limits) -> ClosedLoop:
+    return ClosedLoop(plant, controller, reference, options, lag, noise, limits)
+

@@ -1,0 +1,113 @@
+"""The closed loop, written once: reference -> sensors -> controller -> actuators -> plant.
+
+These functions leave open the names of the components; :class:`nhtrack.loop.compose.ClosedLoop`
+binds them (:func:`nhtrack.backend.bind`) to one plant, one controller (with its
+vehicle model and terminal policy), one reference and the loop options:
+
+=========================================  =============================================================
+name                                        the component's hot function
+=========================================  =============================================================
+``plant_rhs(t, x, u, p)``                   the plant's state derivative, a tuple of ``NP`` floats
+``plant_measure(x, p)``                     what the plant's sensors read, a tuple of ``NM`` floats
+``plant_outputs(x, u, p)``                  named plant outputs (sway speed, reaction force)
+``reference_eval(t, p)``                    ``(y1, y2, y1', y2', y1'', y2'', y1''', y2''')``
+``controller_law(t, m, r, xc, cs, p)``      ``(u, xc', diagnostics)``: tuples of ``NU``, ``NC``, ``ND``
+``controller_initial(p)``                   the initial discrete state ``cs``, a tuple of ``NCS``
+``terminal_guard(t, m, r, cs, p)``          an event fires where it crosses zero from above
+``terminal_jump(t, m, r, cs, p)``           the discrete state after the event
+``sense(t, m, p)``                          the measurement with the sensors' noise
+``actuate(u, xa, p)``                       ``(applied u, xa')``: limits and lag
+=========================================  =============================================================
+
+and the sizes ``NP``, ``NC``, ``NA`` (plant, controller and actuator states;
+the loop state is ``y = (plant, controller, actuator)``), ``NU``, ``NPO``,
+``ND`` and ``NOUT``. The loop's arguments ``a`` carry ``a.plant``,
+``a.controller``, ``a.reference`` and ``a.options``.
+
+The same bound functions are the SciPy path's right-hand side, the CasADi
+expressions of the DAE path (through :func:`nhtrack.backend.rebind`) and,
+compiled, the engine's.
+"""
+from __future__ import annotations
+
+__all__ = ["loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
+           "loop_thrust_limit"]
+
+
+def loop_rhs(t, y, cs, a):
+    """The closed loop's derivative at ``(t, y)`` with discrete state ``cs``: a tuple of ``NY`` floats."""
+    m = sense(t, plant_measure(y, a.plant), a.options)
+    r = reference_eval(t, a.reference)
+    u, dxc, _diag = controller_law(t, m, r, controller_states(y), cs, a.controller)
+    ua, dxa = actuate(u, actuator_states(y), a.options)
+    dx = plant_rhs(t, y, ua, a.plant)
+    # a current moves the inertial position
+    return (dx[0] + a.options.current_x, dx[1] + a.options.current_y) + dx[2:] + dxc + dxa
+
+
+def controller_states(y):
+    """The controller's states: a view of ``y`` (no view, an empty tuple, when it has none)."""
+    if NC > 0:
+        return y[NP:NP + NC]
+    return ()
+
+
+def actuator_states(y):
+    if NA > 0:
+        return y[NP + NC:NP + NC + NA]
+    return ()
+
+
+def loop_guard(t, y, cs, a):
+    """The terminal policy's guard, on the measured state."""
+    m = sense(t, plant_measure(y, a.plant), a.options)
+    return terminal_guard(t, m, reference_eval(t, a.reference), cs, a.controller.terminal)
+
+
+def loop_jump(t, y, cs, a):
+    """The discrete state after a terminal event, from the measured state."""
+    m = sense(t, plant_measure(y, a.plant), a.options)
+    return terminal_jump(t, m, reference_eval(t, a.reference), cs, a.controller.terminal)
+
+
+def loop_initial_cs(a):
+    return controller_initial(a.controller)
+
+
+def loop_error_states(a):
+    """States the error norm counts: the actuator's only when its lag is on (so a batch that mixes
+    lagged and unlagged runs integrates each as it would alone)."""
+    if NA > 0 and not a.options.tau > 0.0:
+        return NP + NC
+    return NP + NC + NA
+
+
+def loop_thrust_limit(a):
+    return a.options.u_max
+
+
+def loop_outputs(t, y, cs, a, row):
+    """One output row: ``e1`` (true), commanded ``u``, applied ``u``, plant outputs, controller diagnostics."""
+    x_true = plant_measure(y, a.plant)
+    m = sense(t, x_true, a.options)
+    r = reference_eval(t, a.reference)
+    u, _dxc, diag = controller_law(t, m, r, controller_states(y), cs, a.controller)
+    ua, _dxa = actuate(u, actuator_states(y), a.options)
+    po = plant_outputs(y, ua, a.plant)
+    row[0] = x_true[0] - r[0]
+    row[1] = x_true[1] - r[1]
+    for j in range(NU):
+        row[2 + j] = u[j]
+        row[2 + NU + j] = ua[j]
+    if NPO > 0:
+        for j in range(NPO):
+            row[2 + 2 * NU + j] = po[j]
+    if ND > 0:
+        for j in range(ND):
+            row[2 + 2 * NU + NPO + j] = diag[j]
+
+
+# Each of these is compiled once and called by the stepper, not inlined at each of its call sites:
+# the compile time of the engine stays that of one loop.
+for _f in (loop_rhs, loop_guard, loop_jump, loop_outputs):
+    _f.inline = False

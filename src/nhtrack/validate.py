@@ -1,0 +1,73 @@
+"""Checks at the boundary: every value a user gives is a number of the right kind, or a one-line error.
+
+Every function raises :class:`~nhtrack.errors.ParameterError` (a ``ValueError``)
+whose message names the field and says what to pass.
+
+Examples
+--------
+>>> finite("Gains", "k2", 5)
+5.0
+>>> parse_floats("1, 5,25,10", 4, "--gains")
+(1.0, 5.0, 25.0, 10.0)
+>>> finite("AUVParams", "m", "3.5")
+Traceback (most recent call last):
+...
+nhtrack.errors.ParameterError: AUVParams.m must be a real number (got '3.5'); pass a float
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = ["is_real", "finite", "positive", "integer", "parse_floats"]
+
+
+def is_real(value: Any) -> bool:
+    """A real number that is not a bool or a string (``"3.5"`` and ``true`` are typos, not numbers)."""
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
+
+
+def finite(owner: str, name: str, value: Any) -> float:
+    """``value`` as a finite float, or an error naming ``owner.name``."""
+    if not is_real(value):
+        raise ParameterError(f"{owner}.{name} must be a real number (got {value!r}); pass a float")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ParameterError(f"{owner}.{name} must be finite (got {x}); pass a finite float")
+    return x
+
+
+def positive(owner: str, name: str, value: Any, why: str = "pass a positive number") -> float:
+    """A finite float > 0."""
+    x = finite(owner, name, value)
+    if x <= 0:
+        raise ParameterError(f"{owner}.{name} must be > 0 (got {x}); {why}")
+    return x
+
+
+def integer(owner: str, name: str, value: Any, minimum: int = 1) -> int:
+    """An integer (not a bool, not a float) ``>= minimum``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ParameterError(f"{owner}.{name} must be an integer >= {minimum} (got {value!r})")
+    return int(value)
+
+
+def parse_floats(text: str, n: int, name: str) -> tuple[float, ...]:
+    """Parse ``"a,b,c"`` into ``n`` finite floats, naming ``name`` on error."""
+    parts = [s.strip() for s in str(text).split(",")]
+    if len(parts) != n:
+        raise ParameterError(f"{name} needs {n} comma-separated numbers (got {len(parts)}: {text!r})")
+    out = []
+    for s in parts:
+        try:
+            x = float(s)
+        except ValueError:
+            raise ParameterError(f"{name}: {s!r} is not a number") from None
+        if not math.isfinite(x):
+            raise ParameterError(f"{name}: {s!r} is not finite")
+        out.append(x)
+    return tuple(out)
