@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .symbolic import NonholonomicSystem
+from .system import NonholonomicSystem
 
 __all__ = ["auv_system", "AUV_PARAM_SYMBOLS", "AUV_ETA", "unicycle", "knife_edge", "rolling_disc",
            "x_dy", "exact_form", "EXAMPLES"]
 
-#: Parameter symbols of the symbolic AUV, in the packed order of
-#: :meth:`nhtrack.params.AUVParams.to_array` (``P_*``), so compiled functions
-#: take ``AUVParams().to_array()`` as their parameter vector (they read its
-#: first ten entries; the rest are reciprocals for the hot math).
+#: Parameter symbols of the symbolic AUV, named as the fields of
+#: :data:`nhtrack.vehicles.auv.params.AUVHot`, so the generated functions read
+#: ``AUVParams().hot()`` directly (by name; the reciprocals are not used).
 AUV_PARAM_SYMBOLS = sp.symbols("m11 m22 m33 alpha1 alpha2 alpha3 d_u d_v d_r c_sw", real=True)
 AUV_ETA = sp.symbols("eta1 eta2 eta3", real=True)
 
@@ -79,7 +78,7 @@ def rolling_disc() -> NonholonomicSystem:
 
 
 def x_dy() -> NonholonomicSystem:
-    """``A = x dy`` on R^3: not exact, yet integrable (leaves y = const); NOTES 14."""
+    """``A = x dy`` on R^3: not exact, yet integrable (leaves y = const); docs/paper-notes.md §14."""
     x, y, z = sp.symbols("x y z", real=True)
     return NonholonomicSystem([x, y, z], [[0, x, 0]], [[1, 0], [0, 0], [0, 1]], name="x_dy")
 

@@ -7,7 +7,7 @@
 The paper's test after (15), symmetry of the Jacobian of A, is kept as
 :func:`jacobian_symmetry_test`; it detects only that A is not *exact*
 (``A != d phi``), and a non-exact form can still be integrable (``x dy``;
-NOTES 14).
+docs/paper-notes.md §14).
 
 Examples
 --------
@@ -26,7 +26,7 @@ from typing import Any
 
 import sympy as sp
 
-from .symbolic import is_zero
+from .simplify import is_zero
 
 __all__ = ["IntegrabilityReport", "lie_bracket", "wedge_test", "involutivity_test", "integrability",
            "jacobian_symmetry_test", "kernel_basis_symbolic", "involutive_closure_rank"]
@@ -187,7 +187,7 @@ def jacobian_symmetry_test(A, q) -> bool:
 
     For one form, True means ``A`` is closed (locally exact, ``A = d phi``);
     False means only that A is not exact. It does **not** prove the constraint
-    nonholonomic: ``x dy`` is not exact but integrable (NOTES 14). Use
+    nonholonomic: ``x dy`` is not exact but integrable (docs/paper-notes.md §14). Use
     :func:`integrability` for the verdict.
     """
     a = sp.Matrix(A)

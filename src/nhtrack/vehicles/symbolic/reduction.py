@@ -6,7 +6,7 @@ With ``q' = G(q) v`` and ``G`` a basis of ``ker A``:
 
       v' = (G^T M G)^-1 [ G^T (F + C u) - G^T M G' v ]
 
-  (the paper's ``G^T G = I`` and ``M = I`` give (20) itself; NOTES 1-2);
+  (the paper's ``G^T G = I`` and ``M = I`` give (20) itself; docs/paper-notes.md §1-§2);
 * reaction force, from ``A q'' + A' q' = 0``::
 
       lambda = -(A M^-1 A^T)^-1 [ A M^-1 (F + C u) + A' q' ]
@@ -17,7 +17,7 @@ With ``q' = G(q) v`` and ``G`` a basis of ``ker A``:
 
 Examples
 --------
->>> from nhtrack.model.examples import unicycle
+>>> from nhtrack.vehicles.symbolic.examples import unicycle
 >>> red = reduce(unicycle())
 >>> red.vdot_closed_loop_is_uhat(), red.assumption3
 (True, True)
@@ -31,23 +31,10 @@ from typing import Any
 import sympy as sp
 
 from .integrability import IntegrabilityReport, integrability, kernel_basis_symbolic
-from .symbolic import NonholonomicSystem, SystemError_, is_zero
+from .simplify import is_zero, tidy
+from .system import NonholonomicSystem, SystemError_
 
-__all__ = ["ReducedModel", "reduce", "orthonormalize", "tidy"]
-
-
-def tidy(e):
-    """Cheap canonical form: cancel the rational structure, trigsimp numerator and denominator.
-
-    Full :func:`sympy.simplify` is ~20x slower on these expressions and gives the
-    same forms. Very large numerators skip trigsimp.
-    """
-    n, d = sp.fraction(sp.cancel(sp.expand(sp.sympify(e))))
-    if n.has(sp.sin, sp.cos) and sp.count_ops(n) < 400:
-        n = sp.trigsimp(n)
-    if d.has(sp.sin, sp.cos) and sp.count_ops(d) < 400:
-        d = sp.trigsimp(d)
-    return sp.factor_terms(n / d)
+__all__ = ["ReducedModel", "reduce", "orthonormalize"]
 
 
 def orthonormalize(G: sp.Matrix, q) -> tuple[sp.Matrix, bool]:

@@ -24,19 +24,10 @@ from typing import Any
 
 import sympy as sp
 
-from ..errors import ParameterError
+from ...errors import ParameterError
+from .simplify import is_zero, tidy
 
-__all__ = ["NonholonomicSystem", "SystemError_", "is_zero"]
-
-
-def is_zero(expr: Any) -> bool:
-    """True if ``expr`` (scalar or matrix) simplifies to zero everywhere.
-
-    ``Float(0.0)`` counts as zero (SymPy >= 1.13 has ``0.0 != 0``). Undecided
-    entries count as non-zero.
-    """
-    entries = expr if isinstance(expr, sp.MatrixBase) else [expr]
-    return all(sp.simplify(sp.trigsimp(sp.sympify(e))).is_zero for e in entries)
+__all__ = ["NonholonomicSystem", "SystemError_"]
 
 
 class SystemError_(ParameterError):
@@ -158,7 +149,6 @@ class NonholonomicSystem:
             eta = _symbols("eta", eta)
             f = f.subs(dict(zip(eta, eta_of_qd)), simultaneous=True)
         Rdot = sum((R.diff(qi) * vi for qi, vi in zip(q, qd)), sp.zeros(n))
-        from .reduction import tidy
         F = Rdot * eta_of_qd + R * f                                   # (14), kept unexpanded
         C = (R * _matrix("B", B, (n, None))).applyfunc(tidy)
         return cls(q, A, C, F=F, qd=qd, **kw)

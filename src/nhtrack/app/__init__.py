@@ -1,0 +1,1 @@
+"""The applications: the CLI, the paper reproduction, figures, named scenarios."""

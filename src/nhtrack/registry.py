@@ -1,0 +1,123 @@
+"""Components by name: the plants, controllers and references the CLI and study files can name.
+
+A registry maps a name to a factory and a one-line summary. User code adds to
+it (:func:`register_plant`, :func:`register_controller`,
+:func:`register_reference`), and the name then works in ``nhtrack simulate
+--controller NAME``, ``nhtrack list`` and a study's ``controller = "NAME"``.
+
+Factories are called with keywords:
+
+* a plant: ``factory(params=AUVParams)``;
+* a controller: ``factory(gains=Gains, model=AUVParams, terminal=TerminalPolicy)``
+  (a factory may ignore what it does not use);
+* a reference: ``factory(**fields)``, the fields of its study table.
+
+Examples
+--------
+>>> CONTROLLERS.create("geometric").name
+'geometric'
+>>> sorted(PLANTS)
+['constrained', 'dae', 'reduced', 'unconstrained']
+>>> CONTROLLERS.create("pid")
+Traceback (most recent call last):
+...
+nhtrack.errors.ParameterError: unknown controller 'pid'; registered: geometric
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from .control.geometric import GeometricController
+from .errors import ParameterError
+from .references.families import CircleReference, LemniscateReference, PointReference
+from .vehicles.auv.plants import ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
+
+__all__ = ["Registry", "PLANTS", "CONTROLLERS", "REFERENCES", "register_plant", "register_controller",
+           "register_reference"]
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    factory: Callable[..., Any]
+    summary: str
+
+
+class Registry(Mapping[str, Entry]):
+    """Names of one kind of component (plant, controller, reference) and their factories."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self._entries: dict[str, Entry] = {}
+
+    def register(self, name: str, factory: Callable[..., Any], summary: str = "", *, replace: bool = False) -> None:
+        """Add ``name``; an existing name needs ``replace=True``."""
+        if not (isinstance(name, str) and name.replace("-", "_").isidentifier()):
+            raise ParameterError(f"a {self.kind} name must be a word such as 'my_law' (got {name!r})")
+        if not callable(factory):
+            raise ParameterError(f"the {self.kind} {name!r} needs a callable factory (got {type(factory).__name__})")
+        if name in self._entries and not replace:
+            raise ParameterError(f"the {self.kind} {name!r} is registered already; pass replace=True to replace it")
+        self._entries[name] = Entry(name, factory, summary or (factory.__doc__ or "").strip().split("\n")[0])
+
+    def create(self, name: str, **kwargs: Any) -> Any:
+        """Build the component ``name`` with the factory's keywords."""
+        if name not in self._entries:
+            raise ParameterError(f"unknown {self.kind} {name!r}; registered: {', '.join(sorted(self._entries))}")
+        return self._entries[name].factory(**kwargs)
+
+    def __getitem__(self, name: str) -> Entry:
+        return self._entries[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+
+PLANTS = Registry("plant")
+CONTROLLERS = Registry("controller")
+REFERENCES = Registry("reference")
+
+
+def register_plant(name: str, factory: Callable[..., Any], summary: str = "", *, replace: bool = False) -> None:
+    """Register a plant factory ``factory(params=AUVParams)``."""
+    PLANTS.register(name, factory, summary, replace=replace)
+
+
+def register_controller(name: str, factory: Callable[..., Any], summary: str = "", *,
+                        replace: bool = False) -> None:
+    """Register a controller factory ``factory(gains=..., model=..., terminal=...)``."""
+    CONTROLLERS.register(name, factory, summary, replace=replace)
+
+
+def register_reference(name: str, factory: Callable[..., Any], summary: str = "", *,
+                       replace: bool = False) -> None:
+    """Register a reference factory ``factory(**fields)``."""
+    REFERENCES.register(name, factory, summary, replace=replace)
+
+
+def _plant(cls):
+    def factory(params=None, **_ignored):
+        return cls() if params is None else cls(params)
+    factory.__doc__ = (cls.__doc__ or "").strip().split("\n")[0]
+    return factory
+
+
+def _geometric(gains=None, model=None, terminal=None, **_ignored):
+    """The paper's hierarchical geometric law (27)-(37), with the feedback (22)."""
+    kw = {k: v for k, v in (("gains", gains), ("model", model), ("terminal", terminal)) if v is not None}
+    return GeometricController(**kw)
+
+
+register_plant("reduced", _plant(ReducedPlant), "the reduced model (18), (20): (24)-(25) under (22)")
+register_plant("constrained", _plant(ConstrainedPlant), "the constrained model (6) as an ODE, lambda eliminated")
+register_plant("unconstrained", _plant(UnconstrainedPlant), "the AUV without the constraint: sway only damped")
+register_plant("dae", _plant(DAEPlant), "the DAE (6) with lambda algebraic, by IDAS (needs nhtrack[dae])")
+register_controller("geometric", _geometric)
+register_reference("point", PointReference, "a constant point, the paper's (5, -5)")
+register_reference("circle", CircleReference, "a circle, the paper's (5 cos t, 5 sin t)")
+register_reference("lemniscate", LemniscateReference, "a figure-eight (lemniscate of Gerono)")
