@@ -25,17 +25,22 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import __version__
-from .control.geometric import GeometricController
-from .control.references import CallableReference
-from .control.terminal import TERMINAL_POLICIES
-from .errors import NhtrackError
-from .fileio import check_output_path
-from .params import AUVParams, Gains, PlantOptions, load_params_toml, parse_floats
+from .. import __version__
+from ..control.gains import Gains
+from ..control.terminal import TERMINAL_POLICIES
+from ..errors import NhtrackError
+from ..fileio import check_output_path
+from ..loop.options import PlantOptions
+from ..references.user import CallableReference
+from ..registry import CONTROLLERS, PLANTS, REFERENCES
+from ..results import DEFAULT_TRACKING_TOL, SimResult
+from ..solvers.dae import IdasIntegrator
+from ..solvers.grid import MAX_SAMPLES
+from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
+from ..solvers.simulate import simulate
+from ..validate import parse_floats
+from ..vehicles.auv.params import AUVParams, load_params_toml
 from .scenarios import SCENARIOS, get_scenario
-from .sim import PLANTS, DAEPlant, IdasIntegrator, ScipyIntegrator, ShapedPlant, simulate
-from .sim.result import DEFAULT_TRACKING_TOL, SimResult
-from .sim.simulate import DEFAULT_MAX_STEPS, MAX_SAMPLES, SimulationInterrupted
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
 
@@ -125,6 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_study(sub)
     _add_reproduce(sub)
     _add_derive(sub)
+    _add_list(sub)
     return p
 
 
@@ -137,6 +143,8 @@ def _add_simulate(sub) -> None:
                      help="a built-in reference: point (5, -5), circle (5 cos t, 5 sin t), lemniscate")
     src.add_argument("--reference", metavar="MODULE:CALLABLE",
                      help="a callable t -> (y, y', y'', y''') of four length-2 sequences")
+    s.add_argument("--controller", choices=sorted(CONTROLLERS), default="geometric", metavar="NAME",
+                   help=f"a registered controller ({', '.join(sorted(CONTROLLERS))}; nhtrack list)")
     s.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4",
                    help="outer-loop k1, speed k2 and heading k3, k4 gains of (28), (33), (36)")
     s.add_argument("--x0", default=None, metavar="q1,q2,q3,v1,v2",
@@ -150,7 +158,7 @@ def _add_simulate(sub) -> None:
                    metavar="N", help="refuse a run of more than N output rows (T / DT)")
     s.add_argument("--plant", choices=sorted(PLANTS), default="reduced",
                    help="reduced: (18), (20); constrained: (6) as an ODE, lambda eliminated; unconstrained: "
-                        "sway only damped (no constraint); dae: (6) by IDAS (needs nhtrack[dae])")
+                        "sway only damped (no constraint); dae: (6) by IDAS (needs nhtrack[dae]); nhtrack list")
     s.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
                    help="AUV parameters (plant and controller model), fields of AUVParams at top level or "
                         "under [auv]")
@@ -215,7 +223,7 @@ def _add_reproduce(sub) -> None:
 
 
 def _add_derive(sub) -> None:
-    from .model.examples import EXAMPLES
+    from ..vehicles.symbolic.examples import EXAMPLES
     d = sub.add_parser("derive", help="derive a system's reduction symbolically and print it",
                        description=_wrap("Print the integrability test and the reduction (15)-(23) of a "
                                          "built-in system. For a system of your own, write it with "
@@ -224,6 +232,13 @@ def _add_derive(sub) -> None:
     d.add_argument("system", choices=sorted(EXAMPLES), metavar="SYSTEM",
                    help=f"one of: {', '.join(sorted(EXAMPLES))}")
     d.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode")
+
+
+def _add_list(sub) -> None:
+    sub.add_parser("list", help="print the registered controllers, references and plants, one line each",
+                   description=_wrap("Print the names that --controller, --plant, --scenario and study files "
+                                     "take, with a line on each. User code adds to them with "
+                                     "nhtrack.register_controller (and register_plant, register_reference)."))
 
 
 def _load_reference(spec: str) -> CallableReference:
@@ -283,17 +298,16 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     if a.x0 is not None:
         x0 = parse_floats(a.x0, 5, "--x0")
     t_final = a.t_final or t_final
-    ctrl = GeometricController(gains, params, _terminal(a))
-    plant = PLANTS[a.plant](params)
+    ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a))
+    plant = PLANTS.create(a.plant, params=params)
     options = _plant_options(a)
-    if options is not None:
-        if PLANTS[a.plant] is DAEPlant:
-            raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
-        plant = ShapedPlant(plant, options)
-    integ = (IdasIntegrator(rtol=a.rtol, atol=a.atol) if PLANTS[a.plant] is DAEPlant
+    is_dae = getattr(plant, "is_dae", False)
+    if options is not None and is_dae:
+        raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
+    integ = (IdasIntegrator(rtol=a.rtol, atol=a.atol) if is_dae
              else ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps))
     try:
-        res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ,
+        res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ, plant_options=options,
                        max_samples=a.max_samples, progress=not a.no_progress)
     except SimulationInterrupted as stop:
         _write_rows(stop.result, out)
@@ -335,8 +349,8 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
 
 
 def _cmd_study(a: argparse.Namespace) -> int:
-    from .analysis.spec import StudySpec
-    from .analysis.study import run_study, save_study_figures
+    from ..studies.runner import run_study, save_study_figures
+    from ..studies.spec import StudySpec
     spec = StudySpec.from_toml(a.file)
     out = a.out or Path(a.file.stem + ".parquet")
     scheduler = "local" if a.local_cluster else a.scheduler
@@ -350,8 +364,8 @@ def _cmd_study(a: argparse.Namespace) -> int:
 
 
 def _cmd_derive(a: argparse.Namespace) -> int:
-    from .model.examples import EXAMPLES
-    from .model.reduction import reduce
+    from ..vehicles.symbolic.examples import EXAMPLES
+    from ..vehicles.symbolic.reduction import reduce
     t0 = time.perf_counter()
     red = reduce(EXAMPLES[a.system]())
     print(red.latex() if a.latex else red.pretty())
@@ -359,7 +373,17 @@ def _cmd_derive(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "derive": _cmd_derive, "study": _cmd_study}
+def _cmd_list(a: argparse.Namespace) -> int:
+    for title, reg in (("controllers", CONTROLLERS), ("references", REFERENCES), ("plants", PLANTS)):
+        print(f"{title}:")
+        for name in sorted(reg):
+            print(f"  {name:14s} {reg[name].summary}")
+    print("scenarios (--scenario): " + ", ".join(sorted(SCENARIOS)))
+    return EXIT_OK
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "derive": _cmd_derive, "study": _cmd_study,
+             "list": _cmd_list}
 _INTERRUPTED = {"study": "interrupted; finished study chunks are kept, run the same command to resume"}
 
 

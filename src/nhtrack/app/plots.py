@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .fileio import atomic_write
-from .sim.result import SimResult
+from ..fileio import atomic_write
+from ..results import SimResult
 
 __all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "save_png",
            "U2_MASK_BELOW"]

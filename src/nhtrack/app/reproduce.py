@@ -9,16 +9,18 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .analysis.metrics import fit_exponential_rate
-from .control.geometric import GeometricController
-from .control.terminal import NoTerminal, TerminalHold
-from .fileio import atomic_write
-from .params import DEFAULT_GAINS, AUVParams, Gains
+from ..control.gains import DEFAULT_GAINS, Gains
+from ..control.geometric import GeometricController
+from ..control.terminal import NoTerminal, TerminalHold
+from ..fileio import atomic_write
+from ..results import SimResult
+from ..solvers.scipy_ivp import ScipyIntegrator
+from ..solvers.simulate import simulate
+from ..studies.metrics import fit_exponential_rate
+from ..vehicles.auv.params import AUVParams
+from ..vehicles.auv.plants import ReducedPlant
 from .plots import U2_MASK_BELOW, fig_configuration, fig_control, fig_output_error, save_png
 from .scenarios import get_scenario
-from .sim.plants import ReducedPlant
-from .sim.result import SimResult
-from .sim.simulate import ScipyIntegrator, simulate
 
 __all__ = ["reproduce", "paper_figures", "ReproduceReport", "REPRO_INTEGRATOR", "MISMATCH",
            "STEADY_WINDOW", "MIN_FIT_SECONDS", "MIN_FIT_SAMPLES"]

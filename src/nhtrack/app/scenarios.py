@@ -3,9 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from .control.references import CircleReference, LemniscateReference, PointReference, Reference
+from ..references.families import CircleReference, LemniscateReference, PointReference, Reference
 
 __all__ = ["Scenario", "SCENARIOS", "get_scenario"]
 
@@ -18,10 +16,6 @@ class Scenario:
     reference: Reference
     x0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)   # q(0) = 0, v(0) = 0 (Section 6)
     t_final: float = 20.0
-
-    @property
-    def x0_array(self) -> np.ndarray:
-        return np.asarray(self.x0, dtype=float)
 
 
 SCENARIOS: dict[str, Scenario] = {

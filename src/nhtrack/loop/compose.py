@@ -192,7 +192,7 @@ class ClosedLoop:
     # -- the hot functions --------------------------------------------------------------------------
     @property
     def rhs(self):
-        """``rhs(t, y, cs, a, dy)``: the closed loop's derivative, written into ``dy``."""
+        """``rhs(t, y, cs, a) -> tuple``: the closed loop's derivative."""
         return self._loop_rhs
 
     @property

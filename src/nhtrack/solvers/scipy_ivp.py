@@ -101,7 +101,6 @@ class _Run:
         self.fns = loop.python_functions()
         self.a = loop.args
         self.cs = loop.initial_cs()
-        self.ny = y0.size
         self.X = np.empty((grid.size, y0.size))
         self.CS = np.zeros((grid.size, loop.n_discrete))
         self.X[0], self.k, self.t = y0, 1, float(grid[0])
@@ -111,9 +110,7 @@ class _Run:
 
     def rhs(self, t, y):
         self.n_rhs += 1
-        dy = [0.0] * self.ny
-        self.fns.rhs(t, y.tolist(), self.cs, self.a, dy)   # Python floats: 1/0 raises instead of giving nan
-        return np.array(dy)
+        return np.array(self.fns.rhs(t, y.tolist(), self.cs, self.a))   # Python floats: 1/0 raises
 
     def guard(self, t, y) -> float:
         return self.fns.guard(t, list(y), self.cs, self.a)

@@ -53,7 +53,7 @@ import numpy as np
 
 from ..errors import ConfigError, NhtrackError
 from ..fileio import TEMP_PREFIX, atomic_write, check_output_path
-from ..sim.result import Status
+from ..solvers.status import Status
 from .spec import StudySpec, design, load_spec, run_inputs
 
 __all__ = ["run_study", "run_chunk", "load_study", "save_study_figures", "StudyResult", "StudyConflictError"]
@@ -92,7 +92,7 @@ def run_chunk(spec_json: str, i: int) -> dict[str, np.ndarray]:
 
 def _chunk_table(spec: StudySpec, i: int, inputs: dict[str, Any]) -> dict[str, np.ndarray]:
     """Run chunk ``i`` from its batch inputs; one row per run: index, varied inputs, metrics."""
-    from ..sim.fast import simulate_batch
+    from ..solvers.compiled import simulate_batch
     a, b = spec.chunk_range(i)
     res = simulate_batch(**inputs)
     m = res.metrics(spec.t_transient, spec.tol)
@@ -538,7 +538,7 @@ def spec_of(path: str | Path) -> dict[str, Any]:
 
 def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi: int = 120) -> list[Path]:
     """Draw the study's ``[[plot]]`` figures as PNGs (default: beside the results file); each written atomically."""
-    from ..plots import fig_study
+    from ..app.plots import fig_study
     out_dir = Path(out_dir) if out_dir is not None else res.path.parent
     out_dir.mkdir(parents=True, exist_ok=True)
     files = []

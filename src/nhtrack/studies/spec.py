@@ -105,10 +105,11 @@ from typing import Any
 
 import numpy as np
 
-from ..control.references import CircleReference, LemniscateReference, PointReference, Reference
 from ..errors import ConfigError, NhtrackError
-from ..params import (G_K2, G_K3, G_K4, G_K11, G_K22, N_PACKED_GAINS, O_CX, O_CY, O_DMAX, O_NDT, O_NQ, O_NR,
-                      O_NTH, O_NV, O_SEED, O_TAU, O_UMAX, AUVParams, PlantOptions)
+from ..loop.options import PlantOptions
+from ..structs import records
+from ..references.families import CircleReference, LemniscateReference, PointReference, Reference
+from ..vehicles.auv.params import AUVParams
 
 __all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS", "MAX_RUNS", "BLOCK",
            "DESIGN_VERSION"]
@@ -126,8 +127,9 @@ X0_FIELDS = ("q1", "q2", "q3", "v1", "v2")
 #: ``x0.theta0`` sets the initial heading error theta(0) = q3 - q3r(0) instead of q3
 X0_KEYS = X0_FIELDS + ("theta0",)
 GAIN_FIELDS = ("k1", "k2", "k3", "k4")
-OPTION_COLUMNS = {"u_max": O_UMAX, "delta_max": O_DMAX, "tau": O_TAU, "current_x": O_CX, "current_y": O_CY,
-                  "noise_q": O_NQ, "noise_theta": O_NTH, "noise_v": O_NV, "noise_r": O_NR, "noise_dt": O_NDT}
+#: the options a study may vary: fields of the loop's options struct (nhtrack.loop.options.OptionsHot)
+OPTION_COLUMNS = ("u_max", "delta_max", "tau", "current_x", "current_y", "noise_q", "noise_theta", "noise_v",
+                  "noise_r", "noise_dt")
 _NUMERIC_PARAMS = tuple(f.name for f in dataclasses.fields(AUVParams) if f.name not in ("drag_sign",
                                                                                         "sway_coriolis"))
 DIM_GROUPS = {"x0": X0_KEYS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "plant_value": _NUMERIC_PARAMS,
@@ -336,6 +338,7 @@ class StudySpec:
     tol: float
     reference: Reference
     plant: str
+    controller: str
     terminal_tol: float
     release: float
     engine: Any
@@ -431,7 +434,7 @@ class StudySpec:
                            f"{max_runs:,}{' (MAX_RUNS)' if 'max_runs' not in st else ' ([study] max_runs)'}; "
                            "use fewer points, or raise the limit with [study] max_runs = N")
 
-        ref, plant, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
+        ref, plant, controller, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
         engine = cls._engine(source, _table(source, data, "engine"))
         model_t = _table(source, data, "model")
         try:
@@ -445,9 +448,13 @@ class StudySpec:
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
             raise _err(source, "[scenario] terminal_tol", "needs a point reference")
+        if controller != "geometric" and any(d.group == "gains" for d in dims):
+            raise _err(source, "[vary] gains.*", f"the gains k1..k4 are the geometric law's; controller "
+                                                 f"{controller!r} has its own (vary them in Python)")
         spec = cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=kind, n=int(n),
                    seed=int(seed), chunk=int(chunk), t_final=t_final, dt_out=dt_out, t_transient=t_tr, tol=tol,
-                   reference=ref, plant=plant, terminal_tol=tt, release=rel, engine=engine, model=model, x0=x0,
+                   reference=ref, plant=plant, controller=controller, terminal_tol=tt, release=rel, engine=engine,
+                   model=model, x0=x0,
                    gains=gains, plant_rel=prel, plant_abs=pabs, options=options, dims=dims, plots=plots,
                    description=st.get("description", ""), max_runs=int(max_runs))
         spec._check_values(source)
@@ -482,13 +489,19 @@ class StudySpec:
         plant = sc.pop("plant", "reduced")
         if not isinstance(plant, str) or plant not in _PLANTS:
             raise _err(source, "[scenario] plant", f"must be one of {', '.join(_PLANTS)} (got {plant!r})")
+        from ..registry import CONTROLLERS
+        controller = sc.pop("controller", "geometric")
+        if not isinstance(controller, str) or controller not in CONTROLLERS:
+            raise _err(source, "[scenario] controller",
+                       f"must be a registered controller, one of {', '.join(sorted(CONTROLLERS))} (got {controller!r})")
         tt = _number(source, "[scenario] terminal_tol", sc.pop("terminal_tol", 0.0))
         rel = _number(source, "[scenario] release", sc.pop("release", 10.0))
         if tt < 0:
             raise _err(source, "[scenario] terminal_tol", f"must be >= 0 (got {tt}); 0 disables the terminal hold")
         if rel <= 1:
             raise _err(source, "[scenario] release", f"must be > 1 (got {rel})")
-        _unknown(source, f"[scenario] ({name})", sc, ("reference", "plant", "terminal_tol", "release") + fields)
+        _unknown(source, f"[scenario] ({name})", sc, ("reference", "plant", "controller", "terminal_tol", "release")
+                 + fields)
         kw: dict[str, Any] = {}
         for k, v in sc.items():
             where = f"[scenario] {k}"
@@ -503,11 +516,11 @@ class StudySpec:
         except (TypeError, ValueError) as e:
             k = _blame(e, cls_.__name__, fields)
             raise _err(source, f"[scenario] {k}" if k else "[scenario]", str(e)) from None
-        return ref, plant, tt, rel
+        return ref, plant, controller, tt, rel
 
     @staticmethod
     def _engine(source: str, en: dict[str, Any]):
-        from ..sim.fast import EngineOptions
+        from ..solvers.compiled import EngineOptions
         _unknown(source, "[engine]", en, _ENGINE_KEYS)
         for k, v in en.items():
             if k == "method":
@@ -561,7 +574,7 @@ class StudySpec:
 
     @staticmethod
     def _plots(source: str, plots: Any, dims: tuple[Dimension, ...]) -> tuple[dict[str, Any], ...]:
-        from ..sim.engine import METRIC_COLUMNS
+        from ..solvers.engine import METRIC_COLUMNS
         if isinstance(plots, Mapping):
             plots = [plots]
         if not isinstance(plots, list):
@@ -695,7 +708,7 @@ class _BadRows(Exception):
 
 
 def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
-    """Keyword arguments of :func:`nhtrack.sim.fast.simulate_batch` for runs ``start:stop``.
+    """Keyword arguments of :func:`nhtrack.solvers.compiled.simulate_batch` for runs ``start:stop``.
 
     A combination of values that cannot be run raises :class:`ConfigError` naming the keys and the runs.
     """
@@ -705,13 +718,40 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
         raise _err(f"study {spec.name!r}", e.keys, f"{e.what}, in runs {start}..{stop - 1}") from None
 
 
+def loop_of(spec: StudySpec):
+    """The study's closed loop: its plant, controller and reference, with the structure every run needs
+    (lag states, noise, limits if any run has them)."""
+    from ..control.gains import Gains
+    from ..control.terminal import NoTerminal, TerminalHold
+    from ..loop.compose import compose
+    from ..registry import CONTROLLERS, PLANTS
+    terminal = TerminalHold(spec.terminal_tol, spec.release) if spec.terminal_tol > 0 else NoTerminal()
+    controller = CONTROLLERS.create(spec.controller, gains=Gains(*spec.gains), model=spec.model, terminal=terminal)
+    plant = PLANTS.create(spec.plant, params=spec.model)
+    varied = {d.field: d for d in spec.dims if d.group == "options"}
+
+    def reaches(fld: str, test) -> bool:
+        d = varied.get(fld)
+        return d is not None and bool(np.any(test(d.probe_values())))
+    o = spec.options
+    lag = o.tau > 0 or reaches("tau", lambda v: v > 0)
+    noise = o.has_noise or any(reaches(f, lambda v: v > 0) for f in ("noise_q", "noise_theta", "noise_v", "noise_r"))
+    limits = (o.u_max < math.inf or o.delta_max < math.pi or reaches("u_max", lambda v: v < math.inf)
+              or reaches("delta_max", lambda v: v < math.pi))
+    return compose(plant, controller, spec.reference, o, lag=lag, noise=noise, limits=limits)
+
+
 def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) -> dict[str, Any]:
-    """Batch inputs of runs ``start:stop`` whose varied values are ``D``; bad values raise :class:`_BadRows`."""
-    from ..sim.fast import _option_rows
+    """Batch inputs of runs ``start:stop`` whose varied values are ``D``; bad values raise :class:`_BadRows`.
+
+    The runs' parameters are the loop's records, edited field by field (struct of arrays).
+    """
     N = stop - start
+    loop = loop_of(spec)
+    A = loop.records(n=N)
     X0 = np.tile(np.asarray(spec.x0, float), (N, 1))
     G = np.tile(np.asarray(spec.gains, float), (N, 1))
-    PO = np.tile(spec.options.to_array(), (N, 1))
+    opts = A["options"]
     for key, vals in D.items():
         g, f = key.split(".", 1)
         if g == "x0" and f != "theta0":
@@ -719,36 +759,48 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
         elif g == "gains":
             G[:, GAIN_FIELDS.index(f)] = vals
         elif g == "options":
-            PO[:, OPTION_COLUMNS[f]] = vals
+            opts[f] = vals
     if np.any(G <= 0) or not np.all(np.isfinite(G)):
         bad = [k for k in D if k.startswith("gains.")] or ["[base] gains"]
         raise _BadRows(", ".join(bad), "gains must be positive and finite")
     if "x0.theta0" in D:
         X0[:, 2] = heading_reference(spec.reference, X0, G[:, 0]) + D["x0.theta0"]
-    gains = np.zeros((N, N_PACKED_GAINS))             # Gains.to_array() layout, K1 = k1 I
-    gains[:, G_K11] = gains[:, G_K22] = G[:, 0]
-    gains[:, G_K2], gains[:, G_K3], gains[:, G_K4] = G[:, 1], G[:, 2], G[:, 3]
-    if PO[:, [O_NQ, O_NTH, O_NV, O_NR]].sum() > 0:
-        PO[:, O_SEED] = noise_seeds(spec, start, stop)
-    try:
-        PO = _option_rows(PO, N)
-    except NhtrackError as e:
-        raise _BadRows(", ".join([k for k in D if k.startswith("options.")] or ["[base] options"]), str(e)) from None
+    if spec.controller == "geometric":
+        gains = A["controller"]["gains"]            # GainsHot: K1 = k1 I
+        gains["k11"], gains["k22"], gains["k12"], gains["k21"] = G[:, 0], G[:, 0], 0.0, 0.0
+        gains["k2"], gains["k3"], gains["k4"] = G[:, 1], G[:, 2], G[:, 3]
+    if loop.noise:
+        opts["seed"] = noise_seeds(spec, start, stop)
+    _check_options(opts, [k for k in D if k.startswith("options.")] or ["[base] options"])
     rel_keys = [k for k in D if k.startswith("plant.")]
     abs_keys = [k for k in D if k.startswith("plant_value.")]
-    if rel_keys or abs_keys:
-        PP = np.empty((N, len(spec.model.to_array())))
+    keys = rel_keys + abs_keys
+    if keys:
+        plants = []
         for i in range(N):
             rel = dict(spec.plant_rel)
             rel.update({k.split(".", 1)[1]: float(D[k][i]) for k in rel_keys})
             ab = dict(spec.plant_abs)
             ab.update({k.split(".", 1)[1]: float(D[k][i]) for k in abs_keys})
-            PP[i] = _plant(spec, rel, ab, rel_keys + abs_keys)
+            plants.append(loop.plant.hot_params_of(_plant(spec, rel, ab, keys)))
+        A["plant"] = records(plants, type(loop.args.plant))
     else:
-        PP = _plant(spec, spec.plant_rel, spec.plant_abs, ["[base] plant"])[None, :]
-    return dict(x0=X0, plant_params=PP, controller_params=spec.model.to_array()[None, :], gains=gains,
-                reference=spec.reference, terminal_tol=spec.terminal_tol, release=spec.release, plant=spec.plant,
-                plant_options=PO, t_final=spec.t_final, dt_out=spec.dt_out, options=spec.engine)
+        A["plant"] = loop.plant.hot_params_of(_plant(spec, spec.plant_rel, spec.plant_abs, ["[base] plant"]))
+    return dict(loop=loop, x0=X0, args=A, t_final=spec.t_final, dt_out=spec.dt_out, options=spec.engine)
+
+
+def _check_options(opts: np.ndarray, keys: list[str]) -> None:
+    """The options of every run can be simulated (the checks of :class:`PlantOptions`, on the columns)."""
+    checks = (
+        (np.all(opts["u_max"] > 0), "u_max must be > 0"),
+        (np.all((opts["delta_max"] > 0) & (opts["delta_max"] <= np.pi)), "delta_max must be in (0, pi]"),
+        (all(np.all(opts[f] >= 0) for f in ("tau", "noise_q", "noise_theta", "noise_v", "noise_r")),
+         "tau and the noise levels must be >= 0"),
+        (np.all(opts["noise_dt"] > 0), "noise_dt must be > 0"),
+    )
+    for ok, what in checks:
+        if not ok:
+            raise _BadRows(", ".join(keys), f"plant_options: {what}")
 
 
 def heading_reference(ref: Reference, X0: np.ndarray, k1: np.ndarray) -> np.ndarray:
@@ -758,8 +810,8 @@ def heading_reference(ref: Reference, X0: np.ndarray, k1: np.ndarray) -> np.ndar
     return np.arctan2(w[:, 1], w[:, 0])
 
 
-def _plant(spec: StudySpec, rel, ab, keys) -> np.ndarray:
+def _plant(spec: StudySpec, rel, ab, keys) -> AUVParams:
     try:
-        return spec.model.perturbed(rel).replace(**ab).to_array()
+        return spec.model.perturbed(rel).replace(**ab)
     except NhtrackError as e:
         raise _BadRows(", ".join(keys), f"gives an invalid plant ({e})") from None

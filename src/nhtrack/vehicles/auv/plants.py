@@ -23,6 +23,7 @@ Examples
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -101,6 +102,10 @@ class _AUVPlant:
 
     def hot_params(self):
         return self.params.hot()
+
+    def hot_params_of(self, params: AUVParams):
+        """The hot parameters of this plant with other vehicle parameters (a batch row)."""
+        return dataclasses.replace(self, params=params).hot_params()
 
 
 @dataclass(frozen=True)
