@@ -218,7 +218,7 @@ def _digest(func: types.FunctionType, seen: dict[int, str]) -> str:
         return cached
     seen[id(func)] = ""
     h = hashlib.sha1(_code_token(func.__code__, seen).encode())
-    h.update(repr(func.__defaults__).encode())
+    h.update(f"{func.__module__}.{func.__qualname__}{func.__defaults__!r}".encode())
     for name in sorted(_names(func.__code__)):
         if name in func.__globals__:
             h.update(f"{name}={_value_token(func.__globals__[name], seen)};".encode())

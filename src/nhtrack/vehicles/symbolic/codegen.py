@@ -100,10 +100,10 @@ def _source(red: ReducedModel, params: tuple[sp.Symbol, ...], gamma: sp.Symbol) 
             _function("v_of_qd", [("q", s.q), ("qd", s.qd), P], list(red.v_of_qd), "v = (G^T G)^-1 G^T q'"),
             _function("lam_stab", [("q", s.q), ("qd", s.qd), P], list(red.lam_stab),
                       "(A M^-1 A^T)^-1 A q': Baumgarte direction"),
-            _function("constrained_rhs", [("t", ()), X_qqd, ("u", s.u), P + (gamma,)], list(s.qd) + accel,
+            _function("constrained_rhs", [("t", ()), X_qqd, ("u", s.u), ("p", params + (gamma,))], list(s.qd) + accel,
                       "the constrained plant (1), lambda eliminated (with Baumgarte gamma), on x = (q, q')"),
             _function("constrained_measure", [X_qqd, P], list(s.q) + list(red.v_of_qd), "the measurement (q, v)"),
-            _function("constrained_outputs", [X_qqd, ("u", s.u), P + (gamma,)],
+            _function("constrained_outputs", [X_qqd, ("u", s.u), ("p", params + (gamma,))],
                       [sp.sqrt(sum(c ** 2 for c in red.constraint_vel))] + lam_b,
                       "|A q'| and the reaction forces"),
         ]
