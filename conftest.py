@@ -3,4 +3,4 @@ import importlib.util
 
 collect_ignore = []
 if importlib.util.find_spec("pyarrow") is None:        # nhtrack[study]
-    collect_ignore.append("src/nhtrack/analysis/study.py")
+    collect_ignore.append("src/nhtrack/studies/runner.py")

@@ -1,8 +1,7 @@
 import pytest
 
-from nhtrack import GeometricController, ReducedPlant, ConstrainedPlant, ScipyIntegrator
-from nhtrack.scenarios import get_scenario
-from nhtrack.sim.simulate import simulate
+from nhtrack import ConstrainedPlant, GeometricController, ReducedPlant, ScipyIntegrator, simulate
+from nhtrack.app.scenarios import get_scenario
 
 TIGHT = ScipyIntegrator("DOP853", rtol=1e-11, atol=1e-12)
 
@@ -29,5 +28,5 @@ def _codegen_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def compiled(_codegen_cache):
-    from nhtrack.model.codegen import compiled_example
+    from nhtrack.vehicles.symbolic.codegen import compiled_example
     return {name: compiled_example(name)[0] for name in ("auv", "unicycle", "knife_edge")}

@@ -55,7 +55,7 @@ EXIT_CODES = f"""exit codes:
   {EXIT_SIM_FAILED}    simulation stopped early: its rows are written, stderr says why
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C): simulate writes its rows so far; a study keeps its chunks"""
 
-STUDY_FORMAT = """study file format (TOML; full reference: the docstring of nhtrack.analysis.spec,
+STUDY_FORMAT = """study file format (TOML; full reference: the docstring of nhtrack.studies.spec,
 examples in the project's studies/ folder):
   [study]
   name = "mc"             # names the results
@@ -227,8 +227,8 @@ def _add_derive(sub) -> None:
     d = sub.add_parser("derive", help="derive a system's reduction symbolically and print it",
                        description=_wrap("Print the integrability test and the reduction (15)-(23) of a "
                                          "built-in system. For a system of your own, write it with "
-                                         "nhtrack.model.symbolic.NonholonomicSystem and call "
-                                         "nhtrack.model.reduction.reduce (see the README)."))
+                                         "nhtrack.vehicles.symbolic.system.NonholonomicSystem and call "
+                                         "nhtrack.vehicles.symbolic.reduction.reduce (see the README)."))
     d.add_argument("system", choices=sorted(EXAMPLES), metavar="SYSTEM",
                    help=f"one of: {', '.join(sorted(EXAMPLES))}")
     d.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode")

@@ -229,5 +229,6 @@ class GeometricController:
         """The law's outputs at one instant (measurement ``m``, reference values ``r``), as named values."""
         u, _dxc, o = self._law(0.0, tuple(m), tuple(r), (), tuple(cs), self.hot_params())
         diag = {k: np.array([v]) for k, v in zip(DIAG_NAMES, o)}
-        out = {k: (v[0] if np.ndim(v) == 1 else v[0].tolist()) for k, v in self.signals(diag, np.array([u])).items()}
+        out = {k: (float(v[0]) if np.ndim(v) == 1 else [float(x) for x in v[0]])
+               for k, v in self.signals(diag, np.array([u])).items()}
         return dict(out, e1=(float(o[2]), float(o[3])), ubar=tuple(float(x) for x in u))

@@ -18,7 +18,7 @@ model may differ from the plant's; each is a set of hot functions of
 Examples
 --------
 >>> pl = ReducedPlant()
->>> pl.hot_rhs(0.0, (0, 0, 0, 1.0, 0), (0.0, 0.0), pl.hot_params())[:3]
+>>> pl.hot_rhs(0.0, (0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0), pl.hot_params())[:3]
 (1.0, 0.0, 0.0)
 """
 from __future__ import annotations

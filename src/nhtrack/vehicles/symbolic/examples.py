@@ -1,10 +1,10 @@
 """Example systems: the AUV of the paper and the classic nonholonomic benchmarks.
 
-Each function returns a validated :class:`~nhtrack.model.symbolic.NonholonomicSystem`.
+Each function returns a validated :class:`~nhtrack.vehicles.symbolic.system.NonholonomicSystem`.
 
 Examples
 --------
->>> from nhtrack.model.integrability import integrability
+>>> from nhtrack.vehicles.symbolic.integrability import integrability
 >>> s = knife_edge()
 >>> integrability(s.A, s.q).verdict
 'nonholonomic'
