@@ -6,12 +6,13 @@ from hypothesis import given, settings, strategies as st
 
 from nhtrack import AUVParams
 from nhtrack.backend import rebind
-from nhtrack.model import auv, se2
+from nhtrack.vehicles.auv import frames as se2, model as auv
+from nhtrack.vehicles.auv.params import AUVHot
 
 q1, q2, q3 = sp.symbols("q1 q2 q3", real=True)
 e1, e2, e3, ub1, ub2 = sp.symbols("eta1 eta2 eta3 ubar1 ubar2", real=True)
 P10 = sp.symbols("m11 m22 m33 a1 a2 a3 du dv dr csw", real=True)
-P = P10 + (1 / P10[0], 1 / P10[1], 1 / P10[2], 1 / P10[3], 1 / P10[5])   # packed reciprocals
+P = AUVHot(*P10, 1 / P10[0], 1 / P10[1], 1 / P10[2], 1 / P10[3], 1 / P10[5])   # the named struct, symbolic
 
 
 def zero(expr) -> bool:
@@ -43,7 +44,7 @@ def test_eq17_G_spans_ker_A_and_is_orthonormal():
 def test_eq21_GtC_is_diag_alpha1_alpha3():
     G = M(se2.kernel_basis, q3)
     C = M(se2.control_matrix, q3, P)
-    assert zero(G.T * C - sp.diag(P[3], P[5]))
+    assert zero(G.T * C - sp.diag(P.alpha1, P.alpha3))
 
 
 def _F(q3s, eta):
@@ -83,15 +84,15 @@ def test_feedback_22_linearizes_to_23():
 
 
 def test_drag_opposes_motion_only_in_physical_reading():
-    phys = AUVParams().to_array()
-    printed = AUVParams(drag_sign="printed").to_array()
+    phys = AUVParams().hot()
+    printed = AUVParams(drag_sign="printed").hot()
     assert auv.body_force(1.0, 0.0, 0.0, phys)[0] < 0
     assert auv.body_force(1.0, 0.0, 0.0, printed)[0] > 0     # (42) taken literally
     assert auv.body_force(0.0, 0.0, 1.0, printed)[2] > 0
 
 
 def test_sway_coriolis_sign_changes_only_lambda():
-    a, b = AUVParams().to_array(), AUVParams(sway_coriolis="standard").to_array()
+    a, b = AUVParams().hot(), AUVParams(sway_coriolis="standard").hot()
     ra = auv.constrained_rhs(0.3, 1.2, 0.0, 0.4, 2.0, 1.0, a)
     rb = auv.constrained_rhs(0.3, 1.2, 0.0, 0.4, 2.0, 1.0, b)
     assert ra == rb
@@ -104,7 +105,7 @@ finite = st.floats(-10, 10, allow_nan=False)
 @settings(max_examples=200, deadline=None)
 @given(finite, finite, finite, finite, finite)
 def test_numeric_feedback_roundtrip(q3v, v1, v2, u1, u2):
-    p = AUVParams().to_array()
+    p = AUVParams().hot()
     ub = auv.feedback_linearization(v1, 0.0, v2, u1, u2, p)
     d = auv.reduced_rhs(q3v, v1, v2, *ub, p)
     assert d[3] == pytest.approx(u1, abs=1e-12 * (1 + abs(u1) + abs(v1)))

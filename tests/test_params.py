@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from nhtrack import AUVParams, ConfigError, Gains, ParameterError
-from nhtrack.params import load_params_toml
+from nhtrack.vehicles.auv.params import load_params_toml
 
 
 def test_paper_values_and_derived():
@@ -23,7 +23,7 @@ def test_drag_sign_readings():
     phys, printed = AUVParams(), AUVParams(drag_sign="printed")
     assert phys.damping() == (0.18, 19.9, 1.8)
     assert printed.damping() == (-0.18, -19.9, -1.8)
-    assert AUVParams(sway_coriolis="standard").to_array()[9] == -1.0
+    assert AUVParams(sway_coriolis="standard").hot().c_sw == -1.0    # was to_array()[P_CSW = 9]
 
 
 @pytest.mark.parametrize("kw, field", [
@@ -83,7 +83,9 @@ def test_gains_matrix_and_validation():
     g = Gains(k1=[[2.0, 0.5], [0.0, 1.0]])
     assert g.K1.shape == (2, 2) and not g.K1.flags.writeable
     assert g.outer_rate() == pytest.approx(1.0)
-    np.testing.assert_array_equal(g.to_array(), [2.0, 0.5, 0.0, 1.0, 5.0, 25.0, 10.0])
+    h = g.hot()                                                         # was to_array(), layout G_K11..G_K4
+    assert h._fields == ("k11", "k12", "k21", "k22", "k2", "k3", "k4")
+    np.testing.assert_array_equal(h, [2.0, 0.5, 0.0, 1.0, 5.0, 25.0, 10.0])
     with pytest.raises(ParameterError, match="positive definite"):
         Gains(k1=[[1.0, 0.0], [0.0, -1.0]])
     with pytest.raises(ParameterError, match="positive definite"):
