@@ -8,8 +8,9 @@ import sympy as sp
 from nhtrack import (AUVParams, CircleReference, GeometricController, Gains, LemniscateReference,
                      ReducedPlant, simulate)
 from nhtrack.backend import rebind
+from nhtrack.control.gains import GainsHot
 from nhtrack.control.geometric import geometric_law, lyapunov_V, lyapunov_W
-from nhtrack.control.references import ref_circle, ref_lemniscate
+from nhtrack.references.families import CircleHot, LemniscateHot, ref_circle, ref_lemniscate
 from tests.conftest import TIGHT
 
 
@@ -57,9 +58,9 @@ def test_q3r_second_derivative_symbolically():
     """q3r'' of the law equals d/dt of (w x w')/|w|^2 along (24)-(25)."""
     t = sp.Symbol("t")
     x = [sp.Function(n)(t) for n in ("q1", "q2", "q3", "v1", "v2")]
-    prm = (0.3, -0.2, 5.0, 1.0, 0.4)
-    ref = rebind(ref_circle, "sympy")(prm, t)
-    g = (1.3, 0.2, -0.1, 0.9, 5.0, 25.0, 10.0)
+    prm = CircleHot(cx=0.3, cy=-0.2, r=5.0, omega=1.0, phase=0.4)
+    ref = rebind(ref_circle, "sympy")(t, prm)
+    g = GainsHot(k11=1.3, k12=0.2, k21=-0.1, k22=0.9, k2=5.0, k3=25.0, k4=10.0)
     out = rebind(geometric_law, "sympy")(*x, *ref, g, 0, 0.0)
     uh1, uh2, thd = out[0], out[1], out[9]
     q3r_dot = x[4] - thd
@@ -100,14 +101,17 @@ def test_mass_error_alone_leaves_no_steady_state_error():
 
 def test_law_outputs_at_start():
     ctrl = GeometricController()
-    out = ctrl.evaluate(0.0, (0, 0, 0), (0, 0), 0.0, ref_circle((0, 0, 5, 1, 0), 0.0), ctrl.initial_state())
-    assert out.e1 == (-5.0, 0.0)
-    assert out.v1r == pytest.approx(math.hypot(5, 5))          # |y_r' - K1 e1| (30)
-    assert out.q3r == pytest.approx(math.pi / 4)
-    assert out.theta == pytest.approx(-math.pi / 4)
+    # m = (q1, q2, q3, v1, v2, eta2); the discrete state (mode, q3h) starts as the controller's hot_initial
+    cs = ctrl.hot_initial(ctrl.hot_params())
+    assert cs == (0.0, 0.0)
+    out = ctrl.evaluate((0, 0, 0, 0, 0, 0), ref_circle(0.0, CircleHot(0, 0, 5, 1, 0)), cs)
+    assert out["e1"] == (-5.0, 0.0)
+    assert out["v1r"] == pytest.approx(math.hypot(5, 5))          # |y_r' - K1 e1| (30)
+    assert out["q3r"] == pytest.approx(math.pi / 4)
+    assert out["theta"] == pytest.approx(-math.pi / 4)
 
 
 def test_lemniscate_reference_never_stops():
     s = np.linspace(0, 2 * np.pi, 10001)
-    speeds = [math.hypot(*ref_lemniscate((0, 0, 5, 0.5, 0), float(t))[2:4]) for t in s / 0.5]
+    speeds = [math.hypot(*ref_lemniscate(float(t), LemniscateHot(0, 0, 5, 0.5, 0))[2:4]) for t in s / 0.5]
     assert min(speeds) > 0.1
