@@ -7,11 +7,19 @@ from hypothesis import given, settings, strategies as st
 
 from nhtrack import (CircleReference, GeometricController, NoTerminal, PointReference,
                      ReducedPlant, ScipyIntegrator, SimulationError, Status, TerminalHold, simulate)
-from nhtrack.analysis.metrics import fit_exponential_rate
 from nhtrack.errors import ParameterError
-from nhtrack.model.se2 import constraint_form, rotation, se2_act
-from nhtrack.sim.result import CSV_COLUMNS
+from nhtrack.results import CSV_COLUMNS
+from nhtrack.studies.metrics import fit_exponential_rate
+from nhtrack.vehicles.auv.frames import constraint_form, rotation
 from tests.conftest import TIGHT
+
+
+def se2_act(g, y):
+    """Apply ``g = (x, y, phi)`` in SE(2) to points ``y`` of shape (..., 2): rotate by phi, then translate."""
+    x0, y0, phi = g
+    c, s = np.cos(phi), np.sin(phi)
+    y = np.asarray(y, dtype=float)
+    return np.stack([x0 + c * y[..., 0] - s * y[..., 1], y0 + s * y[..., 0] + c * y[..., 1]], axis=-1)
 
 
 def test_constraint_holds_along_constrained_plant(circle_runs):
@@ -45,8 +53,8 @@ def test_circle_error_rate_matches_slowest_loop(circle_runs):
 def test_start_near_unstable_equilibrium_still_converges():
     ref = CircleReference()
     ctrl = GeometricController()
-    out = ctrl.evaluate(0.0, (0, 0, 0), (0, 0), 0.0, ref.evaluate(0.0), ctrl.initial_state())
-    q3_0 = out.q3r + math.pi - 1e-6                   # theta(0) = pi - 1e-6
+    out = ctrl.evaluate((0, 0, 0, 0, 0, 0), ref.evaluate(0.0), ctrl.hot_initial(ctrl.hot_params()))
+    q3_0 = out["q3r"] + math.pi - 1e-6                # theta(0) = pi - 1e-6
     res = simulate(ReducedPlant(), ctrl, ref, [0, 0, q3_0, 0, 0], 40.0, dt_out=0.05, integrator=TIGHT)
     assert res.theta[0] == pytest.approx(math.pi - 1e-6, abs=1e-9)
     assert res.ok and res.e1_norm[-1] < 1e-6
