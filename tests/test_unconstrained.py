@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from nhtrack import AUVParams, CircleReference, ConstrainedPlant, GeometricController, ParameterError, Status, simulate
-from nhtrack.model.auv import saturate_thrust, thrust_allocation
-from nhtrack.sim import UnconstrainedPlant
+from nhtrack import (AUVParams, CircleReference, ConstrainedPlant, GeometricController, ParameterError, PlantOptions,
+                     Status, UnconstrainedPlant, simulate)
+from nhtrack.vehicles.auv.model import saturate_thrust, thrust_allocation
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +35,8 @@ def test_paper_sway_damping_breaks_the_law_designed_on_the_constraint():
 def test_current_leaves_a_steady_state_error(constrained):
     p = AUVParams(D_v=-19.9 * 100)
     calm = simulate(UnconstrainedPlant(p), GeometricController(), CircleReference(), [0] * 5, 30.0, dt_out=0.05)
-    flow = simulate(UnconstrainedPlant(p, current=(0.3, 0.0)), GeometricController(), CircleReference(), [0] * 5,
-                    30.0, dt_out=0.05)
+    flow = simulate(UnconstrainedPlant(p), GeometricController(), CircleReference(), [0] * 5,
+                    30.0, dt_out=0.05, plant_options=PlantOptions(current=(0.3, 0.0)))
     assert calm.ok and flow.ok
     assert flow.e1_norm[-100:].max() > 2 * calm.e1_norm[-100:].max()
 
@@ -44,8 +44,8 @@ def test_current_leaves_a_steady_state_error(constrained):
 def test_thrust_limit_where_tracking_breaks():
     """A 50 N limit only clips the start; at 20 N the law (no anti-windup) loses the circle."""
     p = AUVParams(D_v=-19.9 * 100)
-    runs = {um: simulate(UnconstrainedPlant(p, u_max=um), GeometricController(), CircleReference(), [0] * 5,
-                         40.0, dt_out=0.05) for um in (math.inf, 50.0, 20.0)}
+    runs = {um: simulate(UnconstrainedPlant(p), GeometricController(), CircleReference(), [0] * 5,
+                         40.0, dt_out=0.05, plant_options=PlantOptions(u_max=um)) for um in (math.inf, 50.0, 20.0)}
     assert runs[math.inf].u[:, 0].max() > 100.0              # unlimited, the start asks for 122 N
     assert runs[50.0].e1_norm[-1] == pytest.approx(runs[math.inf].e1_norm[-1], rel=1e-3)
     assert runs[20.0].e1_norm[-1] > 100.0                     # tracking lost (the state stays bounded)
@@ -63,9 +63,10 @@ def test_saturation_respects_limits(a, b, umax, dmax):
 
 
 def test_unconstrained_validation():
+    # the current and the thrust limits are loop options in 0.2 (PlantOptions), checked there
     with pytest.raises(ParameterError, match="current"):
-        UnconstrainedPlant(current=(1.0,))
+        PlantOptions(current=(1.0,))
     with pytest.raises(ParameterError, match="u_max"):
-        UnconstrainedPlant(u_max=0.0)
+        PlantOptions(u_max=0.0)
     with pytest.raises(ParameterError, match="delta_max"):
-        UnconstrainedPlant(delta_max=4.0)
+        PlantOptions(delta_max=4.0)
