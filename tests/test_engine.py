@@ -3,19 +3,14 @@ import numba
 import numpy as np
 import pytest
 
-from nhtrack import (CircleReference, ConstrainedPlant, GeometricController, Gains, LemniscateReference,
-                     PointReference, ReducedPlant, ScipyIntegrator, Status, TerminalHold, simulate)
-from nhtrack.control.references import SplineReference
+from nhtrack import (AUVParams, CallableReference, CircleReference, ConstrainedPlant, EngineOptions, Gains,
+                     GeometricController, LemniscateReference, PointReference, ReducedPlant, ScipyIntegrator,
+                     SplineReference, Status, TerminalHold, compose, simulate, simulate_batch, simulate_fast)
 from nhtrack.errors import ParameterError
-from nhtrack.params import AUVParams
-from nhtrack.sim.fast import EngineOptions, run_arrays, simulate_batch, simulate_fast, warm_up
+from nhtrack.solvers.compiled import run_compiled
+from nhtrack.solvers.grid import output_grid
 
 TIGHT = ScipyIntegrator(rtol=1e-12, atol=1e-14)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _compiled():
-    warm_up()
 
 
 def _spline():
@@ -30,6 +25,8 @@ def test_engine_matches_scipy_path(plant, ref):
                       options=EngineOptions(rtol=1e-11, atol=1e-13))
     b = simulate(plant, GeometricController(), ref, [0.5, -0.2, 0.3, 0, 0], 15.0, dt_out=0.05, integrator=TIGHT)
     assert a.ok and b.ok
+    print(f"{plant.name}/{ref.name}: |dq| {np.abs(a.q - b.q).max():.2e} |dv| {np.abs(a.v - b.v).max():.2e} "
+          f"|duhat| {np.abs(a.uhat - b.uhat).max():.2e} |dlam| {np.abs(a.lam - b.lam).max():.2e}")
     assert np.abs(a.q - b.q).max() <= 1e-8
     assert np.abs(a.v - b.v).max() <= 1e-8
     # the diagnostics come from the same hot functions
@@ -42,8 +39,11 @@ def test_engine_terminal_hold_matches_scipy_path():
     a = simulate_fast(ReducedPlant(), ctrl, PointReference(), [0] * 5, 40.0, options=EngineOptions(rtol=1e-11, atol=1e-13))
     b = simulate(ReducedPlant(), ctrl, PointReference(), [0] * 5, 40.0, integrator=TIGHT)
     assert a.ok and (a.mode[-1], b.mode[-1]) == (1, 1)
+    print(f"dp5 vs SciPy: |dq| {np.abs(a.q - b.q).max():.2e}")
     assert np.abs(a.q - b.q).max() <= 1e-8
+    # RK4 locates the event on its cubic Hermite dense output
     r = simulate_fast(ReducedPlant(), ctrl, PointReference(), [0] * 5, 40.0, options=EngineOptions(method="rk4"))
+    print(f"rk4 vs SciPy: |dq| {np.abs(r.q - b.q).max():.2e}")
     assert r.ok and r.mode[-1] == 1 and np.abs(r.q - b.q).max() <= 1e-6
 
 
@@ -66,6 +66,7 @@ def test_rk4_convergence_order_is_4():
     hs = np.array([0.02, 0.01, 0.005, 0.0025])
     e = _order("rk4", hs)[:, 0]
     slope = np.polyfit(np.log(hs), np.log(e), 1)[0]
+    print(f"rk4 errors {e}, slope {slope:.3f}")
     assert 3.8 < slope < 4.2, slope
 
 
@@ -73,6 +74,7 @@ def test_dp5_convergence_order_is_5():
     e = _order("dp5", [1e-5, 1e-6, 1e-7, 1e-8, 1e-9])
     # error against work: a 5th-order method has err ~ n_rhs^-5
     slope = np.polyfit(np.log(e[:, 1]), np.log(e[:, 0]), 1)[0]
+    print(f"dp5 errors {e[:, 0]}, n_rhs {e[:, 1]}, slope {slope:.3f}")
     assert -5.8 < slope < -4.3, slope
 
 
@@ -81,36 +83,43 @@ def test_batch_equals_single_runs_bitwise_on_1_and_2_threads():
     N = 12
     x0 = np.zeros((N, 5))
     x0[:, 2] = rng.uniform(-np.pi, np.pi, N)
-    G = np.tile(Gains().to_array(), (N, 1)) * rng.uniform(0.8, 1.2, (N, 1))
+    scale = rng.uniform(0.8, 1.2, N)                  # every gain of run i scaled by scale[i]
+    gains = [Gains(k1=1.0 * s, k2=5.0 * s, k3=25.0 * s, k4=10.0 * s) for s in scale]
     rel = rng.uniform(-0.3, 0.3, N)
-    PP = np.array([AUVParams().perturbed({"D_u": r}).to_array() for r in rel])
+    plants = [ReducedPlant(AUVParams().perturbed({"D_u": r})) for r in rel]
+    loop = compose(ReducedPlant(), GeometricController(), CircleReference())
+    rows = [loop.args_for(plant=p, controller=GeometricController(g)) for p, g in zip(plants, gains)]
+    A = loop.records(rows)
     outs = []
     for nt in (1, 2):
         numba.set_num_threads(nt)
-        outs.append(simulate_batch(x0, 10.0, gains=G, plant_params=PP, reference=CircleReference(), dt_out=0.1))
+        outs.append(simulate_batch(loop, x0, 10.0, args=A, dt_out=0.1))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     a, b = outs
     assert np.array_equal(a.X, b.X) and np.array_equal(a.info, b.info)
+    grid = output_grid(10.0, 0.1)
     for i in (0, 5, 11):
-        ctrl = GeometricController(Gains(k1=G[i, 0], k2=G[i, 4], k3=G[i, 5], k4=G[i, 6]))
-        assert np.array_equal(ctrl.packed_gains, G[i])
-        t, X, *_ = run_arrays(ReducedPlant(AUVParams().perturbed({"D_u": rel[i]})), ctrl, CircleReference(),
-                              x0[i], 10.0, dt_out=0.1)
-        assert np.array_equal(X, a.X[i])                    # a batch row is bitwise the single run
+        ctrl = GeometricController(gains[i])
+        assert tuple(A["controller"]["gains"][i].tolist()) == ctrl.hot_params().gains     # the run's gains
+        assert A["plant"]["d_u"][i] == plants[i].hot_params().d_u
+        single = run_compiled(loop, x0[i], grid, EngineOptions(), a=rows[i])
+        assert np.array_equal(single.x, a.X[i])             # a batch row is bitwise the single run
+        own = simulate_fast(plants[i], ctrl, CircleReference(), x0[i], 10.0, dt_out=0.1)
+        assert np.array_equal(own.x, a.X[i])                # ... and the run of its own components
     r = a.run(3)
     assert r.ok and r.t.size == a.t.size and np.array_equal(r.q, a.X[3, :, :3])
 
 
 def test_batch_statuses_never_raise():
     x0 = np.array([[0, 0, 0, 0, 0], [5, -5, 0, 0, 0], [0, 0, 0, 0, 0]], dtype=float)
-    b = simulate_batch(x0, 10.0, reference=PointReference(), dt_out=0.1,
-                       options=EngineOptions(max_steps=100000, bound=1e6))
+    point = compose(ReducedPlant(), GeometricController(), PointReference())
+    b = simulate_batch(point, x0, 10.0, dt_out=0.1, options=EngineOptions(max_steps=100000, bound=1e6))
     assert list(b.status) == [Status.OK, Status.SINGULAR, Status.OK]
     assert b.n_done[1] == 1 and np.all(np.isfinite(b.X[1, :1]))
-    d = simulate_batch(np.zeros((2, 5)), 20.0, reference=CircleReference(), dt_out=0.1,
-                       options=EngineOptions(bound=3.0))
+    circle = compose(ReducedPlant(), GeometricController(), CircleReference())
+    d = simulate_batch(circle, np.zeros((2, 5)), 20.0, dt_out=0.1, options=EngineOptions(bound=3.0))
     assert np.all(d.status == Status.DIVERGED) and np.all((d.t_stop > 0) & (d.t_stop < 20))
-    m = simulate_batch(np.zeros((1, 5)), 20.0, reference=CircleReference(), options=EngineOptions(max_steps=10))
+    m = simulate_batch(circle, np.zeros((1, 5)), 20.0, options=EngineOptions(max_steps=10))
     assert m.status[0] == Status.MAX_STEPS
 
 
@@ -123,25 +132,29 @@ def test_divergence_detected_single_run():
 def test_engine_input_validation():
     with pytest.raises(ParameterError, match="method"):
         EngineOptions(method="euler")
-    with pytest.raises(ParameterError, match="gains must have 7 columns"):
-        simulate_batch(np.zeros((2, 5)), 1.0, gains=np.zeros((2, 3)), reference=CircleReference())
+    loop = compose(ReducedPlant(), GeometricController(), CircleReference())
+    # per-run parameters that are not the loop's records (the old packed gains of the wrong width)
+    with pytest.raises(ParameterError, match="args must be loop.records"):
+        simulate_batch(loop, np.zeros((2, 5)), 1.0, args=np.zeros((2, 3)))
+    with pytest.raises(ParameterError, match="same kind|must be a ReducedPlant"):
+        loop.args_for(plant=ConstrainedPlant())
     with pytest.raises(ParameterError, match="rows"):
-        simulate_batch(np.zeros((2, 5)), 1.0, gains=np.ones((3, 7)), reference=CircleReference())
-    with pytest.raises(ParameterError, match="point reference"):
-        simulate_batch(np.zeros((2, 5)), 1.0, terminal_tol=1e-3, reference=CircleReference())
-    from nhtrack.control.references import CallableReference
-    with pytest.raises(ParameterError, match="compiled engine takes"):
+        simulate_batch(loop, np.zeros((2, 5)), 1.0, args=loop.records(n=3))
+    with pytest.raises(ParameterError, match="constant reference"):
+        compose(ReducedPlant(), GeometricController(terminal=TerminalHold(tol=1e-3)), CircleReference())
+    with pytest.raises(ParameterError, match="compiled engine cannot run"):
         simulate_fast(ReducedPlant(), GeometricController(), CallableReference(lambda t: [[0, 0]] * 4), [0] * 5, 1.0)
 
 
 def test_batch_metrics_match_the_single_run_series():
-    from nhtrack.analysis.metrics import settling_time
+    from nhtrack.studies.metrics import settling_time
     rng = np.random.default_rng(3)
     N = 6
     x0 = np.zeros((N, 5))
     x0[:, 2] = rng.uniform(-np.pi, np.pi, N)
     x0[0, 2] = np.pi / 4 + np.pi - 1e-3              # starts near theta = pi
-    b = simulate_batch(x0, 20.0, reference=CircleReference(), dt_out=0.05)
+    loop = compose(ReducedPlant(), GeometricController(), CircleReference())
+    b = simulate_batch(loop, x0, 20.0, dt_out=0.05)
     m = b.metrics(t_transient=10.0, tol=1e-3)
     assert m["converged"].all() and m["visited_pi"][0]
     for i in range(N):
@@ -152,6 +165,6 @@ def test_batch_metrics_match_the_single_run_series():
         assert m["max_u1"][i] == pytest.approx(r.u[:, 0].max(), rel=1e-12)
         assert m["settling_time"][i] == pytest.approx(settling_time(r.t, e, 1e-3))
         assert m["visited_pi"][i] == bool((np.abs(r.theta) > np.pi - 0.1).any())
-    bad = simulate_batch(np.zeros((1, 5)), 20.0, reference=CircleReference(), options=EngineOptions(bound=3.0))
+    bad = simulate_batch(loop, np.zeros((1, 5)), 20.0, options=EngineOptions(bound=3.0))
     mb = bad.metrics()
     assert not mb["converged"][0] and mb["status"][0] == Status.DIVERGED

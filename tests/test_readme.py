@@ -3,6 +3,7 @@
 A Python block whose first line is ``# file: NAME.py`` is a file the README asks the reader to
 save; it is written into the working folder (and imported), as the reader would.
 """
+import os
 import re
 import shlex
 import shutil
@@ -11,6 +12,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+import nhtrack
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -49,15 +52,22 @@ def test_the_readme_has_code():
     assert len(SCRIPTS) >= 5 and len(COMMANDS) >= 8 and "mymod.py" in FILES
 
 
+#: the fresh interpreter imports the nhtrack under test (not whatever is installed): a relative
+#: PYTHONPATH such as ``src`` would not survive the change of folder
+PACKAGE_DIR = str(Path(nhtrack.__file__).resolve().parents[1])
+
+
 @pytest.mark.parametrize("block", SCRIPTS, ids=[f"python-{i}" for i in range(len(SCRIPTS))])
 def test_python_block_runs(block, folder):
-    proc = subprocess.run([sys.executable, "-c", block], cwd=folder, capture_output=True, text=True, timeout=300)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([PACKAGE_DIR, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    proc = subprocess.run([sys.executable, "-c", block], cwd=folder, capture_output=True, text=True, timeout=300,
+                          env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 
 @pytest.mark.parametrize("argv", COMMANDS, ids=[" ".join(c[:3]) for c in COMMANDS])
 def test_cli_line_runs(argv, folder, monkeypatch, capsys):
-    from nhtrack.cli import build_parser, main
+    from nhtrack.app.cli import build_parser, main
     build_parser().parse_args(argv)                     # every line parses
     if any(a in PARSE_ONLY for a in argv):
         return

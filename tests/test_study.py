@@ -11,12 +11,12 @@ import pytest
 
 pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[study] (pyarrow)")
 
-from nhtrack.analysis.spec import StudySpec, design, run_inputs  # noqa: E402
-from nhtrack.analysis.study import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
-from nhtrack.cli import main  # noqa: E402
+from nhtrack import simulate_batch  # noqa: E402
+from nhtrack.app.cli import main  # noqa: E402
+from nhtrack.app.plots import _aggregate  # noqa: E402
 from nhtrack.errors import ConfigError  # noqa: E402
-from nhtrack.plots import _aggregate  # noqa: E402
-from nhtrack.sim.fast import simulate_batch  # noqa: E402
+from nhtrack.studies.runner import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
+from nhtrack.studies.spec import StudySpec, design, loop_of, run_inputs  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -93,7 +93,7 @@ JOINT = {"plant_value.X_udot": {"values": [-0.3852, 2.5]}, "plant.m": {"values":
 
 def test_bad_combinations_found_when_building_runs_name_the_keys_and_runs():
     spec = StudySpec.from_mapping({**small(), "vary": JOINT})
-    assert run_inputs(spec, 0, 2)["plant_params"].shape[0] == 2
+    assert run_inputs(spec, 0, 2)["args"]["plant"].shape[0] == 2       # one plant record per run
     with pytest.raises(ConfigError, match=r"plant.m, plant_value.X_udot: gives an invalid plant.*in runs 2..3$"):
         run_inputs(spec, 2, 4)
 
@@ -200,13 +200,13 @@ h = 0.0005
 
 
 def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
-    from nhtrack.sim.fast import warm_up
-    warm_up()                                            # the child then loads the kernels from the cache
     f = tmp_path / "killme.toml"
     f.write_text(STUDY_TOML)
+    loop_of(StudySpec.from_toml(f)).kernels("rk4")      # the child then loads the kernels from the cache
     out = tmp_path / "killme.parquet"
     parts = tmp_path / "killme.parquet.parts"
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT / "src"),
+                                                                      os.environ.get("PYTHONPATH")]))}
     proc = subprocess.Popen([sys.executable, "-m", "nhtrack", "study", str(f), "--out", str(out), "--no-progress"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.time() + 120
@@ -236,7 +236,7 @@ def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
 
 def test_dask_local_cluster_equals_local_run_bitwise(tmp_path, monkeypatch):
     distributed = pytest.importorskip("dask.distributed", reason="needs the optional extra nhtrack[dask]")
-    import nhtrack.analysis.study as study_mod
+    import nhtrack.studies.runner as study_mod
     spec = small(study={"chunk": 2})
     local = run_study(spec, tmp_path / "local.parquet")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -258,7 +258,7 @@ def test_dask_local_cluster_equals_local_run_bitwise(tmp_path, monkeypatch):
 
 def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
     pytest.importorskip("dask.distributed", reason="needs the optional extra nhtrack[dask]")
-    import nhtrack.analysis.study as study_mod
+    import nhtrack.studies.runner as study_mod
     monkeypatch.setattr(study_mod, "CONNECT_TIMEOUT", 2)
     with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
         run_study(small(), tmp_path / "x.parquet", scheduler="tcp://127.0.0.1:1")
@@ -274,7 +274,7 @@ def test_noisy_study_is_seeded_per_run_and_chunk_independent(tmp_path):
     b = run_study({**spec, "study": {**spec["study"], "chunk": 4}}, tmp_path / "b.parquet")
     assert_tables_equal(a, b)
     kw = run_inputs(StudySpec.from_mapping(spec), 0, 6)
-    seeds = kw["plant_options"][:, -1]
+    seeds = kw["args"]["options"]["seed"]
     assert np.unique(seeds).size == 6 and np.all(seeds == np.floor(seeds))
     assert np.all(a["rms_e1"] > 2e-3) and np.unique(a["rms_e1"]).size == 6     # noise drives a steady error
     quiet = run_study({**spec, "base": {}}, tmp_path / "c.parquet")

@@ -74,7 +74,7 @@ def no_terminal_guard(t, m, r, cs, p):
 
 
 def no_terminal_jump(t, m, r, cs, p):
-    return cs[0], cs[1]
+    return cs
 
 
 @dataclass(frozen=True)

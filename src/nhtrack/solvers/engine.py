@@ -53,6 +53,13 @@ def all_finite(v, n):
     return True
 
 
+def discrete_state(CS, k):
+    """The stored discrete state of sample k, as the tuple the controller reads."""
+    if NCS > 0:
+        return to_fixed_tuple(CS[k], NCS)
+    return ()
+
+
 def ulp(t):
     """``|nextafter(t, inf) - t|``, the spacing of doubles at t (SciPy's smallest step is 10 of them)."""
     m, e = math.frexp(t)
@@ -93,8 +100,13 @@ def dense_eval(y, h, Q, x, out):
 def store(X, CS, k, y, cs):
     for i in range(NY):
         X[k, i] = y[i]
-    for j in range(NCS):
-        CS[k, j] = cs[j]
+    store_cs(CS, k, cs)
+
+
+def store_cs(CS, k, cs):
+    if NCS > 0:                     # (an empty discrete state has nothing to index)
+        for j in range(NCS):
+            CS[k, j] = cs[j]
 
 
 def initial_step(t, y, K, tb, h_max, rtol, atol, n, cs, a, yt, sc, ev):
@@ -329,8 +341,7 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
                     for p in range(N_DENSE - 1, -1, -1):
                         acc = (acc + Q[p, i]) * x
                     X[k, i] = y[i] + h * acc
-            for j in range(NCS):
-                CS[k, j] = cs[j]
+            store_cs(CS, k, cs)
             k += 1
         g_old = g_new
         t = t_new
@@ -357,7 +368,7 @@ def outputs(X, CS, grid, n, rec, OUT):
     a = loop_unpack(rec)
     row = np.empty(NOUT)
     for k in range(n):
-        loop_outputs(grid[k], X[k], to_fixed_tuple(CS[k], NCS), a, row)
+        loop_outputs(grid[k], X[k], discrete_state(CS, k), a, row)
         for j in range(NOUT):
             OUT[k, j] = row[j]
 
@@ -381,7 +392,7 @@ def run_metrics(X, CS, n, status, grid, rec, t_transient, tol, out):
     last_above = -1
     e = np.nan
     for k in range(n):
-        loop_outputs(grid[k], X[k], to_fixed_tuple(CS[k], NCS), a, row)
+        loop_outputs(grid[k], X[k], discrete_state(CS, k), a, row)
         e = math.sqrt(row[0] * row[0] + row[1] * row[1])
         if grid[k] >= t_transient:
             ss += e * e
@@ -432,3 +443,5 @@ def metrics_batch(X, CS, NDONE, STATUS, grid, A, t_transient, tol, OUT):
 # IR inlining would wrap every inlined call in reference-count updates of those arrays).
 for _f in (dense_eval, store, initial_step, evaluate, all_finite, row_finite, rms_norm, locate_event):
     _f.inline = False
+# A batch calls the very machine code of a single run: each run is bitwise the single run.
+integrate.inline = False
