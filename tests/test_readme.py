@@ -59,7 +59,8 @@ PACKAGE_DIR = str(Path(nhtrack.__file__).resolve().parents[1])
 
 @pytest.mark.parametrize("block", SCRIPTS, ids=[f"python-{i}" for i in range(len(SCRIPTS))])
 def test_python_block_runs(block, folder):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([PACKAGE_DIR, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    path = [PACKAGE_DIR] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(path))
     proc = subprocess.run([sys.executable, "-c", block], cwd=folder, capture_output=True, text=True, timeout=300,
                           env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
