@@ -46,6 +46,9 @@ from .options import PlantOptions
 __all__ = ["ClosedLoop", "compose", "Kernels"]
 
 _AUV_INPUTS = ("ubar1", "ubar2")
+#: the loop's hot functions (nhtrack.loop.hot), bound per composition
+_LOOP_FUNCTIONS = ("loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
+                   "loop_thrust_limit")
 _UNICYCLE5 = 5
 
 
@@ -156,8 +159,7 @@ class ClosedLoop:
                      terminal_guard=terminal.hot_guard, terminal_jump=terminal.hot_jump,
                      sense=_sense(p, noise), actuate=_actuate(p, lag, limits))
         object.__setattr__(self, "_names", names)
-        for fn in ("loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
-                   "loop_thrust_limit"):
+        for fn in _LOOP_FUNCTIONS:
             object.__setattr__(self, "_" + fn, bind_used(getattr(hot, fn), names))
         args = self.args_for()
         object.__setattr__(self, "args", args)
@@ -227,8 +229,10 @@ class ClosedLoop:
 
     @property
     def digest(self) -> str:
-        """Hash of everything the engine compiles for this loop (the on-disk cache key)."""
-        return digest(self._loop_rhs) + digest(self._loop_outputs)
+        """Hash of everything the engine compiles for this loop (each kernel's on-disk cache key derives from it)."""
+        import hashlib
+        parts = [digest(getattr(self, "_" + fn)) for fn in _LOOP_FUNCTIONS] + [digest(self.Args.unpack)]
+        return hashlib.sha1("".join(parts).encode()).hexdigest()[:16]
 
     # -- parameters -------------------------------------------------------------------------------
     def args_for(self, plant=None, controller=None, reference=None, options=None):
