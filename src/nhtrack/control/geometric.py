@@ -120,18 +120,6 @@ def lyapunov_W(sin_th, thd, k3, k4):
     return k3 * sin_th * sin_th + k4 * r * r
 
 
-def lyapunov_V(sin_th, cos_th, thd, k3):
-    """Morse-Lyapunov function (35): ``k3 (1 - cos th) + (th' + sin th)^2 / 2``."""
-    r = thd + sin_th
-    return k3 * (1.0 - cos_th) + 0.5 * r * r
-
-
-def lyapunov_W(sin_th, thd, k3, k4):
-    """``W = k3 sin^2 th + k4 (th' + sin th)^2`` with ``V' = -W``, Eq. (37)."""
-    r = thd + sin_th
-    return k3 * sin_th * sin_th + k4 * r * r
-
-
 def geometric_control(t, m, r, xc, cs, p):
     """The controller's hot law: (27)-(36) on the measurement, then the model's feedback (22)."""
     o = geometric_law(m[0], m[1], m[2], m[3], m[4], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], p.gains,
