@@ -440,10 +440,8 @@ def metrics_batch(X, CS, NDONE, STATUS, grid, A, t_transient, tol, OUT):
 
 
 # The stepper's helpers take the work arrays: compiled as functions of their own and called (numba's
-# IR inlining would wrap every inlined call in reference-count updates of those arrays). ``integrate``
-# too: the batch then calls the single run's compiled function, so a batch row is bitwise the single run
-# (inlined into the prange loop, LLVM's fast-math contracts and reassociates it differently).
-for _f in (dense_eval, store, initial_step, evaluate, all_finite, row_finite, rms_norm, locate_event, integrate):
+# IR inlining would wrap every inlined call in reference-count updates of those arrays).
+for _f in (dense_eval, store, initial_step, evaluate, all_finite, row_finite, rms_norm, locate_event):
     _f.inline = False
 # A batch calls the very machine code of a single run: each run is bitwise the single run.
 integrate.inline = False
