@@ -16,7 +16,7 @@ from nhtrack.app.cli import main  # noqa: E402
 from nhtrack.app.plots import _aggregate  # noqa: E402
 from nhtrack.errors import ConfigError  # noqa: E402
 from nhtrack.studies.runner import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
-from nhtrack.studies.spec import StudySpec, design, loop_of, run_inputs  # noqa: E402
+from nhtrack.studies.spec import StudySpec, design, run_inputs  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -202,7 +202,8 @@ h = 0.0005
 def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
     f = tmp_path / "killme.toml"
     f.write_text(STUDY_TOML)
-    loop_of(StudySpec.from_toml(f)).kernels("rk4")      # the child then loads the kernels from the cache
+    warm = run_inputs(StudySpec.from_toml(f), 0, 1)     # compile this study's kernels here (a short run):
+    simulate_batch(**{**warm, "t_final": 0.1})          # the child then loads them from the cache
     out = tmp_path / "killme.parquet"
     parts = tmp_path / "killme.parquet.parts"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT / "src"),
