@@ -6,7 +6,8 @@ import pytest
 
 pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[study] (pyarrow)")
 
-from nhtrack.analysis import StudySpec, run_study, save_study_figures  # noqa: E402
+from nhtrack.studies.runner import run_study, save_study_figures  # noqa: E402
+from nhtrack.studies.spec import StudySpec  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow

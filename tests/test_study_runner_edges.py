@@ -11,10 +11,10 @@ import pytest
 pa = pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[study] (pyarrow)")
 import pyarrow.parquet as pq  # noqa: E402
 
-import nhtrack.analysis.study as study_mod  # noqa: E402
-from nhtrack.analysis.spec import StudySpec  # noqa: E402
-from nhtrack.analysis.study import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
-from nhtrack.cli import main  # noqa: E402
+import nhtrack.studies.runner as study_mod  # noqa: E402
+from nhtrack.app.cli import main  # noqa: E402
+from nhtrack.studies.runner import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
+from nhtrack.studies.spec import StudySpec  # noqa: E402
 from nhtrack.errors import ConfigError, ParameterError  # noqa: E402
 
 

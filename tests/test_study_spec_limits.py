@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import nhtrack.analysis.spec as spec_mod
-from nhtrack.analysis.spec import StudySpec, design, run_inputs
-from nhtrack.cli import main
+import nhtrack.studies.spec as spec_mod
+from nhtrack.app.cli import main
+from nhtrack.studies.spec import StudySpec, design, run_inputs
 from nhtrack.errors import ConfigError
 
 
