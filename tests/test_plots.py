@@ -2,12 +2,9 @@
 import numpy as np
 import pytest
 
-from nhtrack import fileio
-from nhtrack.control.geometric import GeometricController
-from nhtrack.control.terminal import NoTerminal, TerminalHold
-from nhtrack.params import DEFAULT_GAINS, AUVParams
-from nhtrack.plots import U2_MASK_BELOW
-from nhtrack.reproduce import MISMATCH, _run, paper_figures
+from nhtrack import DEFAULT_GAINS, AUVParams, GeometricController, NoTerminal, TerminalHold, fileio
+from nhtrack.app.plots import U2_MASK_BELOW
+from nhtrack.app.reproduce import MISMATCH, _run, paper_figures
 
 
 @pytest.fixture(scope="module")
@@ -127,9 +124,9 @@ def _recording_atomic_write(monkeypatch, *modules):
 
 def test_reproduce_writes_every_file_atomically(tmp_path, monkeypatch, runs):
     """Every file in the output directory came through atomic_write (simulations stubbed: no second run)."""
-    import nhtrack.plots
-    import nhtrack.reproduce as rp
-    seen = _recording_atomic_write(monkeypatch, nhtrack.plots, rp)
+    import nhtrack.app.plots
+    import nhtrack.app.reproduce as rp
+    seen = _recording_atomic_write(monkeypatch, nhtrack.app.plots, rp)
     stub = {"point": runs["point"], "point_hold": runs["point"], "point_hold_60": runs["point_hold_60"],
             "circle": runs["circle"], "circle_mismatch": runs["circle_mismatch"],
             "point_fast": runs["point"], "point_fast_hold": runs["point"]}

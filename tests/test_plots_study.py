@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from nhtrack import fileio
-from nhtrack.plots import fig_study, save_png
+from nhtrack.app.plots import fig_study, save_png
 
 
 def test_save_png_is_atomic(tmp_path, monkeypatch):
@@ -47,9 +47,9 @@ def _recording_atomic_write(monkeypatch, *modules):
 
 
 def test_study_figures_are_written_atomically(tmp_path, monkeypatch):
-    import nhtrack.analysis.study as study
-    import nhtrack.plots
-    seen = _recording_atomic_write(monkeypatch, nhtrack.plots, study)    # wherever the writing is done
+    import nhtrack.app.plots
+    import nhtrack.studies.runner as study
+    seen = _recording_atomic_write(monkeypatch, nhtrack.app.plots, study)    # wherever the writing is done
     n = 12
     res = types.SimpleNamespace(
         spec=types.SimpleNamespace(name="s", plots=({"type": "histogram", "metric": "rms_e1"},
