@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import types
 import weakref
 from collections.abc import Callable, Mapping
@@ -262,7 +263,9 @@ def jit(func: Callable[..., Any], parallel: bool = False, inline: bool = False) 
     import numba
     new = _copy(func, {}, lambda callee: jit(callee, inline=getattr(callee, "inline", True)))
     new.__qualname__ = f"{func.__qualname__}_{d}"
-    out = numba.njit(cache=True, error_model="numpy", parallel=parallel, fastmath=FASTMATH,
+    # a function typed at a prompt or given to `python -c` has no file to cache beside: compile it afresh
+    cache = os.path.isfile(func.__code__.co_filename)
+    out = numba.njit(cache=cache, error_model="numpy", parallel=parallel, fastmath=FASTMATH,
                      inline="always" if inline else "never")(new)
     _JIT[key] = out
     return out

@@ -7,6 +7,7 @@ machine code beside them.
 from __future__ import annotations
 
 import hashlib
+import importlib.abc
 import importlib.util
 import os
 import sys
@@ -17,6 +18,27 @@ from types import ModuleType
 __all__ = ["cache_dir", "load_generated"]
 
 _MEMO: dict[str, ModuleType] = {}
+_PREFIX = "nhtrack_generated_"
+_SUBS = ("codegen", "structs")
+
+
+class _GeneratedFinder(importlib.abc.MetaPathFinder):
+    """Finds ``nhtrack_generated_STEM_HASH`` in the cache, so that machine code numba cached in one
+    process (which names the generated module) loads in another."""
+
+    def find_spec(self, name, path=None, target=None):
+        if not name.startswith(_PREFIX):
+            return None
+        stem = name[len(_PREFIX):]
+        for sub in _SUBS:
+            f = cache_dir(sub) / f"{stem}.py"
+            if f.is_file():
+                return importlib.util.spec_from_file_location(name, f)
+        return None
+
+
+if not any(isinstance(f, _GeneratedFinder) for f in sys.meta_path):
+    sys.meta_path.append(_GeneratedFinder())
 
 
 def cache_dir(sub: str = "codegen") -> Path:
@@ -44,7 +66,11 @@ def load_generated(source: str, stem: str, sub: str = "codegen") -> ModuleType:
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(source)
         os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(f"nhtrack_generated_{stem}_{key}", path)
+    name = f"{_PREFIX}{stem}_{key}"
+    if name in sys.modules:                        # imported already (by numba loading its cache)
+        _MEMO[key] = sys.modules[name]
+        return _MEMO[key]
+    spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
     sys.modules[spec.name] = mod  # type: ignore[union-attr]
     spec.loader.exec_module(mod)  # type: ignore[union-attr]
