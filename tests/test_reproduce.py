@@ -1,12 +1,16 @@
 """`nhtrack reproduce`: the paper's figures and the summary (one full run, in a real subprocess)."""
 import math
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from nhtrack.params import DEFAULT_GAINS, AUVParams
-from nhtrack.reproduce import MISMATCH
+from nhtrack import DEFAULT_GAINS, AUVParams
+from nhtrack.app.reproduce import MISMATCH
+
+SRC = Path(__file__).resolve().parents[1] / "src"
 
 DASH = "\u2013"
 FIGURES = ["fig1_point_configuration.png", "fig2_point_output_error.png", "fig3_point_control.png",
@@ -18,10 +22,12 @@ COLUMNS = ["run", "status", "T", "final", "min", "rms10", "max10", "rate", "r2",
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
-    """The installed entry point, in a real subprocess: the one full reproduce of the test suite."""
+    """The console script's module (nhtrack.app.cli:main), in a real subprocess on this checkout's src/:
+    the one full reproduce of the test suite."""
     d = tmp_path_factory.mktemp("reproduce")
-    proc = subprocess.run([sys.executable, "-m", "nhtrack.cli", "reproduce", "--out", str(d)],
-                          capture_output=True, text=True, timeout=600)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.run([sys.executable, "-m", "nhtrack.app.cli", "reproduce", "--out", str(d)],
+                          capture_output=True, text=True, timeout=600, env=env)
     assert proc.returncode == 0, proc.stderr
     return d
 
