@@ -35,7 +35,7 @@ from typing import IO, Any
 
 from .errors import ParameterError
 
-__all__ = ["atomic_write", "check_output_path", "fsync_dir", "TEMP_PREFIX"]
+__all__ = ["atomic_write", "check_output_path", "check_output_dir", "fsync_dir", "TEMP_PREFIX"]
 
 #: temporary files start with this (and the target's name), so a cleaner can recognise them
 TEMP_PREFIX = ".nhtrack-tmp-"
@@ -77,6 +77,8 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_write mode must be 'w' or 'wb' (got {mode!r})")
     path = Path(path)
+    if path.is_symlink():                 # write the file the link names; keep the link
+        path = Path(os.path.realpath(path))
     fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=path.parent or Path("."))
     try:
         with os.fdopen(fd, mode, **open_kw) as fh:
@@ -100,21 +102,50 @@ def check_output_path(path: str | Path, what: str = "output") -> Path:
     and a parent where no file can be created (it is tried, with a temporary
     file that is removed at once).
     """
+    if str(path) == "":
+        raise ParameterError(f"{what} is empty; give a file path")
     p = Path(path)
+    if p.is_symlink() and p.exists():
+        p = Path(os.path.realpath(p))
     if p.is_dir():
         raise ParameterError(f"{what}: {str(p)!r} is a directory; give a file path")
-    if str(path) == "" or p.name in ("", ".", ".."):
+    if p.name in ("", ".", ".."):
         raise ParameterError(f"{what}: {str(path)!r} is not a file name; give a file path")
     if p.exists() and not p.is_file():
         raise ParameterError(f"{what}: {str(p)!r} exists and is not a regular file; give a file path")
     parent = p.parent
     if not parent.is_dir():
         raise ParameterError(f"{what}: directory {str(parent)!r} does not exist; create it first")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=TEMP_PREFIX, dir=parent)
+    for stale in parent.glob(f"{TEMP_PREFIX}{p.name}.*"):   # left by a writer that was killed
+        with contextlib.suppress(OSError):
+            stale.unlink()
+    try:                                  # the very temporary name atomic_write will use
+        fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{p.name}.", dir=parent)
     except OSError as exc:
-        raise ParameterError(f"{what}: cannot create files in {str(parent)!r} "
+        raise ParameterError(f"{what}: cannot create {p.name!r} in {str(parent)!r} "
                              f"({exc.strerror or type(exc).__name__}); choose another path") from None
     os.close(fd)
     os.unlink(tmp)
     return p
+
+
+def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
+    """Check that ``path`` is, or can be made, a folder where files can be written; create it.
+
+    Refuses in one line: a file in the way, a folder that cannot be created,
+    or one where no file can be created (it is tried).
+    """
+    if str(path) == "":
+        raise ParameterError(f"{what} is empty; give a folder")
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise ParameterError(f"{what}: {str(d)!r} exists and is not a directory; give a folder")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=TEMP_PREFIX, dir=d)
+    except OSError as exc:
+        raise ParameterError(f"{what}: cannot write in {str(d)!r} ({exc.strerror or type(exc).__name__}); "
+                             "choose another folder") from None
+    os.close(fd)
+    os.unlink(tmp)
+    return d

@@ -16,7 +16,9 @@ Every output file is checked before any work and written atomically.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import math
 import re
 import sys
@@ -29,7 +31,7 @@ from .. import __version__
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
 from ..errors import NhtrackError
-from ..fileio import check_output_path
+from ..fileio import check_output_dir, check_output_path
 from ..loop.options import PlantOptions
 from ..references.user import CallableReference
 from ..registry import CONTROLLERS, PLANTS, REFERENCES
@@ -308,11 +310,12 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
              else ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps))
     try:
         res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ, plant_options=options,
-                       max_samples=a.max_samples, progress=not a.no_progress)
+                       max_samples=a.max_samples, progress=not a.no_progress and sys.stderr.isatty())
     except SimulationInterrupted as stop:
+        rows = stop.result.t.size
         _write_rows(stop.result, out)
-        print(f"nhtrack: interrupted at t={stop.result.t_stop:.6g}; wrote {stop.result.t.size} rows to {out}",
-              file=sys.stderr)
+        wrote = f"wrote {rows} rows to {out}" if rows else f"no rows to write; {out} untouched"
+        print(f"nhtrack: interrupted at t={stop.result.t_stop:.6g}; {wrote}", file=sys.stderr)
         return EXIT_INTERRUPTED
     if res.t.size == 0:
         raise NhtrackError(f"the run stopped before its first sample ({res.status.name}): {res.message}; "
@@ -334,14 +337,18 @@ def _write_rows(res: SimResult, out: Path) -> None:
 
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .reproduce import reproduce
-    if a.out.exists() and not a.out.is_dir():
-        raise NhtrackError(f"--out: {str(a.out)!r} exists and is not a directory; give a directory")
     gains = Gains.parse(a.gains)
     params = load_params_toml(a.params) if a.params else None
-    a.out.mkdir(parents=True, exist_ok=True)
-    check_output_path(a.out / "summary.md", "--out")
+    existed = a.out.exists()
+    check_output_dir(a.out, "--out")
     t0 = time.perf_counter()
-    rep = reproduce(a.out, gains=gains, params=params)
+    try:
+        rep = reproduce(a.out, gains=gains, params=params)
+    except BaseException:
+        if not existed:                          # leave nothing behind
+            with contextlib.suppress(OSError):
+                a.out.rmdir()
+        raise
     for f in rep.figures:
         print(f"wrote {f}")
     print(f"wrote {rep.summary} in {time.perf_counter() - t0:.1f} s")
@@ -353,6 +360,9 @@ def _cmd_study(a: argparse.Namespace) -> int:
     from ..studies.spec import StudySpec
     spec = StudySpec.from_toml(a.file)
     out = a.out or Path(a.file.stem + ".parquet")
+    if a.plot:
+        check_output_dir(a.plot_dir if a.plot_dir is not None else (out.parent if str(out.parent) else Path(".")),
+                         "--plot-dir")
     scheduler = "local" if a.local_cluster else a.scheduler
     res = run_study(spec, out, restart=a.restart, progress=not a.no_progress, scheduler=scheduler,
                     n_workers=a.local_cluster)
@@ -402,7 +412,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"nhtrack: {_INTERRUPTED.get(command, 'interrupted')}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (NhtrackError, ValueError, OSError) as exc:
+    except BrokenPipeError:                      # the reader went away (`nhtrack derive auv | head`)
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
+    except OSError as exc:                       # a file system error: the file and the reason, no errno code
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"nhtrack: error: {where}{exc.strerror or exc}", file=sys.stderr)
+    except (NhtrackError, ValueError) as exc:
         print(f"nhtrack: error: {' '.join(str(exc).split())}", file=sys.stderr)
     return EXIT_USAGE
 

@@ -12,6 +12,7 @@ from matplotlib.figure import Figure
 from ..control.gains import DEFAULT_GAINS, Gains
 from ..control.geometric import GeometricController
 from ..control.terminal import NoTerminal, TerminalHold
+from ..errors import SimulationError
 from ..fileio import atomic_write
 from ..results import SimResult
 from ..solvers.scipy_ivp import ScipyIntegrator
@@ -103,7 +104,6 @@ def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
     Every file goes through :func:`~nhtrack.fileio.atomic_write`.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     params = params or AUVParams()
     printed = GeometricController(gains, params, NoTerminal())
     hold = GeometricController(gains, params, TerminalHold(tol=hold_tol))
@@ -121,6 +121,12 @@ def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
     budget = ScipyIntegrator("DOP853", rtol=1e-10, atol=1e-9, max_steps=5000)
     runs["point_fast"], wall["point_fast"] = _run("point", printed, x0=fast_x0, integrator=budget)
     runs["point_fast_hold"], wall["point_fast_hold"] = _run("point", hold, x0=fast_x0)
+    for name in ("point", "point_hold", "point_hold_60", "circle", "circle_mismatch", "point_fast_hold"):
+        r = runs[name]
+        if r.t.size < 2 or not r.ok:
+            raise SimulationError(f"the paper's run {name!r} cannot be simulated with these parameters and gains "
+                                  f"({r.status.name}: {r.message}); check their magnitudes")
+    out.mkdir(parents=True, exist_ok=True)
     paths = [save_png(fig, out / fname, dpi=110) for fig, fname in paper_figures(runs, hold_tol)]
     summary = out / "summary.md"
     with atomic_write(summary, "w", encoding="utf-8") as fh:

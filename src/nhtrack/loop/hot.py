@@ -107,7 +107,7 @@ def loop_outputs(t, y, cs, a, row):
             row[2 + 2 * NU + NPO + j] = diag[j]
 
 
-# Each of these is compiled once and called by the stepper, not inlined at each of its call sites:
-# the compile time of the engine stays that of one loop.
-for _f in (loop_rhs, loop_guard, loop_jump, loop_outputs):
+# These are compiled once and called by the stepper, not inlined at each of its call sites (the
+# stepper inlines loop_rhs at its one stage site, where the time goes).
+for _f in (loop_guard, loop_jump, loop_outputs):
     _f.inline = False

@@ -69,6 +69,10 @@ class EngineOptions:
         if self.h is not None and not (is_real(self.h) and math.isfinite(self.h) and self.h > 0):
             raise ParameterError(f"EngineOptions.h must be a positive finite step in s (got {self.h!r})")
         integer("EngineOptions", "max_steps", self.max_steps)
+        if self.max_steps > 2**62:
+            raise ParameterError(f"EngineOptions.max_steps must be at most 2**62 (got {self.max_steps})")
+        if self.rtol >= 1:
+            raise ParameterError(f"EngineOptions.rtol must be < 1 (got {self.rtol}); it is a relative error")
 
     def replace_bound(self, bound: float) -> EngineOptions:
         """These options with the divergence bound of :func:`nhtrack.simulate` (its own default is 1e6)."""

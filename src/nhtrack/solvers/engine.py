@@ -190,6 +190,9 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
     n_rhs += 1
     if not row_finite(K, 0):
         status, t_stop, M = SINGULAR, t, 1
+    for i in range(NY):
+        if not abs(y[i]) <= bound:                          # starts beyond the bound
+            status, t_stop, M = DIVERGED, t, 1
     h = h_max
     if ADAPTIVE and M > 1:
         h = initial_step(t, y, K, tb, h_max, rtol, atol, n, cs, a, yt, sc, ev)
@@ -214,27 +217,31 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
                     break
                 if t + h > tb:
                     h = tb - t
-            # -- the stages K_1 .. K_{S-1}, y_new, and K_S = f(t + h, y_new) --------------------------------
-            for s in range(1, STAGES):
-                for i in range(NY):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += TAB_A[s, j] * K[j, i]
-                    yt[i] = y[i] + h * acc
-                d = loop_rhs(t + TAB_C[s] * h, yt, cs, a)
+            # -- the stages K_1 .. K_{S-1}, then y_new and K_S = f(t + h, y_new): one evaluation site ----------
+            finite = True
+            big = False
+            for s in range(1, STAGES + 1):
+                if s < STAGES:
+                    for i in range(NY):
+                        acc = 0.0
+                        for j in range(s):
+                            acc += TAB_A[s, j] * K[j, i]
+                        yt[i] = y[i] + h * acc
+                    ts = t + TAB_C[s] * h
+                    ys = yt
+                else:
+                    for i in range(NY):
+                        acc = 0.0
+                        for j in range(STAGES):
+                            acc += TAB_B[j] * K[j, i]
+                        yn[i] = y[i] + h * acc
+                    ts = t + h
+                    ys = yn
+                d = loop_rhs(ts, ys, cs, a)
                 for i in range(NY):
                     K[s, i] = d[i]
             for i in range(NY):
-                acc = 0.0
-                for j in range(STAGES):
-                    acc += TAB_B[j] * K[j, i]
-                yn[i] = y[i] + h * acc
-            d = loop_rhs(t + h, yn, cs, a)
-            finite = True
-            big = False
-            for i in range(NY):
-                K[STAGES, i] = d[i]
-                finite = finite and math.isfinite(d[i]) and math.isfinite(yn[i])
+                finite = finite and math.isfinite(K[STAGES, i]) and math.isfinite(yn[i])
                 big = big or abs(yn[i]) > bound
             n_rhs += STAGES
             if not ADAPTIVE:
@@ -291,17 +298,16 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
         event = g_old > 0.0 and g_new <= 0.0
         if event or grid[k] <= t_new:
             # -- the dense output over the step: extra stages (DOP853), Q[p] = sum_k P[k, p] K_k ----------
-            for x in range(N_EXTRA):
-                row = STAGES + 1 + x
-                for i in range(NY):
-                    acc = 0.0
-                    for j in range(row):
-                        acc += TAB_AX[x, j] * K[j, i]
-                    yt[i] = y[i] + h * acc
-                d = loop_rhs(t + TAB_CX[x] * h, yt, cs, a)
-                for i in range(NY):
-                    K[row, i] = d[i]
-            n_rhs += N_EXTRA
+            if N_EXTRA > 0:
+                for x in range(N_EXTRA):
+                    row = STAGES + 1 + x
+                    for i in range(NY):
+                        acc = 0.0
+                        for j in range(row):
+                            acc += TAB_AX[x, j] * K[j, i]
+                        yt[i] = y[i] + h * acc
+                    evaluate(t + TAB_CX[x] * h, yt, cs, a, K, row)
+                n_rhs += N_EXTRA
             for p in range(N_DENSE):
                 for i in range(NY):
                     acc = 0.0
@@ -393,7 +399,7 @@ def run_metrics(X, CS, n, status, grid, rec, t_transient, tol, out):
     e = np.nan
     for k in range(n):
         loop_outputs(grid[k], X[k], discrete_state(CS, k), a, row)
-        e = math.sqrt(row[0] * row[0] + row[1] * row[1])
+        e = math.hypot(row[0], row[1])
         if grid[k] >= t_transient:
             ss += e * e
             cnt += 1
@@ -428,7 +434,7 @@ def metrics_batch(X, CS, NDONE, STATUS, grid, A, t_transient, tol, OUT):
     """Per-run metrics (columns :data:`METRIC_COLUMNS`), in parallel over runs.
 
     ``final_e1``: true |e1| at the last sample; ``rms_e1``/``max_e1``: over the
-    samples with ``t >= t_transient``; ``max_u1``/``max_u1_cmd``: largest
+    samples with ``t >= t_transient`` (nan for a run that stopped before it); ``max_u1``/``max_u1_cmd``: largest
     applied and commanded input magnitude; ``sat_fraction``: share of samples
     whose command exceeds the thrust limit; ``visited_pi``: the heading error
     came within 0.1 rad of pi (controllers that report ``cos_th``);

@@ -22,7 +22,8 @@ def real_number(name: str, value: Any) -> float:
     return float(value)
 
 
-def output_grid(t_final: float, dt_out: float, t0: float = 0.0, *, max_samples: int = MAX_SAMPLES) -> np.ndarray:
+def output_grid(t_final: float, dt_out: float, t0: float = 0.0, *, max_samples: int = MAX_SAMPLES,
+                fix: str = "raise max_samples (CLI --max-samples) or coarsen dt_out") -> np.ndarray:
     """Uniform grid ``t0, t0 + dt, ..., t_final`` (t_final always included).
 
     The size is computed first, in Python integers: a grid of more than
@@ -42,10 +43,12 @@ def output_grid(t_final: float, dt_out: float, t0: float = 0.0, *, max_samples: 
         raise ParameterError(f"t_final must be finite and > {t0} (got {t_final})")
     if not (math.isfinite(dt_out) and dt_out > 0):
         raise ParameterError(f"dt_out must be positive and finite (got {dt_out})")
-    n = int(math.floor((t_final - t0) / dt_out + 1e-9))
-    if n + 1 > max_samples:
-        raise ParameterError(f"t_final / dt_out asks for {n + 1} samples, above the limit of {max_samples}; "
-                             "raise max_samples (CLI --max-samples) or coarsen dt_out")
+    ratio = (t_final - t0) / dt_out
+    if not ratio + 1 <= max_samples:
+        asked = f"{int(ratio) + 1}" if ratio < 1e15 else f"{ratio:.3g}"
+        raise ParameterError(f"t_final / dt_out asks for {asked} samples, above the limit of {max_samples}; "
+                             f"{fix}")
+    n = int(math.floor(ratio + 1e-9))
     g = t0 + dt_out * np.arange(n + 1)
     if t_final - g[-1] > 1e-9 * dt_out:
         g = np.append(g, t_final)
@@ -54,7 +57,11 @@ def output_grid(t_final: float, dt_out: float, t0: float = 0.0, *, max_samples: 
 
 
 def check_grid(t_eval) -> np.ndarray:
-    g = np.asarray(t_eval, dtype=float).ravel()
+    """``t_eval`` as an output grid: finite, strictly increasing, from 0 (it replaces t_final and dt_out)."""
+    try:
+        g = np.asarray(t_eval, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(f"t_eval must be numbers (got {type(t_eval).__name__})") from None
     if g.size < 2 or not np.all(np.isfinite(g)) or np.any(np.diff(g) <= 0) or g[0] != 0.0:
         raise ParameterError("t_eval must be finite, strictly increasing, start at 0 and have >= 2 points")
     return g

@@ -72,6 +72,8 @@ class ScipyIntegrator:
             v = getattr(self, name)
             if not (is_real(v) and v > 0) or math.isnan(v):
                 raise ParameterError(f"ScipyIntegrator.{name} must be > 0 (got {v!r})")
+        if self.rtol >= 1:
+            raise ParameterError(f"ScipyIntegrator.rtol must be < 1 (got {self.rtol}); it is a relative error")
         if self.rtol < 1e-14:
             raise ParameterError(f"ScipyIntegrator.rtol must be >= 1e-14 (got {self.rtol}); "
                                  "tighter tolerances are below double precision")
@@ -109,8 +111,18 @@ class _Run:
         self.n_rhs = 0
 
     def rhs(self, t, y):
+        """The loop's derivative; an undefined or non-finite value raises FloatingPointError, which ends the
+        run with a status (SciPy would otherwise step on NaN, or never finish its step)."""
         self.n_rhs += 1
-        return np.array(self.fns.rhs(t, y.tolist(), self.cs, self.a))   # Python floats: 1/0 raises
+        try:
+            d = np.array(self.fns.rhs(t, y.tolist(), self.cs, self.a))   # Python floats: 1/0 raises
+        except InvalidReferenceError:
+            raise
+        except (ValueError, OverflowError) as exc:           # math domain error, overflow
+            raise FloatingPointError(str(exc)) from None
+        if not np.all(np.isfinite(d)):
+            raise FloatingPointError(f"a non-finite derivative at t={t:.6g}")
+        return d
 
     def guard(self, t, y) -> float:
         return self.fns.guard(t, list(y), self.cs, self.a)
@@ -150,8 +162,7 @@ class _Run:
             try:
                 step_msg = solver.step()
             except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
-                return (Status.SINGULAR, f"control law undefined near t={t_old:.6g} (|w| = 0): "
-                        f"{type(exc).__name__}", t_old)
+                return Status.SINGULAR, f"the closed loop is undefined near t={t_old:.6g} ({_why(exc)})", t_old
             self.n_steps += 1
             if solver.status == "failed":
                 return Status.FAILED, f"integrator failed at t={t_old:.6g}: {step_msg}", t_old
@@ -213,12 +224,20 @@ def run_scipy(loop, x0, grid: np.ndarray, integrator: ScipyIntegrator, *, diverg
     bar = tqdm(total=float(grid[-1]), unit="s", desc="simulate", delay=PROGRESS_DELAY, disable=not progress,
                bar_format="{l_bar}{bar}| t = {n:.3g} / {total:.3g} s [{elapsed}<{remaining}]")
     try:
-        status, message, t_stop = run.integrate(integrator, divergence_bound, bar)
+        with np.errstate(all="ignore"):            # the run checks its own values; no warnings from SciPy
+            status, message, t_stop = run.integrate(integrator, divergence_bound, bar)
     except KeyboardInterrupt:
         raise SimulationInterrupted(run.finish(Status.FAILED, f"interrupted at t={run.t:.6g}", run.t, meta)) from None
     finally:
         bar.close()
     return run.finish(status, message, t_stop, meta)
+
+
+def _why(exc: BaseException) -> str:
+    """What an exception of the loop means, in the user's terms."""
+    if isinstance(exc, ZeroDivisionError):
+        return "|w| = 0: the heading reference angle(w) has no value"
+    return str(exc) or type(exc).__name__
 
 
 def _start_failure(loop, y: np.ndarray, exc: BaseException) -> str:
@@ -231,12 +250,15 @@ def _start_failure(loop, y: np.ndarray, exc: BaseException) -> str:
             return ("the law as printed is undefined at the start: the vehicle starts on the target of a "
                     "constant reference, where w = 0 and the heading reference angle(w) has no value; "
                     "use a terminal policy (TerminalHold, CLI --terminal hold)")
-    return (f"control law undefined at t=0 ({type(exc).__name__}): w = y_r' - K1 e1 vanishes at the start, "
-            "so the heading reference angle(w) has no value; start elsewhere")
+    if isinstance(exc, ZeroDivisionError):
+        return ("control law undefined at t=0: w = y_r' - K1 e1 vanishes at the start, so the heading reference "
+                "angle(w) has no value; start elsewhere")
+    return (f"the closed loop cannot be evaluated at t=0 ({_why(exc)}); check the magnitudes of the parameters, "
+            "the gains, x0 and the reference")
 
 
 def _sample_failure(exc: BaseException, t: float) -> tuple[Status, float, str]:
     """Status, time and message of a sample whose outputs cannot be evaluated."""
     if isinstance(exc, InvalidReferenceError):
         return Status.FAILED, t, str(exc)
-    return Status.SINGULAR, t, f"control law undefined at t={t:.6g} (|w| = 0): {type(exc).__name__}"
+    return Status.SINGULAR, t, f"the closed loop is undefined at t={t:.6g} ({_why(exc)})"

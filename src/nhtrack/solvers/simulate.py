@@ -38,6 +38,10 @@ def run(loop: ClosedLoop, x0: Any, t_final: float | None = None, *, dt_out: floa
         raise ParameterError("give t_final (or t_eval)")
     else:
         grid = output_grid(t_final, dt_out, max_samples=max_samples)
+    y0 = loop.initial_state(x0)
+    if np.max(np.abs(y0)) > divergence_bound:
+        raise ParameterError(f"x0 is beyond the divergence bound {divergence_bound:g} (max |x_i| = "
+                             f"{np.max(np.abs(y0)):.3g}); start nearer, or raise divergence_bound")
     is_dae = getattr(loop.plant, "is_dae", False)
     if integrator is None:
         integrator = IdasIntegrator() if is_dae else ScipyIntegrator()

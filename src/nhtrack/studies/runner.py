@@ -142,7 +142,7 @@ class StudyResult:
         conv = self.table["converged"]
         kinds = ", ".join(f"{s}: {int(np.sum(st == s))}" for s in sorted(set(st.tolist())))
         return (f"{self.spec.name}: {self.n} runs ({kinds}); converged {int(conv.sum())}/{self.n}; "
-                f"{self.n_ran} run now in {self.wall:.1f} s -> {self.path}")
+                f"{self.n_ran} runs now in {self.wall:.1f} s -> {self.path}")
 
 
 # -- storage ---------------------------------------------------------------------------------------
@@ -238,6 +238,12 @@ def _check_digest(meta: dict[bytes, bytes], spec: StudySpec, where: Path) -> Non
         with contextlib.suppress(ValueError, KeyError):
             if json.loads(meta[_META_SPEC].decode()) == json.loads(spec.to_json()):
                 why = ", the same study file drawn by an earlier nhtrack design"
+        theirs = None
+        with contextlib.suppress(ValueError, KeyError, TypeError, AttributeError):
+            theirs = json.loads(meta[_META_SPEC].decode()).get("study", {}).get("name")
+        if theirs and theirs != spec.name:
+            raise StudyConflictError(f"{where}: holds the results of study {theirs!r}, not of {spec.name!r}; "
+                                     "choose another --out, or pass restart=True (--restart) to replace them")
         raise StudyConflictError(f"{where}: written by a different version of study {spec.name!r} "
                                  f"(digest {got} != {spec.digest}{why}); pass restart=True (--restart) "
                                  "to discard it, or choose another output path")
@@ -327,6 +333,8 @@ def _clear(out: Path, parts: Path) -> None:
 
 # -- execution -------------------------------------------------------------------------------------
 def _client(scheduler: Any, n_workers: int | None, stack: contextlib.ExitStack):
+    if n_workers is not None and (isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1):
+        raise ConfigError(f"n_workers must be an integer >= 1 (got {n_workers!r})")
     """A Dask client for an address, ``"local"`` or a given ``Client``; what we open, ``stack`` closes."""
     try:
         from dask.distributed import Client, LocalCluster

@@ -410,6 +410,7 @@ class StudySpec:
         chunk = st.get("chunk", 1000)
         if chunk < 1:
             raise _err(source, "[study] chunk", "must be >= 1")
+        _check_sizes(source, t_final, dt_out, chunk)
         max_runs = st.get("max_runs", MAX_RUNS)
         if not 1 <= max_runs <= _INDEX_LIMIT:
             raise _err(source, "[study] max_runs", f"must be an integer in [1, 2**63 - 1] (got {max_runs})")
@@ -647,6 +648,21 @@ class StudySpec:
 
     def chunk_range(self, i: int) -> tuple[int, int]:
         return i * self.chunk, min(self.n, (i + 1) * self.chunk)
+
+
+def _check_sizes(source: str, t_final: float, dt_out: float, chunk: int) -> None:
+    """A run's samples and a chunk's memory fit the engine's limits, checked when the file is read."""
+    from ..errors import ParameterError
+    from ..solvers.compiled import MAX_BATCH_BYTES
+    from ..solvers.grid import output_grid
+    try:
+        m = output_grid(t_final, dt_out, fix="coarsen dt_out or shorten t_final").size
+    except ParameterError as e:
+        raise _err(source, "[study] t_final / dt_out", str(e)) from None
+    need = int(chunk) * m * 8 * 10                # at most 8 states and 2 discrete states per sample
+    if need > MAX_BATCH_BYTES:
+        raise _err(source, "[study] chunk", f"{chunk} runs x {m} samples take {need / 2**30:.3g} GiB per chunk, "
+                                            f"above {MAX_BATCH_BYTES / 2**30:.3g} GiB; lower chunk or coarsen dt_out")
 
 
 def load_spec(path_or_mapping: Any) -> StudySpec:

@@ -7,6 +7,7 @@ Coriolis sign §9).
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -92,7 +93,11 @@ class AUVParams:
         for f in ("m", "l", "X_udot", "Y_vdot", "N_rdot", "D_u", "D_v", "D_r"):
             object.__setattr__(self, f, finite(c, f, getattr(self, f)))
         if self.Izz is None:
-            object.__setattr__(self, "Izz", self.m * self.l**2 / 12.0)
+            izz = self.m * self.l * self.l / 12.0 if self.l < 1e150 and self.m < 1e150 else math.inf
+            if not math.isfinite(izz):
+                raise ParameterError(f"AUVParams.l = {self.l:g} with m = {self.m:g} gives no finite slender-rod "
+                                     "Izz = m l^2 / 12; give Izz, or a vehicle of a physical size")
+            object.__setattr__(self, "Izz", izz)
         object.__setattr__(self, "Izz", finite(c, "Izz", self.Izz))
         if self.m <= 0:
             raise ParameterError(f"{c}.m must be > 0 (got {self.m}); pass the vehicle mass in kg")
