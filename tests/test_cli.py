@@ -1,13 +1,20 @@
 """The CLI: names, CSV contract, one-line errors with exit code 2."""
+import os
 import subprocess
 import sys
 import textwrap
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from nhtrack.cli import main
-from nhtrack.sim.result import CSV_COLUMNS
+from nhtrack.app.cli import main
+from nhtrack.registry import CONTROLLERS, PLANTS, REFERENCES
+from nhtrack.results import CSV_COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
 
 
 def run(argv, capsys):
@@ -116,14 +123,22 @@ def refs_dir(tmp_path, monkeypatch):
     return tmp_path
 
 
-def test_non_finite_outputs_never_reach_the_csv(tmp_path, capsys):
-    """m = 1e300 overflows the thrust (8): once a status OK with u1 = inf in every row."""
+def test_non_finite_outputs_never_reach_the_csv(tmp_path, capsys, recwarn):
+    """A thrust magnitude u1 = |ubar| of (8) that overflows while ubar and the state are finite: once a status
+    OK with u1 = inf in every row.
+
+    (0.1 overflowed at m = 1e300, squaring ubar; 0.2's u1 is hypot(ubar), which overflows only when |ubar|
+    itself exceeds the largest float. At x0 = 0 on the circle, ubar(0) = (35.36 m, 3.25 m): m = 5.075e306,
+    with the slender-rod Izz = m l^2 / 12 given, puts ubar1 just below 1.797e308 and |ubar| just above.)
+    """
     p = tmp_path / "big.toml"
-    p.write_text("m = 1e300\n")
+    m = 5.075e306
+    p.write_text(f"m = {m!r}\nIzz = {m * 0.5**2 / 12!r}\n")
     out = tmp_path / "big.csv"
     rc, so, se = run(["simulate", "--scenario", "circle", "--params", str(p), "--t-final", "2", "--out", str(out)],
                      capsys)
     assert rc == 2 and "non-finite u" in se and not out.exists()
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]     # the one line is all stderr gets
 
 
 @pytest.mark.parametrize("ref", ["fails", "nan_late"])
@@ -158,7 +173,7 @@ def test_an_interrupted_csv_write_leaves_the_old_file(tmp_path, monkeypatch, cap
                 raise KeyboardInterrupt           # as a kill mid-write would
             self.w.writerow(row)
 
-    monkeypatch.setattr("nhtrack.sim.result.csv.writer", Dying)
+    monkeypatch.setattr("nhtrack.results.csv.writer", Dying)
     from nhtrack import CircleReference, GeometricController, ReducedPlant, simulate
     res = simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 1.0)
     with pytest.raises(KeyboardInterrupt):
@@ -193,20 +208,19 @@ def test_negative_numbers_are_values(tmp_path, capsys):
 
 
 def test_progress_bar_after_the_delay(monkeypatch, capsys):
-    import importlib
-    sim = importlib.import_module("nhtrack.sim.simulate")      # the module, not the function it exports
-    monkeypatch.setattr(sim, "PROGRESS_DELAY", 0.0)
-    from nhtrack import CircleReference, GeometricController, ReducedPlant
-    sim.simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 2.0, progress=True)
+    import nhtrack.solvers.scipy_ivp as scipy_path                # where the SciPy path's bar is made
+    monkeypatch.setattr(scipy_path, "PROGRESS_DELAY", 0.0)
+    from nhtrack import CircleReference, GeometricController, ReducedPlant, simulate
+    simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 2.0, progress=True)
     assert "simulate" in capsys.readouterr().err
-    sim.simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 2.0)
+    simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 2.0)
     assert capsys.readouterr().err == ""
 
 
 # -- issue 10: help ----------------------------------------------------------------------------------
 def test_help_shows_defaults_units_exit_codes(capsys):
     from nhtrack import __version__
-    from nhtrack.cli import build_parser
+    from nhtrack.app.cli import build_parser
     with pytest.raises(SystemExit):
         main(["--version"])
     assert capsys.readouterr().out.strip() == f"nhtrack {__version__}"
@@ -218,14 +232,153 @@ def test_help_shows_defaults_units_exit_codes(capsys):
     text = sub["simulate"].format_help()
     assert "(default: 0.01)" in text and "unconstrained" in text and "exit codes" in text
     assert "40 for lemniscate" in text
-    assert "nhtrack.analysis.spec" in sub["study"].format_help()
+    assert "nhtrack.studies.spec" in sub["study"].format_help()
     assert "NonholonomicSystem" in sub["derive"].format_help()
 
 
 def test_the_study_format_in_the_help_is_a_valid_study():
     import tomllib
-    from nhtrack.analysis.spec import StudySpec
-    from nhtrack.cli import STUDY_FORMAT
+    from nhtrack.app.cli import STUDY_FORMAT
+    from nhtrack.studies.spec import StudySpec
     body = "\n".join(line[2:] for line in STUDY_FORMAT.splitlines() if line.startswith("  "))
     spec = StudySpec.from_mapping(tomllib.loads(body))
     assert spec.n == 1000 and {d.key for d in spec.dims} == {"plant.D_r", "x0.q3"}
+
+
+# -- 0.2: components by name (--controller, nhtrack list, study files), the console script ------------
+def _listed(text):
+    """``nhtrack list``'s output as {heading: [first word of each line under it]}."""
+    out, head = {}, None
+    for line in text.splitlines():
+        if line.endswith(":") and not line.startswith(" "):
+            head = line[:-1]
+            out[head] = []
+        elif line.startswith("  ") and head is not None:
+            out[head].append(line.split()[0])
+    return out
+
+
+def test_list_prints_each_registered_component_on_its_own_line(capsys):
+    rc, so, se = run(["list"], capsys)
+    assert rc == 0 and se == ""
+    listed = _listed(so)
+    for head, reg in (("controllers", CONTROLLERS), ("references", REFERENCES), ("plants", PLANTS)):
+        assert sorted(listed[head]) == sorted(reg) and len(reg) > 0, head      # each name once, nothing else
+        for name in reg:
+            (line,) = [ln for ln in so.splitlines() if ln.split()[:1] == [name]]
+            assert reg[name].summary and reg[name].summary in line           # with its one-line summary
+    assert {"geometric"} <= set(listed["controllers"])
+    assert {"point", "circle", "lemniscate"} <= set(listed["references"])
+    assert {"reduced", "constrained", "unconstrained", "dae"} <= set(listed["plants"])
+
+
+@pytest.fixture
+def my_controller(monkeypatch):
+    """A controller registered by user code (the registry is restored afterwards): the geometric law with a
+    slower outer loop, k1 = 0.5."""
+    from nhtrack import Gains, GeometricController, register_controller
+    monkeypatch.setattr(CONTROLLERS, "_entries", dict(CONTROLLERS._entries))
+
+    def slow(gains=None, model=None, terminal=None, **_):
+        """the geometric law with k1 = 0.5"""
+        kw = {k: v for k, v in (("model", model), ("terminal", terminal)) if v is not None}
+        return GeometricController(gains=Gains(k1=0.5), **kw)
+    register_controller("slow_geometric", slow)
+    return "slow_geometric"
+
+
+def test_a_registered_controller_is_listed_and_simulated_by_name(tmp_path, capsys, my_controller):
+    rc, so, se = run(["list"], capsys)
+    assert rc == 0 and my_controller in _listed(so)["controllers"] and "k1 = 0.5" in so
+    out, ref = tmp_path / "mine.csv", tmp_path / "geo.csv"
+    base = ["simulate", "--scenario", "circle", "--t-final", "3", "--dt-out", "0.1"]
+    assert run([*base, "--controller", my_controller, "--out", str(out)], capsys)[0] == 0
+    assert run([*base, "--out", str(ref)], capsys)[0] == 0
+    mine, geo = (np.loadtxt(f, delimiter=",", skiprows=1) for f in (out, ref))
+    assert mine.shape == geo.shape == (31, len(CSV_COLUMNS))
+    assert not np.array_equal(mine, geo)                                  # another law ran
+
+
+def test_simulate_controller_geometric_is_the_default(tmp_path, capsys):
+    base = ["simulate", "--scenario", "circle", "--plant", "constrained", "--t-final", "3", "--dt-out", "0.1"]
+    named, default = tmp_path / "named.csv", tmp_path / "default.csv"
+    rc, so, se = run([*base, "--controller", "geometric", "--out", str(named)], capsys)
+    assert rc == 0, se
+    assert run([*base, "--out", str(default)], capsys)[0] == 0
+    assert named.read_text().splitlines()[0] == ",".join(CSV_COLUMNS)
+    assert named.read_bytes() == default.read_bytes()
+
+
+def test_an_unknown_controller_exits_2_naming_the_choices(tmp_path, capsys):
+    out = tmp_path / "x.csv"
+    out.write_text("keep\n")
+    rc, so, se = run(["simulate", "--scenario", "circle", "--controller", "pid", "--out", str(out)], capsys)
+    assert rc == 2 and se.startswith("nhtrack: error:") and se.count("\n") == 1, se
+    assert "--controller" in se and "'pid'" in se and all(f"'{n}'" in se for n in CONTROLLERS)
+    assert out.read_text() == "keep\n"
+
+
+STUDY_WITH_CONTROLLER = """[study]
+name = "named"
+t_final = 4.0
+dt_out = 0.1
+[scenario]
+reference = "circle"
+controller = "{controller}"
+[vary]
+"x0.theta0" = {{ values = [-1.0, 0.0, 1.0] }}
+"""
+
+
+def test_a_study_file_names_its_controller(tmp_path, capsys):
+    pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[study] (pyarrow)")
+    from nhtrack.studies.runner import load_study
+    f = tmp_path / "named.toml"
+    f.write_text(STUDY_WITH_CONTROLLER.format(controller="geometric"))
+    rc, so, se = run(["study", str(f), "--out", str(tmp_path / "named.parquet"), "--no-progress"], capsys)
+    assert rc == 0, se
+    assert "named: 3 runs (OK: 3)" in so
+    res = load_study(tmp_path / "named.parquet")
+    assert res.spec.controller == "geometric" and (res["status"] == "OK").all()
+    plain = tmp_path / "plain.toml"                              # the same study without the key: the same runs
+    plain.write_text(STUDY_WITH_CONTROLLER.format(controller="geometric").replace('controller = "geometric"\n', ""))
+    assert run(["study", str(plain), "--out", str(tmp_path / "plain.parquet"), "--no-progress"], capsys)[0] == 0
+    other = load_study(tmp_path / "plain.parquet")
+    assert np.array_equal(res["final_e1"], other["final_e1"]) and np.array_equal(res["rms_e1"], other["rms_e1"])
+
+
+def test_a_study_file_with_an_unknown_controller_fails_naming_the_key(tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text(STUDY_WITH_CONTROLLER.format(controller="pid"))
+    rc, so, se = run(["study", str(f), "--out", str(tmp_path / "bad.parquet"), "--no-progress"], capsys)
+    assert rc == 2 and se.startswith("nhtrack: error:") and se.count("\n") == 1, se
+    assert "[scenario] controller" in se and "'pid'" in se and "geometric" in se and "bad.toml" in se
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+def test_a_study_file_runs_a_registered_controller(tmp_path, capsys, my_controller):
+    pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[study] (pyarrow)")
+    f = tmp_path / "mine.toml"
+    f.write_text(STUDY_WITH_CONTROLLER.format(controller=my_controller).replace('"named"', '"mine"'))
+    rc, so, se = run(["study", str(f), "--out", str(tmp_path / "mine.parquet"), "--no-progress"], capsys)
+    assert rc == 0, se
+    assert "mine: 3 runs (OK: 3)" in so
+    f.write_text(f.read_text() + '"gains.k1" = { values = [1.0, 2.0] }\n')     # the gains are the geometric law's
+    rc, so, se = run(["study", str(f), "--out", str(tmp_path / "mine2.parquet"), "--no-progress"], capsys)
+    assert rc == 2 and "gains" in se and my_controller in se and se.count("\n") == 1, se
+
+
+def test_the_console_script_is_the_cli_of_this_package():
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    import nhtrack
+    import nhtrack.app.cli
+    assert meta["scripts"]["nhtrack"] == "nhtrack.app.cli:main" and nhtrack.app.cli.main is main
+    assert meta["version"] == nhtrack.__version__ == "0.2.0"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")]))}
+    outs = []
+    for argv in (["-m", "nhtrack", "list"], ["-m", "nhtrack.app.cli", "list"], ["-m", "nhtrack", "--version"]):
+        proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=120, env=env)
+        assert proc.returncode == 0, proc.stderr
+        outs.append(proc.stdout)
+    assert outs[0] == outs[1] and "geometric" in _listed(outs[0])["controllers"]
+    assert outs[2].strip() == "nhtrack 0.2.0"

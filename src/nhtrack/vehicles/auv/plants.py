@@ -76,8 +76,12 @@ class AUVModel:
 
     @staticmethod
     def physical(ubar: np.ndarray) -> np.ndarray:
-        """``(u1, u2)`` of (8): thrust magnitude and angle (0 where ubar = 0, docs/paper-notes.md §13)."""
-        return np.column_stack([np.hypot(ubar[:, 0], ubar[:, 1]), np.arctan2(ubar[:, 1], ubar[:, 0])])
+        """``(u1, u2)`` of (8): thrust magnitude and angle (0 where ubar = 0, docs/paper-notes.md §13).
+
+        A magnitude beyond the largest float is inf, without a warning: the result reports it by name.
+        """
+        with np.errstate(over="ignore"):
+            return np.column_stack([np.hypot(ubar[:, 0], ubar[:, 1]), np.arctan2(ubar[:, 1], ubar[:, 0])])
 
 
 @dataclass(frozen=True)
