@@ -237,6 +237,13 @@ class ClosedLoop:
     # -- parameters -------------------------------------------------------------------------------
     def args_for(self, plant=None, controller=None, reference=None, options=None):
         """The loop's arguments with some components replaced (a batch row), checked to fit this loop."""
+        for name, obj in (("plant", plant), ("controller", controller), ("reference", reference)):
+            base = getattr(self, name)
+            if obj is not None and type(obj) is not type(base):
+                raise ParameterError(f"a batch row's {name} must be a {type(base).__name__} like the loop's "
+                                     f"(got {type(obj).__name__})")
+        if options is not None and not isinstance(options, PlantOptions):
+            raise ParameterError(f"options must be a PlantOptions (got {type(options).__name__})")
         parts = {"plant": (plant or self.plant).hot_params(),
                  "controller": (controller or self.controller).hot_params(),
                  "reference": (reference or self.reference).hot_params(),
@@ -245,13 +252,6 @@ class ClosedLoop:
         if "args" in self.__dict__ and Args is not self.Args:
             raise ParameterError("a batch row must have the same kind of plant, controller and reference as the "
                                  "loop (only their parameters may change)")
-        for name, obj in (("plant", plant), ("controller", controller), ("reference", reference)):
-            base = getattr(self, name)
-            if obj is not None and type(obj) is not type(base):
-                raise ParameterError(f"a batch row's {name} must be a {type(base).__name__} like the loop's "
-                                     f"(got {type(obj).__name__})")
-        if options is not None and not isinstance(options, PlantOptions):
-            raise ParameterError(f"options must be a PlantOptions (got {type(options).__name__})")
         if options is not None:
             for flag, on in (("lag", options.tau > 0), ("noise", options.has_noise), ("limits", _has_limits(options))):
                 if on and not getattr(self, flag):
@@ -274,6 +274,10 @@ class ClosedLoop:
         """The engine for this loop and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`)."""
         from ..solvers import engine
         from ..solvers.tableaux import TABLEAUX
+        if getattr(self.plant, "is_dae", False):
+            raise ParameterError(f"the compiled engine integrates ODEs; plant {self.plant.name!r} is a DAE: run it "
+                                 "with simulate(..., integrator=IdasIntegrator()), or use ConstrainedPlant (the "
+                                 "same model (6) with lambda eliminated) on the engine")
         if not getattr(self.reference, "compilable", True):
             raise ParameterError(f"the compiled engine cannot run reference {self.reference.name!r}: a Python "
                                  "callable cannot be compiled; give a closed-form family, a SplineReference or a "
