@@ -11,11 +11,12 @@ import textwrap
 import numpy as np
 import pytest
 
-from nhtrack import (AUVParams, CallableReference, CircleReference, GeometricController, Gains, NhtrackError,
-                     PlantOptions, PointReference, ReducedPlant, ScipyIntegrator, TerminalHold, simulate)
-from nhtrack.cli import main
-from nhtrack.control.references import SplineReference
-from nhtrack.sim.fast import EngineOptions, simulate_batch
+from nhtrack import (AUVParams, CallableReference, CircleReference, ConstrainedPlant, DAEPlant, EngineOptions,
+                     GeometricController, Gains, NhtrackError, NumbaReference, PlantOptions, PointReference,
+                     IdasIntegrator, ReducedPlant, ScipyIntegrator, SplineReference, TerminalHold, compose,
+                     register_controller, simulate, simulate_batch, simulate_fast)
+from nhtrack.app.cli import main
+from nhtrack.registry import CONTROLLERS
 
 SENTINEL = "precious user data\n"
 
@@ -30,6 +31,8 @@ FILES = {
     "binary.toml": b"\xff\xfe\x00garbage".decode("latin-1"),
     "study_bad.toml": '[study]\nname = "x"\nt_final = 5.0\nhorizon = 3\n',
     "study_broken.toml": "[study\n",
+    "study_ctrl.toml": '[study]\nname = "x"\nt_final = 5.0\n[scenario]\ncontroller = "pid"\n',
+    "study_ctrl_num.toml": '[study]\nname = "x"\nt_final = 5.0\n[scenario]\ncontroller = 3\n',
     "refs.py": textwrap.dedent("""
         def bad(t):
             return (float('nan'), 0), (1, 0), (0, 0), (0, 0)
@@ -116,6 +119,12 @@ SIMULATE = [
     ("start on the target", ["simulate", "--scenario", "point", "--x0", "5,-5,0,0,0"], 2, "--terminal hold"),
     ("start on the target, DAE", ["simulate", "--scenario", "point", "--x0", "5,-5,0,0,0", "--plant", "dae"], 2,
      "--terminal hold"),
+    ("unknown controller", CIRCLE + ["--controller", "pid"], 2, "--controller: invalid choice: 'pid'"),
+    ("controller case", CIRCLE + ["--controller", "Geometric"], 2, "invalid choice: 'Geometric'"),
+    ("controller empty", CIRCLE + ["--controller", ""], 2, "--controller: invalid choice"),
+    ("controller without a name", CIRCLE + ["--controller"], 2, "--controller: expected one argument"),
+    ("controller twice, one unknown", CIRCLE + ["--controller", "geometric", "--controller", "pid"], 2,
+     "invalid choice: 'pid'"),
 ]
 
 # commands whose --out (or other path) is itself the bad input; (id, argv, exit code, needle)
@@ -124,7 +133,7 @@ PATHS = [
     ("out directory missing", CIRCLE + ["--out", "/no/such/dir/x.csv"], 2, "does not exist"),
     ("out is a directory", CIRCLE + ["--out", "."], 2, "is a directory"),
     ("out is a device", CIRCLE + ["--out", "/dev/full"], 2, "not a regular file"),
-    ("out in /proc", CIRCLE + ["--out", "/proc/x.csv"], 2, "cannot create files"),
+    ("out in /proc", CIRCLE + ["--out", "/proc/x.csv"], 2, "cannot create 'x.csv' in '/proc'"),
     ("unknown command", ["frobnicate"], 2, "invalid choice"),
     ("unknown option", ["--bogus"], 2, "--bogus"),
     ("study file missing", ["study", "/no/such.toml"], 2, "no such study file"),
@@ -135,6 +144,12 @@ PATHS = [
     ("derive unknown system", ["derive", "nope"], 2, "invalid choice"),
     ("reproduce out is a file", ["reproduce", "--out", "mass.toml"], 2, "not a directory"),
     ("reproduce gains", ["reproduce", "--gains", "1,2"], 2, "--gains"),
+    ("study unknown controller", ["study", "study_ctrl.toml"], 2, "[scenario] controller"),
+    ("study controller not a name", ["study", "study_ctrl_num.toml"], 2, "[scenario] controller"),
+    ("list extra argument", ["list", "controllers"], 2, "unrecognized arguments: controllers"),
+    ("list two arguments", ["list", "plants", "references"], 2, "unrecognized arguments: plants references"),
+    ("list with an option", ["list", "--out", "x.csv"], 2, "unrecognized arguments: --out x.csv"),
+    ("list with a simulate option", ["list", "--controller", "geometric"], 2, "unrecognized arguments"),
 ]
 
 
@@ -179,18 +194,31 @@ def test_a_bare_command_prints_the_usage(capsys):
 
 
 # -- the API: (id, call, exception class, needle) ---------------------------------------------------
-def _batch(**kw):
-    return lambda: simulate_batch(np.zeros((2, 5)), 1.0, reference=CircleReference(), dt_out=0.5, **kw)
+_M = AUVParams().m
 
 
-_GOOD_PARAMS = AUVParams().to_array()
-_NEG_MASS = _GOOD_PARAMS.copy()
-_NEG_MASS[0] = -_NEG_MASS[0]
-_GOOD_GAINS = Gains().to_array()
-_NEG_GAIN = _GOOD_GAINS.copy()
-_NEG_GAIN[5] = -1.0
-_ZERO_K1 = _GOOD_GAINS.copy()
-_ZERO_K1[[0, 3]] = 0.0
+def _loop(plant=None, reference=None, options=None, **controller):
+    """The batch's closed loop (built when the entry runs: no compile, no file at import)."""
+    return compose(plant or ReducedPlant(), GeometricController(**controller), reference or CircleReference(),
+                   options)
+
+
+def _batch(rows=None, loop=_loop, x0=None, t_final=1.0, **kw):
+    """A batch of two runs of ``loop()``; ``rows(loop)`` gives its per-run parameters (``args``)."""
+    def call():
+        lp = loop()
+        args = rows(lp) if callable(rows) else rows
+        return simulate_batch(lp, np.zeros((2, 5)) if x0 is None else x0, t_final, args=args,
+                              **{"dt_out": 0.5, **kw})
+    return call
+
+
+def _point_hold_loop():
+    return _loop(reference=PointReference(), terminal=TerminalHold())
+
+
+def _line(t):
+    return (t, 1.0), (1.0, 0.0), (0.0, 0.0), (0.0, 0.0)
 
 
 def _sim(**kw):
@@ -235,19 +263,73 @@ API = [
     ("x0 short", _sim(x0=[0, 0]), "x0"),
     ("x0 text", _sim(x0="abc"), "x0"),
     ("hold on a circle", _sim(controller=GeometricController(terminal=TerminalHold())), "constant reference"),
-    ("batch negative mass", _batch(plant_params=_NEG_MASS), "plant_params row 0"),
-    ("batch negative model mass", _batch(controller_params=_NEG_MASS), "controller_params row 0"),
-    ("batch params columns", _batch(plant_params=_GOOD_PARAMS[:10]), "15 columns"),
-    ("batch negative gain", _batch(gains=_NEG_GAIN), "gains row 0"),
-    ("batch zero K1", _batch(gains=_ZERO_K1), "K1"),
-    ("batch gains as text", _batch(gains="fast"), "gains"),
-    ("batch terminal_tol length", _batch(terminal_tol=[0.0, 0.0, 0.0]), "terminal_tol"),
-    ("batch terminal_tol text", _batch(terminal_tol="x"), "terminal_tol"),
-    ("batch release", _batch(release=0.5), "release"),
-    ("batch too big", lambda: simulate_batch(np.zeros((10, 5)), 10.0, reference=CircleReference(), dt_out=0.001,
-                                             max_bytes=1000), "GiB"),
-    ("batch unknown plant", _batch(plant="dae"), "plant"),
-    ("batch t_final text", lambda: simulate_batch(np.zeros((2, 5)), "2", reference=CircleReference()), "t_final"),
+    # a batch's per-run parameters: rows of loop.args_for(plant=..., controller=...) built from checked
+    # components, or loop.records(...) (0.1: packed arrays plant_params, controller_params, gains, terminal_tol)
+    ("batch negative mass", _batch(lambda lp: [lp.args_for(plant=ReducedPlant(AUVParams(m=-_M))), lp.args]),
+     "AUVParams.m"),
+    ("batch negative model mass",
+     _batch(lambda lp: [lp.args_for(controller=GeometricController(model=AUVParams(m=-_M))), lp.args]),
+     "AUVParams.m"),
+    ("batch params of another layout", _batch(lambda lp: _loop(plant=ConstrainedPlant()).records(n=2)),
+     "args must be loop.records"),
+    ("batch negative gain", _batch(lambda lp: [lp.args_for(controller=GeometricController(Gains(k2=-1))), lp.args]),
+     "Gains.k2"),
+    ("batch zero K1", _batch(lambda lp: [lp.args_for(controller=GeometricController(Gains(k1=[[0, 0], [0, 0]]))),
+                                         lp.args]), "Gains.k1 must be positive definite"),
+    ("batch gains as text", _batch("fast"), "args must be loop.records"),
+    ("batch rows count", _batch(lambda lp: lp.records(n=3)), "args has 3 rows for N = 2 runs"),
+    ("batch row list length", _batch(lambda lp: [lp.args] * 3), "args has 3 rows for N = 2 runs"),
+    ("batch terminal_tol text",
+     _batch(lambda lp: [lp.args_for(controller=GeometricController(terminal=TerminalHold(tol="x"))), lp.args],
+            loop=_point_hold_loop), "TerminalHold.tol"),
+    ("batch release",
+     _batch(lambda lp: [lp.args_for(controller=GeometricController(terminal=TerminalHold(release=0.5))), lp.args],
+            loop=_point_hold_loop), "TerminalHold.release"),
+    ("batch too big", _batch(x0=np.zeros((10, 5)), t_final=10.0, dt_out=0.001, max_bytes=1000), "GiB"),
+    ("batch unknown plant", _batch(loop=lambda: _loop(plant=DAEPlant())), "plant 'dae' is a DAE"),
+    ("batch t_final text", _batch(t_final="2", dt_out=0.01), "t_final"),
+    ("batch without t_final", _batch(t_final=None), "t_final"),
+    ("batch row of another plant", _batch(lambda lp: [lp.args_for(plant=ConstrainedPlant()), lp.args]),
+     "a batch row's plant must be a ReducedPlant"),
+    ("batch row not a component", _batch(lambda lp: [lp.args_for(plant=3), lp.args]), "a batch row's plant"),
+    ("batch row options type", _batch(lambda lp: [lp.args_for(options={"tau": 0.1}), lp.args]),
+     "options must be a PlantOptions"),
+    ("batch row lag on a loop without", _batch(lambda lp: [lp.args_for(options=PlantOptions(tau=0.1)), lp.args]),
+     "compose(..., lag=True)"),
+    ("batch row limits on a loop without",
+     _batch(lambda lp: [lp.args_for(options=PlantOptions(u_max=3.0)), lp.args]), "compose(..., limits=True)"),
+    ("batch of a plant, not a loop",
+     lambda: simulate_batch(ReducedPlant(), np.zeros((2, 5)), 1.0), "needs a ClosedLoop"),
+    ("batch x0 one row", _batch(x0=np.zeros(5)), "x0 must be a 2-D array"),
+    ("batch x0 short rows", _batch(x0=np.zeros((2, 3))), "x0"),
+    ("batch x0 text", _batch(x0="abc"), "x0"),
+    ("batch of a Python callable", _batch(loop=lambda: _loop(reference=CallableReference(_line))),
+     "cannot be compiled"),
+    # -- 0.2: composition, components by name, the engine's paths
+    ("compose options type", lambda: compose(ReducedPlant(), GeometricController(), CircleReference(), "fast"),
+     "options must be a PlantOptions"),
+    ("compose not a controller", lambda: compose(ReducedPlant(), 3, CircleReference()), "controller protocol"),
+    ("compose not a plant", lambda: compose("auv", GeometricController(), CircleReference()), "plant protocol"),
+    ("compose hold on a circle", lambda: compose(ReducedPlant(), GeometricController(terminal=TerminalHold()),
+                                                 CircleReference()), "constant reference"),
+    ("compose noise on a plant without it", lambda: _loop(options=PlantOptions(noise_q=0.1)).args_for(
+        options=PlantOptions(u_max=3.0)), "compose(..., limits=True)"),
+    ("controller model type", lambda: GeometricController(model=3), "GeometricController.model"),
+    ("registry unknown controller", lambda: CONTROLLERS.create("pid"), "unknown controller 'pid'"),
+    ("register a name with a space", lambda: register_controller("my law", lambda **kw: None),
+     "a controller name must be a word"),
+    ("register a taken name", lambda: register_controller("geometric", lambda **kw: None), "registered already"),
+    ("register a non-callable", lambda: register_controller("not_callable_xyz", 3), "callable factory"),
+    ("numba reference not a function", lambda: NumbaReference(3, ()), "NumbaReference"),
+    ("engine h negative", lambda: EngineOptions(h=-1), "EngineOptions.h"),
+    ("engine h infinite", lambda: EngineOptions(h=math.inf), "EngineOptions.h"),
+    ("engine on a Python callable",
+     lambda: simulate_fast(ReducedPlant(), GeometricController(), CallableReference(_line), [0] * 5, 1.0),
+     "cannot be compiled"),
+    ("engine on a DAE plant", lambda: simulate_fast(DAEPlant(), GeometricController(), CircleReference(), [0] * 5,
+                                                    1.0), "is a DAE"),
+    ("DAE plant with EngineOptions", _sim(plant=DAEPlant(), integrator=EngineOptions()), "IdasIntegrator"),
+    ("ODE plant with IDAS", _sim(integrator=IdasIntegrator()), "ScipyIntegrator or EngineOptions"),
 ]
 
 
