@@ -85,8 +85,12 @@ class SimResult:
         return self.signals.get("ubar_applied")
 
     @classmethod
-    def finite(cls, **fields: Any) -> SimResult:
+    def finite(cls, *, sources: dict[str, np.ndarray] | None = None, **fields: Any) -> SimResult:
         """Build a result, keeping only the samples where every series is finite.
+
+        ``sources``, when given, are the arrays every series is a view of or
+        is computed from (the states, the output rows, the derived series): the
+        scan runs over them alone.
 
         The first sample with a non-finite value (in the state or in any
         output) ends the result there: the run gets a failure status
@@ -95,15 +99,14 @@ class SimResult:
         never holds NaN or inf.
         """
         t = fields["t"]
-        series = {"x": fields["x"], **fields.get("signals", {})}
+        series = sources if sources is not None else {"x": fields["x"], **fields.get("signals", {})}
         n = t.size
         bad_at, bad_name = n, ""
-        for name, a in series.items():
-            a = np.asarray(a)
-            ok = np.isfinite(a) if a.ndim == 1 else np.all(np.isfinite(a), axis=tuple(range(1, a.ndim)))
-            i = int(np.argmin(ok)) if ok.size and not ok.all() else n
-            if i < bad_at:
-                bad_at, bad_name = i, name
+        cols = [np.asarray(a, dtype=float).reshape(n, -1) for a in series.values()]
+        ok = np.isfinite(np.hstack(cols)).all(axis=1) if n else np.ones(0, bool)   # one pass over every series
+        if not ok.all():
+            bad_at = int(np.argmin(ok))
+            bad_name = next(k for k, c in zip(series, cols) if not np.isfinite(c[bad_at]).all())
         if bad_at < n:
             fields = dict(fields, t=t[:bad_at], x=fields["x"][:bad_at],
                           signals={k: v[:bad_at] for k, v in fields.get("signals", {}).items()})

@@ -153,7 +153,8 @@ class ClosedLoop:
         for name, value in (("lag", lag), ("noise", noise), ("limits", limits)):
             object.__setattr__(self, name, value)
         sizes = {"NP": len(p.state_names), "NC": int(c.n_state), "NA": 2 if lag else 0,
-                 "NU": len(p.input_names), "NPO": len(p.output_names), "ND": len(c.diag_names)}
+                 "NU": len(p.input_names), "NPO": len(p.output_names), "ND": len(c.diag_names),
+                 "NM": len(p.measurement_names)}
         names = dict(sizes, plant_rhs=p.hot_rhs, plant_measure=p.hot_measure, plant_outputs=p.hot_outputs,
                      reference_eval=r.hot_eval, controller_law=c.hot_law, controller_initial=c.hot_initial,
                      terminal_guard=terminal.hot_guard, terminal_jump=terminal.hot_jump,
@@ -187,9 +188,13 @@ class ClosedLoop:
 
     @property
     def output_names(self) -> tuple[str, ...]:
-        u = tuple(self.plant.input_names)
-        return (("e1x", "e1y") + tuple(f"{n}_cmd" for n in u) + u + tuple(self.plant.output_names)
-                + tuple(self.controller.diag_names))
+        """The columns of an output row (:meth:`outputs`); the measurement's are ``m:NAME``."""
+        if "_output_names" not in self.__dict__:
+            u = tuple(self.plant.input_names)
+            object.__setattr__(self, "_output_names", (
+                ("e1x", "e1y") + tuple(f"{n}_cmd" for n in u) + u + tuple(self.plant.output_names)
+                + tuple(self.controller.diag_names) + tuple(f"m:{n}" for n in self.plant.measurement_names)))
+        return self._output_names
 
     # -- the hot functions --------------------------------------------------------------------------
     @property
@@ -261,7 +266,11 @@ class ClosedLoop:
 
     def records(self, rows: list[Any] | None = None, n: int = 1) -> np.ndarray:
         """Structured records of the arguments: ``rows`` (from :meth:`args_for`), or ``n`` copies of :attr:`args`."""
-        return records(rows if rows is not None else [self.args] * n, self.Args)
+        if rows is not None:
+            return records(rows, self.Args)
+        if "_record" not in self.__dict__:
+            object.__setattr__(self, "_record", records([self.args], self.Args))
+        return np.repeat(self._record, n)
 
     def initial_state(self, x0) -> np.ndarray:
         """The loop's state: the plant's start, then zero controller and actuator states."""
@@ -307,7 +316,11 @@ class ClosedLoop:
     def result(self, t, X, CS, OUT, **run) -> Any:
         """A :class:`~nhtrack.results.SimResult` from stored states, discrete states and output rows."""
         from ..results import SimResult
-        return SimResult.finite(t=t, x=X, signals=self.signals(X, CS, OUT), state_names=self.state_names, **run)
+        signals = self.signals(X, CS, OUT)
+        names = self.output_names
+        sources = {"x": X, **{f"out:{n}": OUT[:, j] for j, n in enumerate(names)},
+                   **{k: v for k, v in signals.items() if k in self._derived}}
+        return SimResult.finite(t=t, x=X, signals=signals, state_names=self.state_names, sources=sources, **run)
 
     def signals(self, X: np.ndarray, CS: np.ndarray, OUT: np.ndarray) -> dict[str, np.ndarray]:
         """The named series of a run: states seen as (q, v), outputs, and the controller's own signals."""
@@ -315,11 +328,10 @@ class ClosedLoop:
         col = {n: OUT[:, j] for j, n in enumerate(names)}
         nu = self.sizes["NU"]
         u_cmd, u_app = OUT[:, 2:2 + nu], OUT[:, 2 + nu:2 + 2 * nu]
-        meas = rebind(self.plant.hot_measure, "numpy")(X.T, self.args.plant)
-        meas = [np.broadcast_to(np.asarray(m, dtype=float), (X.shape[0],)) for m in meas]
+        m0 = len(names) - self.sizes["NM"]                   # the true measurement closes the row
         zero = np.zeros(X.shape[0])
-        out: dict[str, np.ndarray] = {"q": np.column_stack(meas[:3]) if len(meas) >= 3 else np.column_stack(meas),
-                                      "v": np.column_stack(meas[3:5]) if len(meas) >= 5 else np.zeros((X.shape[0], 0)),
+        nq, nv = len(getattr(self.plant, "q_names", "123")), len(getattr(self.plant, "v_names", "12"))
+        out: dict[str, np.ndarray] = {"q": OUT[:, m0:m0 + nq], "v": OUT[:, m0 + nq:m0 + nq + nv],
                                       "e1": OUT[:, 0:2], "ubar": u_cmd, "eta2": col.get("eta2", zero),
                                       "lam": col.get("lambda", zero),
                                       "mode": (CS[:, 0] if CS.shape[1] else zero).astype(np.int64)}
@@ -328,8 +340,10 @@ class ClosedLoop:
         if self.lag or self.limits:
             out["ubar_applied"] = u_app
         diag = {n: col[n] for n in self.controller.diag_names}
-        out.update(self.controller.signals(diag, u_cmd))
-        out.update({f"out:{n}": col[n] for n in names})
+        derived = self.controller.signals(diag, u_cmd)
+        object.__setattr__(self, "_derived", tuple(derived))
+        out.update(derived)
+        out.update({f"out:{n}": col[n] for n in names if not n.startswith("m:")})
         return out
 
     def replace(self, **changes: Any) -> ClosedLoop:
@@ -343,11 +357,14 @@ def compose(plant, controller, reference, options: PlantOptions | None = None, *
     Components are immutable, so the loop of equal components is built once per
     process and reused (with its compiled kernels).
     """
-    key = (plant, controller, reference, options if options is not None else PlantOptions(), lag, noise, limits)
+    key = (plant, controller, reference, options if options is not None else _NO_OPTIONS, lag, noise, limits)
     try:
         return _composed(*key)
     except TypeError:                           # a component that cannot be hashed: build it afresh
         return ClosedLoop(*key)
+
+
+_NO_OPTIONS = PlantOptions()
 
 
 @functools.lru_cache(maxsize=128)

@@ -20,6 +20,7 @@ name                                        the component's hot function
 =========================================  =============================================================
 
 and the sizes ``NP``, ``NC``, ``NA`` (plant, controller and actuator states;
+``NM`` the measurement's;
 the loop state is ``y = (plant, controller, actuator)``), ``NU``, ``NPO``,
 ``ND`` and ``NOUT``. The loop's arguments ``a`` carry ``a.plant``,
 ``a.controller``, ``a.reference`` and ``a.options``.
@@ -87,7 +88,8 @@ def loop_thrust_limit(a):
 
 
 def loop_outputs(t, y, cs, a, row):
-    """One output row: ``e1`` (true), commanded ``u``, applied ``u``, plant outputs, controller diagnostics."""
+    """One output row: ``e1`` (true), commanded ``u``, applied ``u``, plant outputs, controller diagnostics,
+    the true measurement."""
     x_true = plant_measure(y, a.plant)
     m = sense(t, x_true, a.options)
     r = reference_eval(t, a.reference)
@@ -105,6 +107,8 @@ def loop_outputs(t, y, cs, a, row):
     if ND > 0:
         for j in range(ND):
             row[2 + 2 * NU + NPO + j] = diag[j]
+    for j in range(NM):                                  # the true measurement (q, v, ...)
+        row[2 + 2 * NU + NPO + ND + j] = x_true[j]
 
 
 # These are compiled once and called by the stepper, not inlined at each of its call sites (the

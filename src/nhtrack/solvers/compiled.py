@@ -87,9 +87,7 @@ class EngineOptions:
 
 @functools.lru_cache(maxsize=64)
 def _cached_grid(t_final: float, dt_out: float) -> np.ndarray:
-    g = output_grid(t_final, dt_out)
-    g.setflags(write=False)
-    return g
+    return output_grid(t_final, dt_out)             # (writable, as every grid the kernels see: one typing)
 
 
 def _grid(t_final, dt_out, t_eval) -> np.ndarray:
@@ -108,7 +106,7 @@ def run_compiled(loop: ClosedLoop, x0, grid: np.ndarray, options: EngineOptions 
     X = np.empty((M, y0.size))
     CS = np.zeros((M, loop.n_discrete))
     info = np.zeros(len(INFO_FIELDS))
-    rec = loop.records([a if a is not None else loop.args])[0]
+    rec = (loop.records() if a is None else loop.records([a]))[0]
     n = int(k.integrate(y0, rec, grid, options.rtol, options.atol, options.h_max, int(options.max_steps),
                         options.bound, X, CS, info))
     OUT = np.empty((n, len(loop.output_names)))

@@ -93,7 +93,7 @@ class AUVParams:
         for f in ("m", "l", "X_udot", "Y_vdot", "N_rdot", "D_u", "D_v", "D_r"):
             object.__setattr__(self, f, finite(c, f, getattr(self, f)))
         if self.Izz is None:
-            izz = self.m * self.l * self.l / 12.0 if self.l < 1e150 and self.m < 1e150 else math.inf
+            izz = self.m * self.l * self.l / 12.0          # (l**2 would raise on overflow; this gives inf)
             if not math.isfinite(izz):
                 raise ParameterError(f"AUVParams.l = {self.l:g} with m = {self.m:g} gives no finite slender-rod "
                                      "Izz = m l^2 / 12; give Izz, or a vehicle of a physical size")

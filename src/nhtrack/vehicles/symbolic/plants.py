@@ -58,6 +58,14 @@ class SymbolicPlant:
         return self.model.q_names + self.model.v_names
 
     @property
+    def q_names(self) -> tuple[str, ...]:
+        return self.model.q_names
+
+    @property
+    def v_names(self) -> tuple[str, ...]:
+        return self.model.v_names
+
+    @property
     def input_names(self) -> tuple[str, ...]:
         return self.model.u_names
 
