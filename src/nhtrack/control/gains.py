@@ -33,7 +33,7 @@ class Gains:
 
     Notes
     -----
-    The paper gives no gains (NOTES 10). The default (1, 5, 25, 10) respects the
+    The paper gives no gains (docs/paper-notes.md §10). The default (1, 5, 25, 10) respects the
     hierarchy: the heading loop linearised at theta = 0 is
     ``theta'' + (1 + k4) theta' + (k3 + k4) theta = 0`` with poles -5.5 +- 2.18i,
     and the speed loop has pole -k2 = -5, both five times faster than the outer

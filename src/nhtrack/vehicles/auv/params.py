@@ -44,7 +44,7 @@ class AUVParams:
         Vehicle length [m]; the lateral thrust acts at l/2 from the centre of
         mass, Eq. (43). Paper: 0.5.
     Izz : float or None
-        Yaw moment of inertia [kg m^2]. The paper does not give it (NOTES 7).
+        Yaw moment of inertia [kg m^2]. The paper does not give it (docs/paper-notes.md §7).
         ``None`` selects the slender-rod value ``m l^2 / 12`` (0.0633 for the
         paper's m and l).
     X_udot, Y_vdot, N_rdot : float
@@ -52,7 +52,7 @@ class AUVParams:
     D_u, D_v, D_r : float
         Linear drag derivatives as printed in the paper: -0.18, -19.9, -1.8.
     drag_sign : {"physical", "printed"}
-        How the drag derivatives enter Eq. (42) (NOTES 8). ``"printed"`` uses
+        How the drag derivatives enter Eq. (42) (docs/paper-notes.md §8). ``"printed"`` uses
         (42) literally, so the negative derivatives give *negative* damping.
         ``"physical"`` (default) uses ``|D|`` so that drag opposes motion. The
         default is physical because the paper's closed-loop figures do not
@@ -60,7 +60,7 @@ class AUVParams:
         mismatched-model or open-loop run does, and there only the physical
         reading describes a real vehicle.
     sway_coriolis : {"printed", "standard"}
-        Sign of the Coriolis term in the sway row f2 of (42) (NOTES 9).
+        Sign of the Coriolis term in the sway row f2 of (42) (docs/paper-notes.md §9).
         ``"printed"`` (default, faithful) is ``+m11 u r``; ``"standard"`` is the
         3-DOF marine-craft form ``-m11 u r``. Under the constraint it only
         changes the reaction force lambda.
