@@ -8,11 +8,11 @@ it with the paper's controller.
 import sympy as sp
 
 from nhtrack import CircleReference, GeometricController, simulate
-from nhtrack.model.codegen import compile_model
-from nhtrack.model.integrability import integrability
-from nhtrack.model.reduction import reduce
-from nhtrack.model.symbolic import NonholonomicSystem
-from nhtrack.sim import SymbolicPlant
+from nhtrack.vehicles.symbolic.codegen import compile_model
+from nhtrack.vehicles.symbolic.integrability import integrability
+from nhtrack.vehicles.symbolic.plants import SymbolicPlant
+from nhtrack.vehicles.symbolic.reduction import reduce
+from nhtrack.vehicles.symbolic.system import NonholonomicSystem
 
 x, y, phi = sp.symbols("x y phi", real=True)
 g, alpha = sp.symbols("g alpha", positive=True)

@@ -7,7 +7,7 @@ Interrupt it and run it again: the finished chunks are kept.
 import sys
 from pathlib import Path
 
-from nhtrack.analysis import run_study, save_study_figures
+from nhtrack.studies.runner import run_study, save_study_figures
 
 out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "study_api_out")
 study = {
