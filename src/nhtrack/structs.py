@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["struct", "compound", "records", "as_tuple", "unpacker"]
+__all__ = ["struct", "compound", "records", "as_tuple"]
 
 _CACHE: dict[tuple, type] = {}
 

@@ -15,7 +15,6 @@ Examples
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from math import cos, sin
 from typing import Any, ClassVar

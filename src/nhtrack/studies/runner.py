@@ -539,11 +539,6 @@ def load_study(path: str | Path) -> StudyResult:
                        meta={"chunks": len(files)})
 
 
-def spec_of(path: str | Path) -> dict[str, Any]:
-    """The study mapping stored in a results file."""
-    return json.loads(_study_meta(Path(path))[_META_SPEC].decode())
-
-
 def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi: int = 120) -> list[Path]:
     """Draw the study's ``[[plot]]`` figures as PNGs (default: beside the results file); each written atomically."""
     from ..app.plots import fig_study

@@ -14,8 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
-
 from ...errors import ConfigError, ParameterError
 from ...structs import struct
 from ...validate import finite

@@ -69,7 +69,7 @@ def _function(name: str, groups: list[tuple[str, tuple]], exprs: list[sp.Expr], 
 
 def _source(red: ReducedModel, params: tuple[sp.Symbol, ...], gamma: sp.Symbol) -> str:
     s = red.system
-    n, k = s.n, len(red.v)
+    k = len(red.v)
     P = ("p", params)
     X_qv = ("x", tuple(s.q) + tuple(red.v))
     X_qqd = ("x", tuple(s.q) + tuple(s.qd))
