@@ -14,7 +14,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-
 from nhtrack.backend import digest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
