@@ -102,7 +102,7 @@ class SimResult:
         series = sources if sources is not None else {"x": fields["x"], **fields.get("signals", {})}
         n = t.size
         bad_at, bad_name = n, ""
-        cols = [np.asarray(a, dtype=float).reshape(n, -1) for a in series.values()]
+        cols = [np.asarray(a, dtype=float).reshape(n, -1) for a in series.values()] if n else []   # (0, -1): no shape
         ok = np.isfinite(np.hstack(cols)).all(axis=1) if n else np.ones(0, bool)   # one pass over every series
         if not ok.all():
             bad_at = int(np.argmin(ok))
