@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -116,9 +117,11 @@ def check_output_path(path: str | Path, what: str = "output") -> Path:
     parent = p.parent
     if not parent.is_dir():
         raise ParameterError(f"{what}: directory {str(parent)!r} does not exist; create it first")
-    for stale in parent.glob(f"{TEMP_PREFIX}{p.name}.*"):   # left by a writer that was killed
-        with contextlib.suppress(OSError):
-            stale.unlink()
+    mine = re.compile(rf"{re.escape(TEMP_PREFIX + p.name)}\.[a-z0-9_]{{8}}")    # mkstemp's 8 random characters
+    for stale in parent.glob(f"{TEMP_PREFIX}{p.name}.*"):   # left by a writer of this file that was killed
+        if mine.fullmatch(stale.name):                      # not another file's (NAME.x) nor a user's
+            with contextlib.suppress(OSError):
+                stale.unlink()
     try:                                  # the very temporary name atomic_write will use
         fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{p.name}.", dir=parent)
     except OSError as exc:
