@@ -85,6 +85,10 @@ def _unpacker_source(cls: type, parts: Mapping[str, Any], kinds: tuple[str, ...]
     mod.cls = cls
     for k, sub in subs.items():
         setattr(mod, f"unpack_{k}", sub)
+    # numba's cache index pickles a struct class by value, with its ``unpack``: this by value too, so that a
+    # process whose cache folder lacks this module (each pytest session has its own) can read the index
+    from numba import cloudpickle
+    cloudpickle.register_pickle_by_value(mod)
     return mod.unpack
 
 

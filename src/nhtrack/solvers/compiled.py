@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..loop.compose import ClosedLoop, compose
+from ..loop.options import MAX_SEED
 from ..results import BatchResult, SimResult, status_message
 from ..validate import integer, is_real
 from .engine import INFO_FIELDS
@@ -137,6 +138,24 @@ def _check_size(N: int, M: int, nx: int, ncs: int, max_bytes: int) -> None:
                              "max_bytes")
 
 
+def _check_options(O: np.ndarray) -> None:
+    """Every run's options are values :class:`PlantOptions` accepts (records edited field by field skip it)."""
+    finite = {f: np.isfinite(O[f]) for f in O.dtype.names}
+    checks = [("u_max", O["u_max"] > 0, "> 0"), ("delta_max", (O["delta_max"] > 0) & (O["delta_max"] <= np.pi),
+                                                  "in (0, pi]"),
+              *((f, finite[f] & (O[f] >= 0), "finite and >= 0") for f in ("tau", "noise_q", "noise_theta",
+                                                                         "noise_v", "noise_r")),
+              ("noise_dt", finite["noise_dt"] & (O["noise_dt"] > 0), "finite and > 0"),
+              ("seed", (O["seed"] >= 0) & (O["seed"] <= MAX_SEED) & (O["seed"] == np.floor(O["seed"])),
+               "an integer in [0, 2**53)"),
+              ("current_x", finite["current_x"], "finite"), ("current_y", finite["current_y"], "finite")]
+    for f, ok, what in checks:
+        if not np.all(ok):
+            i = int(np.argmin(ok))
+            raise ParameterError(f"args['options']['{f}'] of run {i} must be {what} (got {float(O[f][i])!r}), "
+                                 f"as in PlantOptions")
+
+
 def _initial_states(loop: ClosedLoop, x0) -> np.ndarray:
     try:
         rows = np.asarray(x0, dtype=float)
@@ -189,6 +208,7 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
         raise ParameterError("args must be loop.records(...) or a list of loop.args_for(...) rows")
     if A.shape != (N,):
         raise ParameterError(f"args has {A.shape[0] if A.ndim else 1} rows for N = {N} runs")
+    _check_options(A["options"])
     grid = _grid(t_final, dt_out, t_eval) if t_eval is not None or t_final is not None else None
     if grid is None:
         raise ParameterError("simulate_batch needs t_final (or t_eval)")
