@@ -9,7 +9,8 @@ pytest.importorskip("casadi", reason="the DAE path needs the optional extra nhtr
 from nhtrack import (CallableReference, CircleReference, ConstrainedPlant, GeometricController,  # noqa: E402
                      ParameterError, PointReference, ReducedPlant, ScipyIntegrator, Status, TerminalHold,
                      simulate)
-from nhtrack.sim import DAEPlant, IdasIntegrator, SymbolicConstrainedPlant, SymbolicDAEPlant, SymbolicPlant  # noqa: E402
+from nhtrack import DAEPlant, IdasIntegrator  # noqa: E402
+from nhtrack.vehicles.symbolic.plants import SymbolicConstrainedPlant, SymbolicDAEPlant, SymbolicPlant  # noqa: E402
 
 IDAS = IdasIntegrator(rtol=1e-8, atol=1e-10)
 ODE = ScipyIntegrator(rtol=1e-8, atol=1e-10)
@@ -27,6 +28,7 @@ def circle100():
 def test_dae_agrees_with_odes_on_100s_circle(circle100, other):
     d, o = circle100["dae"], circle100[other]
     assert d.ok and o.ok and d.t.size == o.t.size
+    print(f"dae vs {other}: |dq| {np.abs(d.q - o.q).max():.2e} |dlam| {np.abs(d.lam - o.lam).max():.2e}")
     assert np.abs(d.q - o.q).max() <= 1e-6
     assert np.abs(d.lam - o.lam).max() <= 1e-6
     assert np.abs(d.lam).max() > 1.0               # lambda is a real, non-trivial force
@@ -93,6 +95,8 @@ def test_symbolic_systems_three_paths(compiled, name, params):
                    integrator=IdasIntegrator(rtol=1e-9, atol=1e-11))
     for r in (ode, dae):
         assert r.ok
+        print(f"{name} {r.meta['plant']} vs reduced: |dq| {np.abs(r.q - red.q).max():.2e} "
+              f"|dlam| {np.abs(r.lam - red.lam).max():.2e} drift {r.drift:.2e}")
         assert np.abs(r.q - red.q).max() < 1e-6
         assert np.abs(r.lam - red.lam).max() < 1e-6
     assert ode.drift < 1e-9 and dae.drift < 5e-8     # (q, qdot) DAE: drift at the tolerance level

@@ -110,6 +110,10 @@ def run_dae(loop, x0, grid: np.ndarray, integ: IdasIntegrator | None = None, *, 
                              f"{type(integ).__name__}); pass integrator=IdasIntegrator(rtol, atol)")
     if loop.options != PlantOptions():
         raise ParameterError("plant options (limits, lag, noise, current) need an ODE plant, not the DAE plant")
+    if not getattr(loop.reference, "compilable", True):
+        raise ParameterError(f"the DAE path needs a closed-form reference (a family, a SplineReference or a "
+                             f"NumbaReference); {loop.reference.name!r} is a Python callable, which CasADi "
+                             "cannot trace")
     run = _Run(loop, grid, loop.initial_state(x0))
     x = run.y0
     if run.guard(grid[0], x) <= 0:

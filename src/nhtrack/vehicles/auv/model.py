@@ -188,8 +188,8 @@ def reduced_outputs(x, u, p):
 
 
 def constrained_plant_rhs(t, x, u, p):
-    """The constrained plant (6) on ``x = (q, eta)``, lambda eliminated."""
-    return constrained_rhs(x[2], x[3], x[4], x[5], u[0], u[1], p, 0.0)
+    """The constrained plant (6) on ``x = (q, eta)``, lambda eliminated, with the Baumgarte gain ``p.baumgarte``."""
+    return constrained_rhs(x[2], x[3], x[4], x[5], u[0], u[1], p, p.baumgarte)
 
 
 def body_measure(x, p):
