@@ -7,18 +7,19 @@ import pytest
 import sympy as sp
 from hypothesis import given, settings, strategies as st
 
-from nhtrack import AUVParams, CircleReference, GeometricController, ParameterError, ReducedPlant, simulate
-from nhtrack.cli import main
-from nhtrack.model import auv as hand
-from nhtrack.model.codegen import compile_model
-from nhtrack.model.examples import (AUV_PARAM_SYMBOLS, auv_system, exact_form, knife_edge, rolling_disc,
-                                    unicycle, x_dy)
-from nhtrack.model.integrability import (integrability, involutivity_test, jacobian_symmetry_test,
-                                         lie_bracket, wedge_test)
-from nhtrack.model.reduction import reduce
-from nhtrack.model.symbolic import NonholonomicSystem, SystemError_, is_zero
-from nhtrack.sim.plants import SymbolicPlant
-from nhtrack.sim.simulate import ScipyIntegrator
+from nhtrack import (AUVParams, CircleReference, GeometricController, ParameterError, ReducedPlant, ScipyIntegrator,
+                     compose, simulate)
+from nhtrack.app.cli import main
+from nhtrack.vehicles.auv import model as hand
+from nhtrack.vehicles.symbolic.codegen import compile_model
+from nhtrack.vehicles.symbolic.examples import (AUV_PARAM_SYMBOLS, auv_system, exact_form, knife_edge, rolling_disc,
+                                                unicycle, x_dy)
+from nhtrack.vehicles.symbolic.integrability import (integrability, involutivity_test, jacobian_symmetry_test,
+                                                     lie_bracket, wedge_test)
+from nhtrack.vehicles.symbolic.plants import SymbolicPlant
+from nhtrack.vehicles.symbolic.reduction import reduce
+from nhtrack.vehicles.symbolic.simplify import is_zero
+from nhtrack.vehicles.symbolic.system import NonholonomicSystem, SystemError_
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +142,7 @@ finite = st.floats(-5, 5, allow_nan=False)
        st.sampled_from(["printed", "standard"]))
 def test_generated_auv_equals_hand_written(compiled, x, drag, csw):
     m = compiled["auv"]
-    p = tuple(AUVParams(drag_sign=drag, sway_coriolis=csw).to_array().tolist())
+    p = AUVParams(drag_sign=drag, sway_coriolis=csw).hot()              # the generated AUV reads it by name
     q3, v1, v2, u1, u2, uh1, uh2, qd1, qd2 = x
     q = (0.3, -0.2, q3)
     gen = m.vdot(q, (v1, v2), (u1, u2), p)
@@ -158,11 +159,12 @@ def test_generated_auv_equals_hand_written(compiled, x, drag, csw):
 
 def test_generated_auv_closed_loop_equals_hand_written(compiled):
     m = compiled["auv"]
-    p = AUVParams().to_array()[:10]           # the symbolic AUV reads the first ten (no reciprocals)
+    p = AUVParams().hot()                     # the symbolic AUV reads its ten by name (no reciprocals)
     integ = ScipyIntegrator(rtol=1e-11, atol=1e-12)
     a = simulate(SymbolicPlant(m, p), GeometricController(model=m.bind(p)), CircleReference(), [0] * 5, 20.0,
                  integrator=integ)
     b = simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 20.0, integrator=integ)
+    print(f"generated vs hand-written AUV: |dq| {np.abs(a.q - b.q).max():.2e} |dlam| {np.abs(a.lam - b.lam).max():.2e}")
     assert np.abs(a.q - b.q).max() < 1e-10 and np.abs(a.lam - b.lam).max() < 1e-9
 
 
@@ -181,8 +183,13 @@ def test_controller_rejects_systems_that_do_not_fit():
     red = reduce(rolling_disc())
     m = compile_model(red)
     assert not m.fits_unicycle
+    params = {"r": 0.3, "m": 1, "I": 0.1, "J": 0.1}
+    # 0.2: the law is refused where the components meet, when its loop is composed (before any run)
+    with pytest.raises(ParameterError, match="not") as ei:
+        compose(SymbolicPlant(m, params), GeometricController(model=m.bind(params)), CircleReference())
+    assert "unicycle" in str(ei.value)
     with pytest.raises(ParameterError, match="not"):
-        GeometricController(model=m.bind({"r": 0.3, "m": 1, "I": 0.1, "J": 0.1}))
+        simulate(SymbolicPlant(m, params), GeometricController(model=m.bind(params)), CircleReference(), [0] * 6, 1.0)
 
 
 def test_codegen_cache_reuses_the_file(compiled):
