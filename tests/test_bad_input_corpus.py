@@ -213,6 +213,15 @@ def _batch(rows=None, loop=_loop, x0=None, t_final=1.0, **kw):
     return call
 
 
+def _edited(field, run, value):
+    """``loop.records(n=2)`` with ``args["options"][field][run] = value`` (a record edited field by field)."""
+    def rows(lp):
+        A = lp.records(n=2)
+        A["options"][field][run] = value
+        return A
+    return rows
+
+
 def _point_hold_loop():
     return _loop(reference=PointReference(), terminal=TerminalHold())
 
@@ -298,6 +307,12 @@ API = [
      "compose(..., lag=True)"),
     ("batch row limits on a loop without",
      _batch(lambda lp: [lp.args_for(options=PlantOptions(u_max=3.0)), lp.args]), "compose(..., limits=True)"),
+    ("batch record u_max negative", _batch(_edited("u_max", 1, -1.0), loop=lambda: _loop(options=PlantOptions(
+        u_max=20.0))), "args['options']['u_max'] of run 1"),
+    ("batch record seed fraction", _batch(_edited("seed", 0, 1.5), loop=lambda: _loop(options=PlantOptions(
+        noise_q=0.01))), "args['options']['seed'] of run 0"),
+    ("batch record tau nan", _batch(_edited("tau", 0, math.nan), loop=lambda: _loop(options=PlantOptions(tau=0.1))),
+     "args['options']['tau'] of run 0"),
     ("batch of a plant, not a loop",
      lambda: simulate_batch(ReducedPlant(), np.zeros((2, 5)), 1.0), "needs a ClosedLoop"),
     ("batch x0 one row", _batch(x0=np.zeros(5)), "x0 must be a 2-D array"),
