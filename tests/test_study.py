@@ -202,8 +202,8 @@ h = 0.0005
 def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
     f = tmp_path / "killme.toml"
     f.write_text(STUDY_TOML)
-    warm = run_inputs(StudySpec.from_toml(f), 0, 1)     # compile this study's kernels here (a short run):
-    simulate_batch(**{**warm, "t_final": 0.1})          # the child then loads them from the cache
+    warm = run_inputs(StudySpec.from_toml(f), 0, 1)     # compile this study's kernels here (a short run and
+    simulate_batch(**{**warm, "t_final": 0.1}).metrics()   # its metrics): the child then loads them from the cache
     out = tmp_path / "killme.parquet"
     parts = tmp_path / "killme.parquet.parts"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT / "src"),
