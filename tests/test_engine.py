@@ -136,7 +136,7 @@ def test_engine_input_validation():
     # per-run parameters that are not the loop's records (the old packed gains of the wrong width)
     with pytest.raises(ParameterError, match="args must be loop.records"):
         simulate_batch(loop, np.zeros((2, 5)), 1.0, args=np.zeros((2, 3)))
-    with pytest.raises(ParameterError, match="same kind|must be a ReducedPlant"):
+    with pytest.raises(ParameterError, match="must be a ReducedPlant"):
         loop.args_for(plant=ConstrainedPlant())
     with pytest.raises(ParameterError, match="rows"):
         simulate_batch(loop, np.zeros((2, 5)), 1.0, args=loop.records(n=3))
