@@ -2,8 +2,7 @@
 
 (The benchmark scripts have no test file of their own; their tables are report output, kept here.)
 """
-import ast
-import types
+import importlib.util
 from pathlib import Path
 
 import pytest
@@ -13,17 +12,10 @@ BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_engine.py"
 
 @pytest.fixture(scope="module")
 def bench():
-    """``single_run_table`` as bench_engine.py defines it, compiled on its own.
-
-    The table is pure formatting (it reads no global of the script), so the test needs neither the
-    script's imports (the benchmarked libraries, the engine's entry points) nor its side effects.
-    """
-    tree = ast.parse(BENCH.read_text(encoding="utf-8"), filename=str(BENCH))
-    defs = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "single_run_table"]
-    assert len(defs) == 1, "bench_engine.py defines single_run_table once"
-    ns: dict = {}
-    exec(compile(ast.Module(body=defs, type_ignores=[]), str(BENCH), "exec"), ns)
-    return types.SimpleNamespace(single_run_table=ns["single_run_table"])
+    spec = importlib.util.spec_from_file_location("bench_engine", BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)         # defines functions only; nothing runs at import
+    return mod
 
 
 def test_ratio_column_names_scipy_without_python_control(bench):
