@@ -113,3 +113,14 @@ def test_numeric_feedback_roundtrip(q3v, v1, v2, u1, u2):
     u = auv.thrust_allocation(*ub)
     assert u[0] >= 0
     np.testing.assert_allclose([u[0] * np.cos(u[1]), u[0] * np.sin(u[1])], ub, atol=1e-9, rtol=1e-12)  # (8)
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1.0, 1e200])
+def test_compiled_thrust_allocation_neither_overflows_nor_underflows(scale):
+    """u1 = |ubar| by hypot on every path: no inf above 1e154 (squares overflow) nor 0 below 1e-154."""
+    from nhtrack.backend import jit
+    u1, u2 = jit(auv.thrust_allocation)(3.0 * scale, 4.0 * scale)
+    assert u1 == pytest.approx(5.0 * scale, rel=1e-15)
+    assert u2 == pytest.approx(np.arctan2(4.0, 3.0), rel=1e-15)
+    s1, _ = rebind(auv.thrust_allocation, "sympy")(3 * sp.Symbol("s", positive=True), 4 * sp.Symbol("s", positive=True))
+    assert sp.simplify(s1 - 5 * sp.Symbol("s", positive=True)) == 0

@@ -133,14 +133,8 @@ def test_default_options_leave_the_ideal_plant_bitwise():
     # (within one compiled loop, the other row's lag states and options leave it alone, bitwise)
     c = simulate_batch(shaped, x0, 5.0, args=[shaped.args_for(options=PlantOptions())] * 2)
     assert np.array_equal(c.X[0], b.X[0])
-    d = np.abs(a.X[0] - b.X[0, :, :6]).max()
-    print(f"ideal loop vs the loop with lag, noise and limits, default options: max |dx| = {d:.2e}")
-    if not np.array_equal(a.X[0], b.X[0, :, :6]):
-        pytest.xfail(f"src bug: the default-options row differs from the ideal loop's run by {d:.1e} (not bitwise): "
-                     "backend.FASTMATH's 'contract' and 'reassoc' let LLVM fuse and reorder the loop differently "
-                     "once the (inactive) lag, noise or limits code is compiled in; with FASTMATH = "
-                     "{'arcp', 'nsz'} it is bitwise")
-    assert np.array_equal(a.X[0], b.X[0, :, :6])
+    # and, compiled without fast-math (backend.FASTMATH), equal to the ideal loop's run bit for bit
+    assert np.array_equal(a.X[0], b.X[0, :, :6]), np.abs(a.X[0] - b.X[0, :, :6]).max()
 
 
 def test_current_on_the_constrained_plant_is_a_drift_of_the_inertial_position():
@@ -246,6 +240,17 @@ def test_bad_option_rows_are_rejected():
     A["options"]["tau"] = -1                      # a row edited as struct-of-arrays, bypassing PlantOptions
     with pytest.raises(ParameterError, match="tau"):
         simulate_batch(loop, np.zeros((1, 5)), 1.0, args=A)
+
+
+@pytest.mark.parametrize("field, value, flag", [("tau", 0.1, "lag"), ("noise_v", 0.01, "noise"),
+                                                ("u_max", 10.0, "limits"), ("delta_max", 1.0, "limits")])
+def test_record_options_the_loop_is_not_built_for_are_refused(field, value, flag):
+    """An edited record asking for lag, noise or limits the loop lacks would be silently ignored: refused."""
+    loop = compose(ReducedPlant(), CTRL, CircleReference())
+    A = loop.records(n=3)
+    A["options"][field][2] = value
+    with pytest.raises(ParameterError, match=rf"run 2 asks for {flag}.*compose\(\.\.\., {flag}=True\)"):
+        simulate_batch(loop, np.zeros((3, 5)), 1.0, args=A)
 
 
 @pytest.mark.parametrize("base", [ReducedPlant(), ConstrainedPlant(), UnconstrainedPlant(AUVParams(D_v=-1990.0))],

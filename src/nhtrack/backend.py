@@ -42,32 +42,50 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["bind", "bind_used", "rebind", "namespace", "MATH_NAMES", "jit", "digest", "FASTMATH"]
+__all__ = ["bind", "bind_used", "rebind", "namespace", "BACKENDS", "MATH_NAMES", "jit", "digest", "FASTMATH"]
 
-MATH_NAMES = ("sin", "cos", "tan", "sqrt", "atan2", "exp", "log", "floor", "isfinite")
+MATH_NAMES = ("sin", "cos", "tan", "sqrt", "hypot", "atan2", "exp", "log", "floor", "isfinite")
 
 #: modules whose functions are library code, never copied or compiled as hot math
 _LIBRARY = ("numpy", "scipy", "numba", "math", "builtins", "sympy", "casadi", "typing", "functools")
 
 
+def _math() -> dict[str, Any]:
+    return {k: getattr(math, k) for k in MATH_NAMES}
+
+
+def _numpy() -> dict[str, Any]:
+    return {"sin": np.sin, "cos": np.cos, "tan": np.tan, "sqrt": np.sqrt, "hypot": np.hypot, "atan2": np.arctan2,
+            "exp": np.exp, "log": np.log, "floor": np.floor, "isfinite": np.isfinite}
+
+
+def _symbolic(mod: Any) -> dict[str, Any]:
+    """sympy and casadi: the same names; a symbol is always finite, hypot is the plain root."""
+    return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt,
+            "hypot": lambda a, b: mod.sqrt(a * a + b * b), "atan2": mod.atan2,
+            "exp": mod.exp, "log": mod.log, "floor": mod.floor, "isfinite": lambda x: True}
+
+
+def _sympy() -> dict[str, Any]:
+    import sympy
+    return _symbolic(sympy)
+
+
+def _casadi() -> dict[str, Any]:
+    import casadi
+    return _symbolic(casadi)
+
+
+#: the backends :func:`rebind` knows, by name
+BACKENDS: dict[str, Callable[[], dict[str, Any]]] = {"math": _math, "numpy": _numpy, "sympy": _sympy,
+                                                     "casadi": _casadi}
+
+
 def namespace(name: str) -> dict[str, Any]:
     """The math functions of backend ``name``: math, numpy, sympy or casadi."""
-    if name == "numpy":
-        return {"sin": np.sin, "cos": np.cos, "tan": np.tan, "sqrt": np.sqrt, "atan2": np.arctan2,
-                "exp": np.exp, "log": np.log, "floor": np.floor, "isfinite": np.isfinite}
-    if name == "math":
-        mod: Any = math
-    elif name == "sympy":
-        import sympy as mod  # type: ignore[no-redef]
-        return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt, "atan2": mod.atan2,
-                "exp": mod.exp, "log": mod.log, "floor": mod.floor, "isfinite": lambda x: True}
-    elif name == "casadi":
-        import casadi as mod  # type: ignore[no-redef]
-        return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt, "atan2": mod.atan2,
-                "exp": mod.exp, "log": mod.log, "floor": mod.floor, "isfinite": lambda x: True}
-    else:
-        raise ValueError(f"unknown backend {name!r}; choose math, numpy, sympy or casadi")
-    return {k: getattr(mod, k) for k in MATH_NAMES}
+    if name not in BACKENDS:
+        raise ValueError(f"unknown backend {name!r}; choose {', '.join(BACKENDS)}")
+    return BACKENDS[name]()
 
 
 def _is_hot(obj: Any) -> bool:
@@ -237,9 +255,12 @@ def digest(func: Callable[..., Any]) -> str:
 
 
 # -- numba ----------------------------------------------------------------------------------------
-#: LLVM fast-math flags of the compiled code: fused multiply-add, reciprocals and
-#: reassociation, but *not* nnan/ninf, so the engines still see non-finite values.
-FASTMATH = {"contract", "arcp", "reassoc", "nsz"}
+#: LLVM fast-math flags of the compiled code: none. IEEE arithmetic makes a
+#: compiled run depend only on its inputs, not on what else was compiled into the
+#: same loop (with "contract"/"reassoc", a loop built with inactive lag, noise or
+#: limits code differed from the ideal loop by ~3e-14, and results moved between
+#: recompiles); the flags bought no measurable speed (benchmarks/bench_engine.py).
+FASTMATH: set[str] = set()
 
 _JIT: dict[tuple[str, bool, bool], Any] = {}
 
@@ -262,10 +283,11 @@ def jit(func: Callable[..., Any], parallel: bool = False, inline: bool = False) 
         return _JIT[key]
     import numba
     new = _copy(func, {}, lambda callee: jit(callee, inline=getattr(callee, "inline", True)))
-    new.__qualname__ = f"{func.__qualname__}_{d}"
+    flags = "".join(sorted(FASTMATH)) or "ieee"
+    new.__qualname__ = f"{func.__qualname__}_{d}_{flags}"
     # a function typed at a prompt or given to `python -c` has no file to cache beside: compile it afresh
     cache = os.path.isfile(func.__code__.co_filename)
-    out = numba.njit(cache=cache, error_model="numpy", parallel=parallel, fastmath=FASTMATH,
+    out = numba.njit(cache=cache, error_model="numpy", parallel=parallel, fastmath=set(FASTMATH) or False,
                      inline="always" if inline else "never")(new)
     _JIT[key] = out
     return out

@@ -138,8 +138,13 @@ def _check_size(N: int, M: int, nx: int, ncs: int, max_bytes: int) -> None:
                              "max_bytes")
 
 
-def _check_options(O: np.ndarray) -> None:
-    """Every run's options are values :class:`PlantOptions` accepts (records edited field by field skip it)."""
+def _check_options(loop: ClosedLoop, O: np.ndarray) -> None:
+    """Every run's options are values :class:`PlantOptions` accepts, and ones the loop is built for.
+
+    Records edited field by field skip :meth:`ClosedLoop.args_for`'s checks; the
+    options are checked here, the plant's and controller's fields are derived
+    values and are not (build rows with ``args_for`` to have them checked).
+    """
     finite = {f: np.isfinite(O[f]) for f in O.dtype.names}
     checks = [("u_max", O["u_max"] > 0, "> 0"), ("delta_max", (O["delta_max"] > 0) & (O["delta_max"] <= np.pi),
                                                   "in (0, pi]"),
@@ -154,6 +159,12 @@ def _check_options(O: np.ndarray) -> None:
             i = int(np.argmin(ok))
             raise ParameterError(f"args['options']['{f}'] of run {i} must be {what} (got {float(O[f][i])!r}), "
                                  f"as in PlantOptions")
+    noisy = sum(O[f] for f in ("noise_q", "noise_theta", "noise_v", "noise_r")) > 0
+    limited = (O["u_max"] < np.inf) | (O["delta_max"] < np.pi)
+    for flag, on in (("lag", O["tau"] > 0), ("noise", noisy), ("limits", limited)):
+        if np.any(on) and not getattr(loop, flag):
+            raise ParameterError(f"args['options'] of run {int(np.argmax(on))} asks for {flag}, which the loop "
+                                 f"is not built with: compose(..., {flag}=True)")
 
 
 def _initial_states(loop: ClosedLoop, x0) -> np.ndarray:
@@ -208,7 +219,7 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
         raise ParameterError("args must be loop.records(...) or a list of loop.args_for(...) rows")
     if A.shape != (N,):
         raise ParameterError(f"args has {A.shape[0] if A.ndim else 1} rows for N = {N} runs")
-    _check_options(A["options"])
+    _check_options(loop, A["options"])
     grid = _grid(t_final, dt_out, t_eval) if t_eval is not None or t_final is not None else None
     if grid is None:
         raise ParameterError("simulate_batch needs t_final (or t_eval)")

@@ -3,7 +3,7 @@
 This module is the single source of the vehicle's equations. Every function
 takes floats (and the parameters ``p``, an :data:`~nhtrack.vehicles.auv.params.AUVHot`
 read by field name) and returns floats or tuples of floats. Only ``+ - * /``
-and the module-level ``sin``, ``cos``, ``sqrt`` and ``atan2`` are used, so numba
+and the module-level ``sin``, ``cos``, ``hypot`` and ``atan2`` are used, so numba
 compiles the functions as they stand and :func:`nhtrack.backend.rebind`
 evaluates them on SymPy or CasADi symbols (the tests check the paper's
 identities on this very code).
@@ -27,7 +27,7 @@ True
 """
 from __future__ import annotations
 
-from math import atan2, cos, sin, sqrt  # noqa: F401  (rebound by the symbolic backends)
+from math import atan2, cos, hypot, sin  # noqa: F401  (rebound by the symbolic backends)
 
 __all__ = ["body_force", "reaction_force", "constrained_rhs", "dae_rhs", "dae_residual", "reduced_rhs",
            "projected_drift", "feedback_linearization", "thrust_allocation", "unconstrained_rhs",
@@ -130,7 +130,7 @@ def thrust_allocation(ubar1, ubar2):
     ``u2 = atan2(ubar2, ubar1)``; it is undefined where ``ubar = 0`` and returned
     as 0 there (docs/paper-notes.md §13).
     """
-    return sqrt(ubar1 * ubar1 + ubar2 * ubar2), atan2(ubar2, ubar1)
+    return hypot(ubar1, ubar2), atan2(ubar2, ubar1)
 
 
 def unconstrained_rhs(q3, eta1, eta2, eta3, ubar1, ubar2, p):
