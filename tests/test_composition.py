@@ -49,6 +49,11 @@ def proportional_initial(p):
     return ()
 
 
+def proportional_signals(diag, u, p):
+    """The physical actuation, from the model, on the stored samples."""
+    return model_physical(u)
+
+
 @dataclass(frozen=True)
 class ProportionalController:
     """A controller of our own: it only has to have the attributes of nhtrack.protocols.Controller."""
@@ -64,11 +69,14 @@ class ProportionalController:
     n_state: ClassVar[int] = 1
     n_discrete: ClassVar[int] = 0
     diag_names: ClassVar[tuple] = ("uhat1", "uhat2", "heading_error")
+    signal_names: ClassVar[tuple] = ("u1", "u2")
+    series: ClassVar[dict] = {"uhat": ("uhat1", "uhat2"), "u": ("u1", "u2")}
     requires_unicycle: ClassVar[bool] = True
     hot_initial = staticmethod(proportional_initial)
 
     def __post_init__(self):
         object.__setattr__(self, "_law", bind(proportional_law, model_feedback=self.model.hot_feedback))
+        object.__setattr__(self, "_signals", bind(proportional_signals, model_physical=self.model.hot_physical))
 
     @property
     def input_names(self):
@@ -90,9 +98,9 @@ class ProportionalController:
     def initial_state(self):
         return np.zeros(1)
 
-    def signals(self, diag, u):
-        return {"uhat": np.column_stack([diag["uhat1"], diag["uhat2"]]), "heading_error": diag["heading_error"],
-                "u": self.model.physical(u)}
+    @property
+    def hot_signals(self):
+        return self._signals
 
 
 def lissajous(t, p):
@@ -192,5 +200,5 @@ def test_components_that_do_not_fit_are_refused(unicycle):
     with pytest.raises(ParameterError, match="does not implement the controller protocol"):
         compose(plant, object(), CircleReference())
     loop = compose(plant, _controller(model), CircleReference())
-    with pytest.raises(ParameterError, match="same kind"):
+    with pytest.raises(ParameterError, match="reference must be a CircleReference like the loop.s"):
         loop.args_for(reference=NumbaReference(lissajous, {"a": 1.0, "b": 1.0, "w": 1.0}))

@@ -46,6 +46,23 @@ class TrackingVerdict(NamedTuple):
         return f"NOT converged: final |e1| = {self.final_e1:.3g} m (tolerance {self.tol:g} m)"
 
 
+
+def _first_non_finite(series: dict[str, np.ndarray], n: int, columns: dict[str, tuple[str, ...]]):
+    """``(row, name)`` of the first sample with a non-finite value, or None; ``name`` is the series', or
+    the column's where ``columns`` names them."""
+    if n == 0:
+        return None
+    first = None
+    for key, a in series.items():
+        ok = np.isfinite(np.asarray(a, dtype=float).reshape(n, -1))
+        if ok.all():
+            continue
+        row = int(np.argmin(ok.all(axis=1)))
+        if first is None or row < first[0]:
+            name = columns[key][int(np.argmin(ok[row]))] if key in columns else key
+            first = (row, name)
+    return first
+
 @dataclass
 class SimResult:
     """Named time series of one closed-loop run, on the output grid.
@@ -85,12 +102,13 @@ class SimResult:
         return self.signals.get("ubar_applied")
 
     @classmethod
-    def finite(cls, *, sources: dict[str, np.ndarray] | None = None, **fields: Any) -> SimResult:
+    def finite(cls, *, sources: dict[str, np.ndarray] | None = None,
+               source_columns: dict[str, tuple[str, ...]] | None = None, **fields: Any) -> SimResult:
         """Build a result, keeping only the samples where every series is finite.
 
-        ``sources``, when given, are the arrays every series is a view of or
-        is computed from (the states, the output rows, the derived series): the
-        scan runs over them alone.
+        ``sources``, when given, are the arrays every series is a view of (the
+        states, the output rows): the scan runs over them alone, and
+        ``source_columns`` names their columns for the message.
 
         The first sample with a non-finite value (in the state or in any
         output) ends the result there: the run gets a failure status
@@ -101,17 +119,13 @@ class SimResult:
         t = fields["t"]
         series = sources if sources is not None else {"x": fields["x"], **fields.get("signals", {})}
         n = t.size
-        bad_at, bad_name = n, ""
-        cols = [np.asarray(a, dtype=float).reshape(n, -1) for a in series.values()] if n else []   # (0, -1): no shape
-        ok = np.isfinite(np.hstack(cols)).all(axis=1) if n else np.ones(0, bool)   # one pass over every series
-        if not ok.all():
-            bad_at = int(np.argmin(ok))
-            bad_name = next(k for k, c in zip(series, cols) if not np.isfinite(c[bad_at]).all())
-        if bad_at < n:
+        first = _first_non_finite(series, n, source_columns or {})
+        if first is not None:
+            bad_at, bad_name = first
             fields = dict(fields, t=t[:bad_at], x=fields["x"][:bad_at],
                           signals={k: v[:bad_at] for k, v in fields.get("signals", {}).items()})
             if fields.get("status", Status.OK) == Status.OK:
-                state = bad_name in ("x", "q", "v")
+                state = bad_name in ("x", "q", "v") or bad_name.startswith("m:")
                 what = "the state" if state else "the control law"
                 name = bad_name.removeprefix("out:")
                 fields.update(status=Status.DIVERGED if state else Status.SINGULAR, t_stop=float(t[bad_at]),

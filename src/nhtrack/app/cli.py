@@ -303,7 +303,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a))
     plant = PLANTS.create(a.plant, params=params)
     options = _plant_options(a)
-    is_dae = getattr(plant, "is_dae", False)
+    is_dae = plant.is_dae
     if options is not None and is_dae:
         raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
     integ = (IdasIntegrator(rtol=a.rtol, atol=a.atol) if is_dae

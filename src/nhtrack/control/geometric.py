@@ -32,16 +32,20 @@ import numpy as np
 
 from ..backend import bind
 from ..errors import ParameterError
+from ..protocols import Controller, TerminalPolicy, VehicleModel
 from ..structs import compound
 from ..vehicles.auv.plants import AUVModel
 from ..vehicles.auv.params import AUVParams
 from .gains import DEFAULT_GAINS, Gains, GainsHot
 from .terminal import MODE_HOLD, NoTerminal, TerminalHot
 
-__all__ = ["geometric_law", "lyapunov_V", "lyapunov_W", "GeometricController", "DIAG_NAMES"]
+__all__ = ["geometric_law", "geometric_signals", "lyapunov_V", "lyapunov_W", "GeometricController", "DIAG_NAMES",
+           "SIGNAL_NAMES"]
 
 #: the law's diagnostics, in the order :func:`geometric_law` returns them
 DIAG_NAMES = ("uhat1", "uhat2", "e11", "e12", "v1r", "c3r", "s3r", "sin_th", "cos_th", "theta_dot", "w_norm")
+#: the series :func:`geometric_signals` computes on the stored samples
+SIGNAL_NAMES = ("q3r", "theta", "V", "W", "u1", "u2")
 
 
 def geometric_law(q1, q2, q3, v1, v2, yr1, yr2, yd1, yd2, ydd1, ydd2, yddd1, yddd2, g, mode, q3h):
@@ -120,6 +124,14 @@ def lyapunov_W(sin_th, thd, k3, k4):
     return k3 * sin_th * sin_th + k4 * r * r
 
 
+def geometric_signals(diag, u, p):
+    """The result's series from the diagnostics: q3r, theta (wrapped), V (35), W (37) and the physical u (8)."""
+    sin_th, cos_th, thd = diag[7], diag[8], diag[9]
+    u1, u2 = model_physical(u)
+    return (atan2(diag[6], diag[5]), atan2(sin_th, cos_th), lyapunov_V(sin_th, cos_th, thd, p.gains.k3),
+            lyapunov_W(sin_th, thd, p.gains.k3, p.gains.k4), u1, u2)
+
+
 def geometric_control(t, m, r, xc, cs, p):
     """The controller's hot law: (27)-(36) on the measurement, then the model's feedback (22)."""
     o = geometric_law(m[0], m[1], m[2], m[3], m[4], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], p.gains,
@@ -134,7 +146,7 @@ def geometric_initial(p):
 
 
 @dataclass(frozen=True)
-class GeometricController:
+class GeometricController(Controller):
     """Hierarchical geometric position-tracking controller (Section 5), registered as ``geometric``.
 
     Parameters
@@ -165,6 +177,8 @@ class GeometricController:
     n_state: ClassVar[int] = 0
     n_discrete: ClassVar[int] = 2
     diag_names: ClassVar[tuple[str, ...]] = DIAG_NAMES
+    signal_names: ClassVar[tuple[str, ...]] = SIGNAL_NAMES
+    series: ClassVar[dict[str, tuple[str, ...]]] = {"uhat": ("uhat1", "uhat2"), "u": ("u1", "u2")}
     requires_unicycle: ClassVar[bool] = True
     hot_initial = staticmethod(geometric_initial)
 
@@ -173,15 +187,14 @@ class GeometricController:
             raise ParameterError("GeometricController.gains must be a Gains; build one with Gains(k1, k2, k3, k4)")
         if isinstance(self.model, AUVParams):
             object.__setattr__(self, "model", AUVModel(self.model))
-        for attr in ("hot_feedback", "hot_params", "requires", "input_names"):
-            if not hasattr(self.model, attr):
-                raise ParameterError("GeometricController.model must be an AUVParams or a vehicle model "
-                                     f"(a bound generated model); {type(self.model).__name__} has no {attr}")
-        for attr in ("hot_guard", "hot_jump", "hot_params"):
-            if not hasattr(self.terminal, attr):
-                raise ParameterError("GeometricController.terminal must be NoTerminal() or TerminalHold(...) "
-                                     f"(got {type(self.terminal).__name__})")
+        if not isinstance(self.model, VehicleModel):
+            raise ParameterError("GeometricController.model must be an AUVParams or a vehicle model (a bound "
+                                 f"generated model, see nhtrack.protocols.VehicleModel); got {type(self.model).__name__}")
+        if not isinstance(self.terminal, TerminalPolicy):
+            raise ParameterError("GeometricController.terminal must be NoTerminal() or TerminalHold(...) "
+                                 f"(got {type(self.terminal).__name__})")
         object.__setattr__(self, "_law", bind(geometric_control, model_feedback=self.model.hot_feedback))
+        object.__setattr__(self, "_signals", bind(geometric_signals, model_physical=self.model.hot_physical))
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -196,6 +209,10 @@ class GeometricController:
     def hot_law(self):
         return self._law
 
+    @property
+    def hot_signals(self):
+        return self._signals
+
     def hot_params(self):
         m = self.model.hot_params()
         return compound("GeometricParams", {"gains": GainsHot, "model": type(m), "terminal": TerminalHot})(
@@ -204,19 +221,11 @@ class GeometricController:
     def initial_state(self) -> np.ndarray:
         return np.zeros(0)
 
-    def signals(self, diag: dict[str, np.ndarray], u: np.ndarray) -> dict[str, np.ndarray]:
-        """The result's series from the law's diagnostics: uhat, v1r, q3r, theta, theta', V, W, |w|, and u (8)."""
-        k3, k4 = self.gains.k3, self.gains.k4
-        s, c, thd = diag["sin_th"], diag["cos_th"], diag["theta_dot"]
-        return {"uhat": np.column_stack([diag["uhat1"], diag["uhat2"]]), "v1r": diag["v1r"],
-                "q3r": np.arctan2(diag["s3r"], diag["c3r"]), "theta": np.arctan2(s, c), "theta_dot": thd,
-                "V": lyapunov_V(s, c, thd, k3), "W": lyapunov_W(s, thd, k3, k4), "w_norm": diag["w_norm"],
-                "u": self.model.physical(u)}
-
     def evaluate(self, m, r, cs=(0.0, 0.0)) -> dict[str, Any]:
-        """The law's outputs at one instant (measurement ``m``, reference values ``r``), as named values."""
-        u, _dxc, o = self._law(0.0, tuple(m), tuple(r), (), tuple(cs), self.hot_params())
-        diag = {k: np.array([v]) for k, v in zip(DIAG_NAMES, o)}
-        out = {k: (float(v[0]) if np.ndim(v) == 1 else [float(x) for x in v[0]])
-               for k, v in self.signals(diag, np.array([u])).items()}
-        return dict(out, e1=(float(o[2]), float(o[3])), ubar=tuple(float(x) for x in u))
+        """The law's outputs at one instant (measurement ``m``, reference values ``r``), as named values:
+        every diagnostic and signal, ``uhat`` and ``u`` as pairs, ``e1`` and ``ubar``."""
+        p = self.hot_params()
+        u, _dxc, o = self._law(0.0, tuple(m), tuple(r), (), tuple(cs), p)
+        named = dict(zip(DIAG_NAMES + SIGNAL_NAMES, (float(v) for v in o + tuple(self._signals(o, u, p)))))
+        groups = {k: [named[c] for c in cols] for k, cols in self.series.items()}
+        return dict(named, **groups, e1=(named["e11"], named["e12"]), ubar=tuple(float(x) for x in u))

@@ -33,6 +33,7 @@ from math import cos, sin, sqrt
 from typing import ClassVar
 
 from ..errors import ParameterError
+from ..protocols import TerminalPolicy
 from ..structs import struct
 from ..validate import finite
 
@@ -78,7 +79,7 @@ def no_terminal_jump(t, m, r, cs, p):
 
 
 @dataclass(frozen=True)
-class NoTerminal:
+class NoTerminal(TerminalPolicy):
     """The law exactly as printed: no terminal logic.
 
     Examples
@@ -96,7 +97,7 @@ class NoTerminal:
 
 
 @dataclass(frozen=True)
-class TerminalHold:
+class TerminalHold(TerminalPolicy):
     """Hold the point once ``|e1| <= tol`` (see the module docstring).
 
     Parameters

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..backend import bind_used, digest, jit, rebind
 from ..errors import ParameterError
+from ..protocols import Controller, Plant, Reference, TerminalPolicy, check
 from ..structs import compound, records
 from . import actuators, hot
 from .options import PlantOptions
@@ -67,12 +68,12 @@ def _sense(plant, noise: bool):
     if not noise:
         return actuators.sense_none
     m = plant.measurement_names
-    if not getattr(plant, "unicycle", False):
+    if not plant.unicycle:
         raise ParameterError(f"measurement noise needs a unicycle-type plant (q1, q2, heading, v1, v2); "
                              f"plant {plant.name!r} measures {m}")
     if len(m) == _UNICYCLE5:
         return actuators.sense5
-    return actuators.sense6_sway if getattr(plant, "measures_sway", False) else actuators.sense6_no_sway
+    return actuators.sense6_sway if plant.measures_sway else actuators.sense6_no_sway
 
 
 def _actuate(plant, lag: bool, limits: bool):
@@ -120,17 +121,10 @@ class ClosedLoop:
 
     def __post_init__(self) -> None:
         p, c, r = self.plant, self.controller, self.reference
-        for what, obj, attrs in (("plant", p, ("hot_rhs", "hot_measure", "hot_outputs", "hot_params",
-                                               "state_names", "input_names", "measurement_names",
-                                               "output_names", "initial_state")),
-                                 ("controller", c, ("hot_law", "hot_initial", "hot_params", "input_names",
-                                                    "requires", "diag_names", "n_state", "n_discrete",
-                                                    "terminal", "signals", "initial_state")),
-                                 ("reference", r, ("hot_eval", "hot_params", "is_constant"))):
-            missing = [a for a in attrs if not hasattr(obj, a)]
-            if missing:
-                raise ParameterError(f"the {what} {type(obj).__name__} does not implement the {what} protocol "
-                                     f"(missing {', '.join(missing)}); see nhtrack.protocols")
+        check(p, Plant, "plant")
+        check(c, Controller, "controller")
+        check(r, Reference, "reference")
+        check(c.terminal, TerminalPolicy, "terminal policy")
         if not isinstance(self.options, PlantOptions):
             raise ParameterError(f"options must be a PlantOptions (got {type(self.options).__name__})")
         if tuple(c.input_names) != tuple(p.input_names):
@@ -140,13 +134,23 @@ class ClosedLoop:
         if tuple(p.measurement_names[:len(req)]) != req:
             raise ParameterError(f"controller {c.name!r} reads the measurement {req} but plant {p.name!r} "
                                  f"gives {tuple(p.measurement_names)}")
-        if getattr(c, "requires_unicycle", False) and not getattr(p, "unicycle", False):
+        if c.requires_unicycle and not p.unicycle:
             raise ParameterError(f"controller {c.name!r} needs unicycle kinematics (v1 cos q3, v1 sin q3, v2); "
                                  f"plant {p.name!r} does not have them")
         terminal = c.terminal
-        if getattr(terminal, "requires_constant_reference", False) and not r.is_constant:
+        if terminal.requires_constant_reference and not r.is_constant:
             raise ParameterError(f"terminal policy {type(terminal).__name__} needs a constant reference (a point); "
                                  "use NoTerminal for moving references")
+        own = tuple(c.diag_names) + tuple(c.signal_names) + tuple(c.series)
+        clash = sorted(set(own) & (self.RESERVED | set(p.output_names))) or sorted(
+            {n for n in own if own.count(n) > 1})
+        if clash:
+            raise ParameterError(f"controller {c.name!r} names series {clash} that the loop or the plant already "
+                                 "gives (or twice); rename its diag_names / signal_names / series")
+        missing = sorted({n for parts in c.series.values() for n in parts} - set(tuple(c.diag_names) + tuple(c.signal_names)))
+        if missing:
+            raise ParameterError(f"controller {c.name!r}: series are made of its diag_names and signal_names; "
+                                 f"{missing} are neither")
         lag = self.options.tau > 0 if self.lag is None else bool(self.lag)
         noise = self.options.has_noise if self.noise is None else bool(self.noise)
         limits = _has_limits(self.options) if self.limits is None else bool(self.limits)
@@ -154,9 +158,10 @@ class ClosedLoop:
             object.__setattr__(self, name, value)
         sizes = {"NP": len(p.state_names), "NC": int(c.n_state), "NA": 2 if lag else 0,
                  "NU": len(p.input_names), "NPO": len(p.output_names), "ND": len(c.diag_names),
-                 "NM": len(p.measurement_names)}
+                 "NS": len(c.signal_names), "NM": len(p.measurement_names)}
         names = dict(sizes, plant_rhs=p.hot_rhs, plant_measure=p.hot_measure, plant_outputs=p.hot_outputs,
                      reference_eval=r.hot_eval, controller_law=c.hot_law, controller_initial=c.hot_initial,
+                     controller_signals=c.hot_signals,
                      terminal_guard=terminal.hot_guard, terminal_jump=terminal.hot_jump,
                      sense=_sense(p, noise), actuate=_actuate(p, lag, limits))
         object.__setattr__(self, "_names", names)
@@ -167,11 +172,11 @@ class ClosedLoop:
         object.__setattr__(self, "Args", type(args))
 
     # -- sizes and names --------------------------------------------------------------------------
-    @property
+    @functools.cached_property
     def sizes(self) -> dict[str, int]:
         return {k: v for k, v in self._names.items() if k.isupper()}
 
-    @property
+    @functools.cached_property
     def n_state(self) -> int:
         s = self.sizes
         return s["NP"] + s["NC"] + s["NA"]
@@ -180,21 +185,19 @@ class ClosedLoop:
     def n_discrete(self) -> int:
         return int(self.controller.n_discrete)
 
-    @property
+    @functools.cached_property
     def state_names(self) -> tuple[str, ...]:
         ctrl = tuple(f"xc{i + 1}" for i in range(self.sizes["NC"]))
         lag = tuple(f"{n}_applied" for n in self.plant.input_names) if self.lag else ()
         return tuple(self.plant.state_names) + ctrl + lag
 
-    @property
+    @functools.cached_property
     def output_names(self) -> tuple[str, ...]:
         """The columns of an output row (:meth:`outputs`); the measurement's are ``m:NAME``."""
-        if "_output_names" not in self.__dict__:
-            u = tuple(self.plant.input_names)
-            object.__setattr__(self, "_output_names", (
-                ("e1x", "e1y") + tuple(f"{n}_cmd" for n in u) + u + tuple(self.plant.output_names)
-                + tuple(self.controller.diag_names) + tuple(f"m:{n}" for n in self.plant.measurement_names)))
-        return self._output_names
+        u = tuple(self.plant.input_names)
+        return (("e1x", "e1y") + tuple(f"{n}_cmd" for n in u) + u + tuple(self.plant.output_names)
+                + tuple(self.controller.diag_names) + tuple(self.controller.signal_names)
+                + tuple(f"m:{n}" for n in self.plant.measurement_names))
 
     # -- the hot functions --------------------------------------------------------------------------
     @property
@@ -258,8 +261,9 @@ class ClosedLoop:
             raise ParameterError("a batch row must have the same kind of plant, controller and reference as the "
                                  "loop (only their parameters may change)")
         if options is not None:
-            for flag, on in (("lag", options.tau > 0), ("noise", options.has_noise), ("limits", _has_limits(options))):
-                if on and not getattr(self, flag):
+            for flag, on, built in (("lag", options.tau > 0, self.lag), ("noise", options.has_noise, self.noise),
+                                    ("limits", _has_limits(options), self.limits)):
+                if on and not built:
                     raise ParameterError(f"a run with {flag} needs a loop built with it: "
                                          f"compose(..., {flag}=True) (the loop has none)")
         return Args(**parts)
@@ -268,9 +272,14 @@ class ClosedLoop:
         """Structured records of the arguments: ``rows`` (from :meth:`args_for`), or ``n`` copies of :attr:`args`."""
         if rows is not None:
             return records(rows, self.Args)
-        if "_record" not in self.__dict__:
-            object.__setattr__(self, "_record", records([self.args], self.Args))
-        return np.repeat(self._record, n)
+        return np.repeat(self.record, n)
+
+    @functools.cached_property
+    def record(self) -> np.ndarray:
+        """The default arguments as one structured record (read-only: :meth:`records` gives copies)."""
+        rec = records([self.args], self.Args)
+        rec.flags.writeable = False
+        return rec
 
     def initial_state(self, x0) -> np.ndarray:
         """The loop's state: the plant's start, then zero controller and actuator states."""
@@ -283,11 +292,11 @@ class ClosedLoop:
         """The engine for this loop and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`)."""
         from ..solvers import engine
         from ..solvers.tableaux import TABLEAUX
-        if getattr(self.plant, "is_dae", False):
+        if self.plant.is_dae:
             raise ParameterError(f"the compiled engine integrates ODEs; plant {self.plant.name!r} is a DAE: run it "
                                  "with simulate(..., integrator=IdasIntegrator()), or use ConstrainedPlant (the "
                                  "same model (6) with lambda eliminated) on the engine")
-        if not getattr(self.reference, "compilable", True):
+        if not self.reference.compilable:
             raise ParameterError(f"the compiled engine cannot run reference {self.reference.name!r}: a Python "
                                  "callable cannot be compiled; give a closed-form family, a SplineReference or a "
                                  "NumbaReference, or use the SciPy path")
@@ -314,36 +323,50 @@ class ClosedLoop:
 
     # -- results ----------------------------------------------------------------------------------
     def result(self, t, X, CS, OUT, **run) -> Any:
-        """A :class:`~nhtrack.results.SimResult` from stored states, discrete states and output rows."""
+        """A :class:`~nhtrack.results.SimResult` from stored states, discrete states and output rows.
+
+        Every series is a view of ``X`` or ``OUT`` (the controller's signals are
+        output columns, computed by the compiled outputs kernel or its Python
+        twin), so the finiteness scan runs over these two arrays alone.
+        """
         from ..results import SimResult
-        signals = self.signals(X, CS, OUT)
+        return SimResult.finite(t=t, x=X, signals=self.signals(X, CS, OUT), state_names=self.state_names,
+                                sources={"x": X, "out": OUT}, source_columns={"out": self.output_names}, **run)
+
+    #: series names the loop gives; a controller's diagnostics and signals may not take them
+    RESERVED = frozenset({"q", "v", "e1", "ubar", "ubar_applied", "mode", "eta2", "lam", "constraint_error"})
+
+    @functools.cached_property
+    def _series_layout(self) -> dict[str, Any]:
+        """Each series' columns of an output row: a slice (a view), an index, or a list of indices."""
         names = self.output_names
-        sources = {"x": X, **{f"out:{n}": OUT[:, j] for j, n in enumerate(names)},
-                   **{k: v for k, v in signals.items() if k in self._derived}}
-        return SimResult.finite(t=t, x=X, signals=signals, state_names=self.state_names, sources=sources, **run)
+        col = {n: j for j, n in enumerate(names)}
+        s = self.sizes
+        nu, m0 = s["NU"], len(names) - s["NM"]               # the true measurement closes the row
+        nq, nv = len(self.plant.q_names), len(self.plant.v_names)
+        lay: dict[str, Any] = {"q": slice(m0, m0 + nq), "v": slice(m0 + nq, m0 + nq + nv), "e1": slice(0, 2),
+                               "ubar": slice(2, 2 + nu)}
+        if self.lag or self.limits:
+            lay["ubar_applied"] = slice(2 + nu, 2 + 2 * nu)
+        own = tuple(self.plant.output_names) + tuple(self.controller.diag_names) + tuple(self.controller.signal_names)
+        lay.update({n: col[n] for n in own})
+        if "lambda" in col:
+            lay["lam"] = col["lambda"]
+        if self.plant.constraint_output:
+            lay["constraint_error"] = col[self.plant.constraint_output]
+        for name, parts in self.controller.series.items():
+            j = [col[c] for c in parts]
+            lay[name] = slice(j[0], j[-1] + 1) if j == list(range(j[0], j[-1] + 1)) else j
+        lay.update({f"out:{n}": col[n] for n in names if not n.startswith("m:")})
+        return lay
 
     def signals(self, X: np.ndarray, CS: np.ndarray, OUT: np.ndarray) -> dict[str, np.ndarray]:
-        """The named series of a run: states seen as (q, v), outputs, and the controller's own signals."""
-        names = self.output_names
-        col = {n: OUT[:, j] for j, n in enumerate(names)}
-        nu = self.sizes["NU"]
-        u_cmd, u_app = OUT[:, 2:2 + nu], OUT[:, 2 + nu:2 + 2 * nu]
-        m0 = len(names) - self.sizes["NM"]                   # the true measurement closes the row
+        """The named series of a run: states seen as (q, v), outputs, the controller's diagnostics and signals."""
+        out = {k: OUT[:, j] for k, j in self._series_layout.items()}
         zero = np.zeros(X.shape[0])
-        nq, nv = len(getattr(self.plant, "q_names", "123")), len(getattr(self.plant, "v_names", "12"))
-        out: dict[str, np.ndarray] = {"q": OUT[:, m0:m0 + nq], "v": OUT[:, m0 + nq:m0 + nq + nv],
-                                      "e1": OUT[:, 0:2], "ubar": u_cmd, "eta2": col.get("eta2", zero),
-                                      "lam": col.get("lambda", zero),
-                                      "mode": (CS[:, 0] if CS.shape[1] else zero).astype(np.int64)}
-        constraint = getattr(self.plant, "constraint_output", None)
-        out["constraint_error"] = col[constraint] if constraint in col else zero
-        if self.lag or self.limits:
-            out["ubar_applied"] = u_app
-        diag = {n: col[n] for n in self.controller.diag_names}
-        derived = self.controller.signals(diag, u_cmd)
-        object.__setattr__(self, "_derived", tuple(derived))
-        out.update(derived)
-        out.update({f"out:{n}": col[n] for n in names if not n.startswith("m:")})
+        for k in ("eta2", "lam", "constraint_error"):
+            out.setdefault(k, zero)
+        out["mode"] = (CS[:, 0] if CS.shape[1] else zero).astype(np.int64)
         return out
 
     def replace(self, **changes: Any) -> ClosedLoop:

@@ -13,6 +13,7 @@ name                                        the component's hot function
 ``reference_eval(t, p)``                    ``(y1, y2, y1', y2', y1'', y2'', y1''', y2''')``
 ``controller_law(t, m, r, xc, cs, p)``      ``(u, xc', diagnostics)``: tuples of ``NU``, ``NC``, ``ND``
 ``controller_initial(p)``                   the initial discrete state ``cs``, a tuple of ``NCS``
+``controller_signals(diag, u, p)``          the controller's ``NS`` signals (output rows only)
 ``terminal_guard(t, m, r, cs, p)``          an event fires where it crosses zero from above
 ``terminal_jump(t, m, r, cs, p)``           the discrete state after the event
 ``sense(t, m, p)``                          the measurement with the sensors' noise
@@ -22,7 +23,7 @@ name                                        the component's hot function
 and the sizes ``NP``, ``NC``, ``NA`` (plant, controller and actuator states;
 ``NM`` the measurement's;
 the loop state is ``y = (plant, controller, actuator)``), ``NU``, ``NPO``,
-``ND`` and ``NOUT``. The loop's arguments ``a`` carry ``a.plant``,
+``ND``, ``NS`` and ``NOUT``. The loop's arguments ``a`` carry ``a.plant``,
 ``a.controller``, ``a.reference`` and ``a.options``.
 
 The same bound functions are the SciPy path's right-hand side, the CasADi
@@ -88,8 +89,8 @@ def loop_thrust_limit(a):
 
 
 def loop_outputs(t, y, cs, a, row):
-    """One output row: ``e1`` (true), commanded ``u``, applied ``u``, plant outputs, controller diagnostics,
-    the true measurement."""
+    """One output row: ``e1`` (true), commanded ``u``, applied ``u``, plant outputs, controller diagnostics
+    and signals, the true measurement."""
     x_true = plant_measure(y, a.plant)
     m = sense(t, x_true, a.options)
     r = reference_eval(t, a.reference)
@@ -107,8 +108,12 @@ def loop_outputs(t, y, cs, a, row):
     if ND > 0:
         for j in range(ND):
             row[2 + 2 * NU + NPO + j] = diag[j]
+    if NS > 0:
+        sig = controller_signals(diag, u, a.controller)
+        for j in range(NS):
+            row[2 + 2 * NU + NPO + ND + j] = sig[j]
     for j in range(NM):                                  # the true measurement (q, v, ...)
-        row[2 + 2 * NU + NPO + ND + j] = x_true[j]
+        row[2 + 2 * NU + NPO + ND + NS + j] = x_true[j]
 
 
 # These are compiled once and called by the stepper, not inlined at each of its call sites (the

@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .. import protocols
 from ..errors import ParameterError
 from ..structs import struct
 from ..validate import finite
@@ -95,7 +96,7 @@ def ref_spline(t, p):
     return a0, b0, a1, b1, a2, b2, a3, b3
 
 
-class Reference:
+class Reference(protocols.Reference):
     """A reference: a hot function ``hot_eval(t, p)`` of its parameters ``hot_params()``.
 
     ``evaluate(t)`` gives the 8 floats, ``__call__(t)`` four 2-arrays;

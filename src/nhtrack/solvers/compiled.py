@@ -13,7 +13,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -75,6 +75,15 @@ class EngineOptions:
         if self.rtol >= 1:
             raise ParameterError(f"EngineOptions.rtol must be < 1 (got {self.rtol}); it is a relative error")
 
+    solves_dae: ClassVar[bool] = False
+
+    def integrate(self, loop: ClosedLoop, x0, grid: np.ndarray, *, divergence_bound: float = 1e6,
+                  progress: bool = False, meta: dict[str, Any] | None = None) -> SimResult:
+        """One run on the compiled engine (the :class:`~nhtrack.protocols.Integrator` of :func:`nhtrack.simulate`)."""
+        res = run_compiled(loop, x0, grid, self.replace_bound(divergence_bound))
+        res.meta.update(meta or {})
+        return res
+
     def replace_bound(self, bound: float) -> EngineOptions:
         """These options with the divergence bound of :func:`nhtrack.simulate` (its own default is 1e6)."""
         return self if bound == self.bound else dataclasses.replace(self, bound=float(bound))
@@ -107,7 +116,7 @@ def run_compiled(loop: ClosedLoop, x0, grid: np.ndarray, options: EngineOptions 
     X = np.empty((M, y0.size))
     CS = np.zeros((M, loop.n_discrete))
     info = np.zeros(len(INFO_FIELDS))
-    rec = (loop.records() if a is None else loop.records([a]))[0]
+    rec = (loop.record if a is None else loop.records([a]))[0]
     n = int(k.integrate(y0, rec, grid, options.rtol, options.atol, options.h_max, int(options.max_steps),
                         options.bound, X, CS, info))
     OUT = np.empty((n, len(loop.output_names)))

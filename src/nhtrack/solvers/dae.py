@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy import optimize
@@ -67,6 +67,13 @@ class IdasIntegrator:
             if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"IdasIntegrator.{k} must be > 0 (got {v!r})")
 
+    solves_dae: ClassVar[bool] = True
+
+    def integrate(self, loop, x0, grid: np.ndarray, *, divergence_bound: float = 1e6, progress: bool = False,
+                  meta: dict[str, Any] | None = None) -> SimResult:
+        """One run by IDAS (the :class:`~nhtrack.protocols.Integrator` of :func:`nhtrack.simulate`)."""
+        return run_dae(loop, x0, grid, self, divergence_bound=divergence_bound, meta=meta)
+
     def options(self) -> dict[str, Any]:
         return {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": int(self.max_num_steps),
                 "calc_ic": True, "disable_internal_warnings": True}
@@ -105,12 +112,9 @@ def run_dae(loop, x0, grid: np.ndarray, integ: IdasIntegrator | None = None, *, 
     """Closed loop on a DAE plant (see :func:`nhtrack.simulate`, which calls this)."""
     from .scipy_ivp import _Run, _start_failure
     integ = integ or IdasIntegrator()
-    if not isinstance(integ, IdasIntegrator):
-        raise ParameterError("a DAE plant needs an IdasIntegrator (got "
-                             f"{type(integ).__name__}); pass integrator=IdasIntegrator(rtol, atol)")
     if loop.options != PlantOptions():
         raise ParameterError("plant options (limits, lag, noise, current) need an ODE plant, not the DAE plant")
-    if not getattr(loop.reference, "compilable", True):
+    if not loop.reference.compilable:
         raise ParameterError(f"the DAE path needs a closed-form reference (a family, a SplineReference or a "
                              f"NumbaReference); {loop.reference.name!r} is a Python callable, which CasADi "
                              "cannot trace")

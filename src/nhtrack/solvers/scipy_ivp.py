@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy import integrate, optimize
@@ -78,6 +78,13 @@ class ScipyIntegrator:
             raise ParameterError(f"ScipyIntegrator.rtol must be >= 1e-14 (got {self.rtol}); "
                                  "tighter tolerances are below double precision")
         integer("ScipyIntegrator", "max_steps", self.max_steps)
+
+    solves_dae: ClassVar[bool] = False
+
+    def integrate(self, loop, x0, grid: np.ndarray, *, divergence_bound: float = 1e6, progress: bool = False,
+                  meta: dict[str, Any] | None = None) -> SimResult:
+        """One run by this SciPy solver (the :class:`~nhtrack.protocols.Integrator` of :func:`nhtrack.simulate`)."""
+        return run_scipy(loop, x0, grid, self, divergence_bound=divergence_bound, progress=progress, meta=meta)
 
     def solver(self, fun, t0: float, x0: np.ndarray, t_bound: float):
         return _SOLVERS[self.method](fun, t0, x0, t_bound, rtol=self.rtol, atol=self.atol,

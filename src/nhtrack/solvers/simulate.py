@@ -15,12 +15,12 @@ import numpy as np
 
 from ..errors import ParameterError, SimulationError
 from ..loop.compose import ClosedLoop, compose
+from ..protocols import Integrator
 from ..references.user import as_reference
 from ..results import SimResult
-from .compiled import EngineOptions, run_compiled
-from .dae import IdasIntegrator, run_dae
+from .dae import IdasIntegrator
 from .grid import MAX_SAMPLES, check_grid, output_grid
-from .scipy_ivp import ScipyIntegrator, run_scipy
+from .scipy_ivp import ScipyIntegrator
 
 __all__ = ["simulate", "run"]
 
@@ -42,18 +42,16 @@ def run(loop: ClosedLoop, x0: Any, t_final: float | None = None, *, dt_out: floa
     if np.max(np.abs(y0)) > divergence_bound:
         raise ParameterError(f"x0 is beyond the divergence bound {divergence_bound:g} (max |x_i| = "
                              f"{np.max(np.abs(y0)):.3g}); start nearer, or raise divergence_bound")
-    is_dae = getattr(loop.plant, "is_dae", False)
+    is_dae = loop.plant.is_dae
     if integrator is None:
         integrator = IdasIntegrator() if is_dae else ScipyIntegrator()
-    if is_dae:
-        res = run_dae(loop, x0, grid, integrator, divergence_bound=divergence_bound, meta=meta)
-    elif isinstance(integrator, EngineOptions):
-        res = run_compiled(loop, x0, grid, integrator.replace_bound(divergence_bound))
-    elif isinstance(integrator, ScipyIntegrator):
-        res = run_scipy(loop, x0, grid, integrator, divergence_bound=divergence_bound, progress=progress, meta=meta)
-    else:
+    if is_dae and not (isinstance(integrator, Integrator) and integrator.solves_dae):
+        raise ParameterError("a DAE plant needs an IdasIntegrator (got "
+                             f"{type(integrator).__name__}); pass integrator=IdasIntegrator(rtol, atol)")
+    if not is_dae and not (isinstance(integrator, Integrator) and not integrator.solves_dae):
         raise ParameterError(f"plant {loop.plant.name!r} is an ODE: pass a ScipyIntegrator or EngineOptions "
                              f"(got {type(integrator).__name__})")
+    res = integrator.integrate(loop, x0, grid, divergence_bound=divergence_bound, progress=progress, meta=meta)
     if raise_on_failure and not res.ok:
         raise SimulationError(f"{res.status.name}: {res.message}")
     return res

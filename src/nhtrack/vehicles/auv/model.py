@@ -30,7 +30,7 @@ from __future__ import annotations
 from math import atan2, cos, hypot, sin  # noqa: F401  (rebound by the symbolic backends)
 
 __all__ = ["body_force", "reaction_force", "constrained_rhs", "dae_rhs", "dae_residual", "reduced_rhs",
-           "projected_drift", "feedback_linearization", "thrust_allocation", "unconstrained_rhs",
+           "projected_drift", "feedback_linearization", "thrust_allocation", "thrust_of_inputs", "unconstrained_rhs",
            "saturate_thrust", "auv_feedback", "reduced_plant_rhs", "reduced_measure", "reduced_outputs",
            "constrained_plant_rhs", "body_measure", "constrained_outputs", "unconstrained_plant_rhs",
            "unconstrained_outputs"]
@@ -131,6 +131,11 @@ def thrust_allocation(ubar1, ubar2):
     as 0 there (docs/paper-notes.md §13).
     """
     return hypot(ubar1, ubar2), atan2(ubar2, ubar1)
+
+
+def thrust_of_inputs(u):
+    """:func:`thrust_allocation` of the input tuple ``u = (ubar1, ubar2)``: the model's ``hot_physical``."""
+    return thrust_allocation(u[0], u[1])
 
 
 def unconstrained_rhs(q3, eta1, eta2, eta3, ubar1, ubar2, p):

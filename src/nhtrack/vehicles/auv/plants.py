@@ -31,6 +31,7 @@ import numpy as np
 
 from ...backend import rebind
 from ...errors import ParameterError
+from ...protocols import Plant, VehicleModel
 from ...structs import struct
 from ...validate import finite
 from . import model
@@ -58,7 +59,7 @@ def as_state(x0, n: int, what: str) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class AUVModel:
+class AUVModel(VehicleModel):
     """The controller's model of the AUV: (22) with its own parameters, and the thrust allocation (8)."""
 
     params: AUVParams = field(default_factory=AUVParams)
@@ -66,6 +67,7 @@ class AUVModel:
     input_names: ClassVar[tuple[str, ...]] = ("ubar1", "ubar2")
     requires: ClassVar[tuple[str, ...]] = MEASUREMENT
     hot_feedback = staticmethod(model.auv_feedback)
+    hot_physical = staticmethod(model.thrust_of_inputs)
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, AUVParams):
@@ -74,21 +76,14 @@ class AUVModel:
     def hot_params(self):
         return self.params.hot()
 
-    @staticmethod
-    def physical(ubar: np.ndarray) -> np.ndarray:
-        """``(u1, u2)`` of (8): thrust magnitude and angle (0 where ubar = 0, docs/paper-notes.md §13).
-
-        A magnitude beyond the largest float is inf, without a warning: the result reports it by name.
-        """
-        with np.errstate(over="ignore"):
-            return np.column_stack([np.hypot(ubar[:, 0], ubar[:, 1]), np.arctan2(ubar[:, 1], ubar[:, 0])])
-
 
 @dataclass(frozen=True)
-class _AUVPlant:
+class _AUVPlant(Plant):
     params: AUVParams = field(default_factory=AUVParams)
     input_names: ClassVar[tuple[str, ...]] = ("ubar1", "ubar2")
     measurement_names: ClassVar[tuple[str, ...]] = MEASUREMENT
+    q_names: ClassVar[tuple[str, ...]] = ("q1", "q2", "q3")
+    v_names: ClassVar[tuple[str, ...]] = ("v1", "v2")
     output_names: ClassVar[tuple[str, ...]] = ("eta2", "lambda")
     constraint_output: ClassVar[str] = "eta2"
     unicycle: ClassVar[bool] = True

@@ -30,12 +30,12 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from ...cachedir import cache_dir, load_generated
 from ...errors import ParameterError
+from ...protocols import VehicleModel
 from ...structs import struct
 from ...validate import finite
 from .reduction import ReducedModel, reduce
@@ -175,7 +175,7 @@ def _param_vector(model: CompiledModel, params: Any) -> tuple[float, ...]:
 
 
 @dataclass(frozen=True)
-class BoundModel:
+class BoundModel(VehicleModel):
     """A compiled model with parameter values: a vehicle model for the controllers of Section 5.
 
     It is the :class:`nhtrack.protocols.VehicleModel` of a generated system:
@@ -206,11 +206,6 @@ class BoundModel:
 
     def hot_params(self):
         return self.p
-
-    @staticmethod
-    def physical(u: np.ndarray) -> np.ndarray:
-        """The system's own inputs (no thrust allocation)."""
-        return u
 
 
 def compile_model(red: ReducedModel, params: tuple[sp.Symbol, ...] | None = None) -> CompiledModel:
