@@ -69,3 +69,34 @@ def test_an_edited_nhtrack_module_is_recompiled(tmp_path):
     after = run()
     assert after["digest"] != first["digest"]
     assert after["t_switch"] < first["t_switch"] - 1.0                  # switching at |e1| = 0.1 m, not 0.01 m
+
+
+DETERMINISM = textwrap.dedent("""
+    import hashlib, json
+    import numpy as np
+    from nhtrack import CircleReference, GeometricController, ReducedPlant, compose, simulate_batch, simulate_fast
+    loop = compose(ReducedPlant(), GeometricController(), CircleReference())
+    x0 = np.zeros((4, 5))
+    x0[:, 2] = (-2.5, -1.0, 0.5, 3.0)
+    b = simulate_batch(loop, x0, 6.0, dt_out=0.1)
+    s = [simulate_fast(ReducedPlant(), GeometricController(), CircleReference(), x, 6.0, dt_out=0.1).x for x in x0]
+    print(json.dumps({"batch": hashlib.sha1(b.X.tobytes()).hexdigest(),
+                      "single": hashlib.sha1(np.stack(s).tobytes()).hexdigest(),
+                      "rows_are_single_runs": all(np.array_equal(b.X[i], s[i]) for i in range(4))}))
+""")
+
+
+def test_compiled_fresh_and_loaded_from_the_cache_give_the_same_bits(tmp_path):
+    """A process that compiles and one that loads numba's cache run the same machine code: same bits, and a
+    batch row is its single run in both. (With fast-math "contract" and "nsz", the cached batch differed.)"""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), NHTRACK_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=str(SRC))
+    runs = []
+    for _ in range(2):                                   # cold (compiles, writes the cache), then warm (loads it)
+        out = subprocess.run([sys.executable, "-c", DETERMINISM], env=env, capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr[-2000:]
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    cold, warm = runs
+    assert cold["rows_are_single_runs"] and warm["rows_are_single_runs"]
+    assert cold == warm

@@ -133,7 +133,7 @@ def test_default_options_leave_the_ideal_plant_bitwise():
     # (within one compiled loop, the other row's lag states and options leave it alone, bitwise)
     c = simulate_batch(shaped, x0, 5.0, args=[shaped.args_for(options=PlantOptions())] * 2)
     assert np.array_equal(c.X[0], b.X[0])
-    # and, compiled without fast-math (backend.FASTMATH), equal to the ideal loop's run bit for bit
+    # and, compiled in IEEE arithmetic (backend.FASTMATH), the ideal loop's run bit for bit
     assert np.array_equal(a.X[0], b.X[0, :, :6]), np.abs(a.X[0] - b.X[0, :, :6]).max()
 
 

@@ -255,11 +255,13 @@ def digest(func: Callable[..., Any]) -> str:
 
 
 # -- numba ----------------------------------------------------------------------------------------
-#: LLVM fast-math flags of the compiled code: none. IEEE arithmetic makes a
-#: compiled run depend only on its inputs, not on what else was compiled into the
-#: same loop (with "contract"/"reassoc", a loop built with inactive lag, noise or
-#: limits code differed from the ideal loop by ~3e-14, and results moved between
-#: recompiles); the flags bought no measurable speed (benchmarks/bench_engine.py).
+#: LLVM fast-math flags of the compiled code: none, IEEE arithmetic. Fast-math
+#: took 7-9 % off the kernel (contract + arcp + nsz: 139 -> 127 us on the default
+#: circle) but cost determinism: with "contract" and "nsz" together (and with
+#: the four flags 0.1 used), a batch *loaded from numba's cache* was not bitwise
+#: its single run, nor the batch compiled fresh (tests/test_cache.py checks it
+#: across processes), and a loop with inactive lag/noise/limits code differed
+#: from the ideal loop by ~3e-14. IEEE gives the same bits on every path.
 FASTMATH: set[str] = set()
 
 _JIT: dict[tuple[str, bool, bool], Any] = {}

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterator, Mapping, MutableMapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -16,7 +17,7 @@ import numpy as np
 from .fileio import atomic_write
 from .solvers.status import STATUS_TEXT, Status
 
-__all__ = ["Status", "SimResult", "BatchResult", "CSV_COLUMNS", "TrackingVerdict", "DEFAULT_TRACKING_TOL"]
+__all__ = ["Status", "SimResult", "BatchResult", "Series", "CSV_COLUMNS", "TrackingVerdict", "DEFAULT_TRACKING_TOL"]
 
 #: Exact column order of :meth:`SimResult.to_csv` for the AUV under the geometric law (relied upon by tools).
 CSV_COLUMNS = ("t", "q1", "q2", "q3", "v1", "v2", "eta2", "e1x", "e1y", "uhat1", "uhat2",
@@ -45,6 +46,48 @@ class TrackingVerdict(NamedTuple):
                     f"(settled at t = {self.settling_time:.4g} s)")
         return f"NOT converged: final |e1| = {self.final_e1:.3g} m (tolerance {self.tol:g} m)"
 
+
+
+class Series(MutableMapping):
+    """The named series of a run: columns of its output rows, each a view made when first read.
+
+    ``layout`` maps a name to its columns of ``rows`` (an index, a slice or a
+    list); ``own`` holds series of their own (and whatever is assigned).
+    Building it costs nothing per series, which matters for a 0.2 ms run.
+    """
+
+    __slots__ = ("_rows", "_layout", "_own")
+
+    def __init__(self, rows: np.ndarray, layout: Mapping[str, Any], own: dict[str, np.ndarray]) -> None:
+        self._rows, self._layout, self._own = rows, layout, own
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        own = self._own
+        if name not in own:
+            own[name] = self._rows[:, self._layout[name]]
+        return own[name]
+
+    def __setitem__(self, name: str, value: np.ndarray) -> None:
+        self._own[name] = value
+
+    def __delitem__(self, name: str) -> None:
+        raise TypeError("a run's series are read-only views of its output rows; assign to replace one")
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(dict.fromkeys([*self._layout, *self._own]))
+
+    def __len__(self) -> int:
+        return len(set(self._layout) | set(self._own))
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._own or name in self._layout
+
+    def __repr__(self) -> str:
+        return f"Series({sorted(self)})"
+
+    def head(self, n: int) -> Series:
+        """The first ``n`` samples of every series."""
+        return Series(self._rows[:n], self._layout, {k: v[:n] for k, v in self._own.items()})
 
 
 def _first_non_finite(series: dict[str, np.ndarray], n: int, columns: dict[str, tuple[str, ...]]):
@@ -80,7 +123,7 @@ class SimResult:
 
     t: np.ndarray
     x: np.ndarray
-    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    signals: MutableMapping[str, np.ndarray] = field(default_factory=dict)
     state_names: tuple[str, ...] = ()
     status: Status = Status.OK
     message: str = ""
@@ -122,8 +165,10 @@ class SimResult:
         first = _first_non_finite(series, n, source_columns or {})
         if first is not None:
             bad_at, bad_name = first
-            fields = dict(fields, t=t[:bad_at], x=fields["x"][:bad_at],
-                          signals={k: v[:bad_at] for k, v in fields.get("signals", {}).items()})
+            signals = fields.get("signals", {})
+            signals = (signals.head(bad_at) if isinstance(signals, Series)
+                       else {k: v[:bad_at] for k, v in signals.items()})
+            fields = dict(fields, t=t[:bad_at], x=fields["x"][:bad_at], signals=signals)
             if fields.get("status", Status.OK) == Status.OK:
                 state = bad_name in ("x", "q", "v") or bad_name.startswith("m:")
                 what = "the state" if state else "the control law"

@@ -360,14 +360,14 @@ class ClosedLoop:
         lay.update({f"out:{n}": col[n] for n in names if not n.startswith("m:")})
         return lay
 
-    def signals(self, X: np.ndarray, CS: np.ndarray, OUT: np.ndarray) -> dict[str, np.ndarray]:
+    def signals(self, X: np.ndarray, CS: np.ndarray, OUT: np.ndarray) -> Any:
         """The named series of a run: states seen as (q, v), outputs, the controller's diagnostics and signals."""
-        out = {k: OUT[:, j] for k, j in self._series_layout.items()}
+        from ..results import Series
+        layout = self._series_layout
         zero = np.zeros(X.shape[0])
-        for k in ("eta2", "lam", "constraint_error"):
-            out.setdefault(k, zero)
-        out["mode"] = (CS[:, 0] if CS.shape[1] else zero).astype(np.int64)
-        return out
+        own = {k: zero for k in ("eta2", "lam", "constraint_error") if k not in layout}
+        own["mode"] = (CS[:, 0] if CS.shape[1] else zero).astype(np.int64)
+        return Series(OUT, layout, own)
 
     def replace(self, **changes: Any) -> ClosedLoop:
         return dataclasses.replace(self, **changes)
