@@ -7,8 +7,6 @@ repository.
 import re
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_NOTES = ROOT / "docs" / "paper-notes.md"
 SECTION = re.compile(r"^## §(\d+)\. \S.*$", flags=re.M)

@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from nhtrack import DEFAULT_GAINS, AUVParams, GeometricController, NoTerminal, TerminalHold, fileio
+from nhtrack import DEFAULT_GAINS, AUVParams, GeometricController, NoTerminal, TerminalHold
 from nhtrack.app.plots import U2_MASK_BELOW
 from nhtrack.app.reproduce import MISMATCH, _run, paper_figures
+from tests.support import recording_atomic_write
 
 
 @pytest.fixture(scope="module")
@@ -109,24 +110,13 @@ def test_fig5b_shows_the_mismatch_steady_error_beside_the_exact_model(figs):
     assert exact.get_ydata()[-1] < 1e-6
 
 
-def _recording_atomic_write(monkeypatch, *modules):
-    seen = []
-    real = fileio.atomic_write
-
-    def rec(path, mode="w", **kw):
-        seen.append((str(path), mode))
-        return real(path, mode, **kw)
-
-    for mod in modules:
-        monkeypatch.setattr(mod, "atomic_write", rec)
-    return seen
 
 
 def test_reproduce_writes_every_file_atomically(tmp_path, monkeypatch, runs):
     """Every file in the output directory came through atomic_write (simulations stubbed: no second run)."""
     import nhtrack.app.plots
     import nhtrack.app.reproduce as rp
-    seen = _recording_atomic_write(monkeypatch, nhtrack.app.plots, rp)
+    seen = recording_atomic_write(monkeypatch, nhtrack.app.plots, rp)
     stub = {"point": runs["point"], "point_hold": runs["point"], "point_hold_60": runs["point_hold_60"],
             "circle": runs["circle"], "circle_mismatch": runs["circle_mismatch"],
             "point_fast": runs["point"], "point_fast_hold": runs["point"]}

@@ -6,8 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
-from nhtrack import fileio
 from nhtrack.app.plots import fig_study, save_png
+from tests.support import recording_atomic_write
 
 
 def test_save_png_is_atomic(tmp_path, monkeypatch):
@@ -33,23 +33,12 @@ def test_save_png_is_atomic(tmp_path, monkeypatch):
     assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def _recording_atomic_write(monkeypatch, *modules):
-    seen = []
-    real = fileio.atomic_write
-
-    def rec(path, mode="w", **kw):
-        seen.append((str(path), mode))
-        return real(path, mode, **kw)
-
-    for mod in modules:
-        monkeypatch.setattr(mod, "atomic_write", rec, raising=False)
-    return seen
 
 
 def test_study_figures_are_written_atomically(tmp_path, monkeypatch):
     import nhtrack.app.plots
     import nhtrack.studies.runner as study
-    seen = _recording_atomic_write(monkeypatch, nhtrack.app.plots, study)    # wherever the writing is done
+    seen = recording_atomic_write(monkeypatch, nhtrack.app.plots, study, raising=False)  # wherever the writing is done
     n = 12
     res = types.SimpleNamespace(
         spec=types.SimpleNamespace(name="s", plots=({"type": "histogram", "metric": "rms_e1"},

@@ -16,25 +16,13 @@ from nhtrack.app.cli import main  # noqa: E402
 from nhtrack.studies.runner import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
 from nhtrack.studies.spec import StudySpec  # noqa: E402
 from nhtrack.errors import ConfigError, ParameterError  # noqa: E402
+from tests.support import listing, one_line, tiny  # noqa: E402
 
 
-def tiny(**over):
-    d = {"study": {"name": "tiny", "design": "grid", "t_final": 2.0, "dt_out": 0.1, "chunk": 2},
-         "scenario": {"reference": "circle"},
-         "vary": {"x0.theta0": {"values": [-1.0, 0.0, 1.0]}}}
-    for k, v in over.items():
-        d[k] = {**d.get(k, {}), **v} if isinstance(v, dict) and k != "vary" else v
-    return d
 
 
-def listing(d: Path) -> list[str]:
-    return sorted(str(p.relative_to(d)) for p in d.rglob("*"))
 
 
-def one_line(e) -> str:
-    s = str(e.value if hasattr(e, "value") else e)
-    assert "\n" not in s, s
-    return s
 
 
 def old_digest(raw) -> str:

@@ -2,7 +2,6 @@
 and one-line errors naming the key for non-finite and wrongly typed values."""
 import time
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,25 +10,13 @@ import nhtrack.studies.spec as spec_mod
 from nhtrack.app.cli import main
 from nhtrack.studies.spec import StudySpec, design, run_inputs
 from nhtrack.errors import ConfigError
+from tests.support import listing, one_line, tiny
 
 
-def tiny(**over):
-    d = {"study": {"name": "tiny", "design": "grid", "t_final": 2.0, "dt_out": 0.1, "chunk": 2},
-         "scenario": {"reference": "circle"},
-         "vary": {"x0.theta0": {"values": [-1.0, 0.0, 1.0]}}}
-    for k, v in over.items():
-        d[k] = {**d.get(k, {}), **v} if isinstance(v, dict) and k != "vary" else v
-    return d
 
 
-def listing(d: Path) -> list[str]:
-    return sorted(str(p.relative_to(d)) for p in d.rglob("*"))
 
 
-def one_line(e) -> str:
-    s = str(e.value if hasattr(e, "value") else e)
-    assert "\n" not in s, s
-    return s
 
 
 def test_a_huge_grid_is_refused_by_its_exact_size_in_one_line():

@@ -162,16 +162,13 @@ class PointReference(Reference):
     point: tuple[float, float] = (5.0, -5.0)
     is_constant: ClassVar[bool] = True
     name: ClassVar[str] = "point"
+    hot_eval = staticmethod(ref_point)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", _vec("PointReference.point", self.point, 2))
 
     def hot_params(self):
         return PointHot(*self.point)
-
-    @property
-    def hot_eval(self):
-        return ref_point
 
 
 @dataclass(frozen=True)
@@ -183,6 +180,7 @@ class CircleReference(Reference):
     omega: float = 1.0
     phase: float = 0.0
     name: ClassVar[str] = "circle"
+    hot_eval = staticmethod(ref_circle)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec("CircleReference.center", self.center, 2))
@@ -192,10 +190,6 @@ class CircleReference(Reference):
 
     def hot_params(self):
         return CircleHot(*self.center, self.radius, self.omega, self.phase)
-
-    @property
-    def hot_eval(self):
-        return ref_circle
 
 
 @dataclass(frozen=True)
@@ -207,6 +201,7 @@ class LemniscateReference(Reference):
     omega: float = 0.5
     phase: float = 0.0
     name: ClassVar[str] = "lemniscate"
+    hot_eval = staticmethod(ref_lemniscate)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec("LemniscateReference.center", self.center, 2))
@@ -216,10 +211,6 @@ class LemniscateReference(Reference):
 
     def hot_params(self):
         return LemniscateHot(*self.center, self.a, self.omega, self.phase)
-
-    @property
-    def hot_eval(self):
-        return ref_lemniscate
 
 
 @dataclass(frozen=True, eq=False)
