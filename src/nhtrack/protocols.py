@@ -29,7 +29,8 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["Plant", "Controller", "Reference", "TerminalPolicy", "VehicleModel", "Integrator", "check",
+__all__ = ["Plant", "Controller", "StartsFromMeasurement", "Reference", "TerminalPolicy", "VehicleModel", "Integrator",
+           "check",
            "no_signals", "own_inputs"]
 
 
@@ -163,6 +164,17 @@ class Controller(Protocol):
     def hot_params(self) -> Any: ...
 
     def initial_state(self) -> np.ndarray: ...
+
+
+@runtime_checkable
+class StartsFromMeasurement(Protocol):
+    """A controller whose states start from the first measurement (an observer's estimate of the position).
+
+    The loop calls ``initial_state_from(m0)`` with the plant's measurement at
+    ``x0`` (without noise) instead of :meth:`Controller.initial_state`.
+    """
+
+    def initial_state_from(self, m0: tuple) -> np.ndarray: ...
 
 
 @runtime_checkable

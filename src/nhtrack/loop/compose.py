@@ -39,7 +39,7 @@ import numpy as np
 
 from ..backend import bind_used, digest, jit, rebind
 from ..errors import ParameterError
-from ..protocols import Controller, Plant, Reference, TerminalPolicy, check
+from ..protocols import Controller, Plant, Reference, StartsFromMeasurement, TerminalPolicy, check
 from ..structs import compound, records
 from . import actuators, hot
 from .options import PlantOptions
@@ -291,9 +291,16 @@ class ClosedLoop:
         return rec
 
     def initial_state(self, x0) -> np.ndarray:
-        """The loop's state: the plant's start, then zero controller and actuator states."""
+        """The loop's state: the plant's start, the controller's (from the first measurement for a
+        :class:`~nhtrack.protocols.StartsFromMeasurement`), then zero actuator states."""
         x = self.plant.initial_state(x0)
-        xc = np.asarray(self.controller.initial_state(), dtype=float) if self.sizes["NC"] else np.zeros(0)
+        if not self.sizes["NC"]:
+            xc = np.zeros(0)
+        elif isinstance(self.controller, StartsFromMeasurement):
+            m0 = tuple(float(v) for v in self.plant.hot_measure(tuple(x), self.plant.hot_params()))
+            xc = np.asarray(self.controller.initial_state_from(m0), dtype=float)
+        else:
+            xc = np.asarray(self.controller.initial_state(), dtype=float)
         return np.concatenate([x, xc, np.zeros(self.sizes["NA"])])
 
     # -- the compiled engine ----------------------------------------------------------------------

@@ -1,0 +1,98 @@
+"""A current observer: the estimate of a constant, irrotational ocean current that the robust laws use.
+
+The plant's velocity states are relative to the water, and a current ``c`` adds
+to the inertial position: ``q' = R(q3) eta + c`` (:mod:`nhtrack.loop.hot`). The
+position is measured, and so is ``eta``, so the observer (docs/robust.md §1)
+
+    q_hat' = R(q3) (eta1, eta2) + c_hat + l_q (q - q_hat),    c_hat' = l_c (q - q_hat)
+
+has, for a constant ``c``, the linear error dynamics ``q~' = -l_q q~ - c~``,
+``c~' = l_c q~`` (``q~ = q - q_hat``, ``c~ = c_hat - c``): with
+``l_q = 2 omega``, ``l_c = omega^2`` a double pole at ``-omega``, and
+``V = l_c |q~|^2 / 2 + |c~|^2 / 2`` has ``V' = -l_c l_q |q~|^2``. It starts at
+the measured position, so ``q~(0) = 0``, and it is independent of the tracking
+error: a large start error does not wind it up. Each component of ``c_hat``
+stays in ``[-c_max, c_max]`` (:func:`projected_rate`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import cos, sin  # noqa: F401  (rebound by the symbolic backends)
+
+from ..backend import fmax  # noqa: F401  (hot math name)
+from ..errors import ParameterError
+from ..structs import struct
+from ..validate import positive
+
+__all__ = ["CurrentObserver", "ObserverHot", "current_observer", "projected_rate", "unit_clip"]
+
+#: the observer as the hot laws read it: its gains, the bound of c_hat and the projection's layer [m/s]
+ObserverHot = struct("ObserverHot", ("l_q", "l_c", "c_max", "layer"))
+
+
+def unit_clip(x):
+    """``x`` clipped to [0, 1] (branch-free on the symbolic backends)."""
+    return fmax(0.0, -fmax(-x, -1.0))
+
+
+def projected_rate(x, rate, lo, hi, layer):
+    """A smooth projection: ``rate``, with its outward part faded to 0 over the ``layer`` inside [lo, hi].
+
+    Continuous in ``x`` and ``rate``. An estimate that starts in [lo, hi] stays
+    there; if the true value lies in ``[lo + layer, hi - layer]``, the estimate
+    error times ``(projected - rate)`` is never positive, so the projection
+    only adds a term ``<= 0`` to a gradient law's Lyapunov derivative.
+    """
+    up = unit_clip((x - (hi - layer)) / layer)
+    down = unit_clip(((lo + layer) - x) / layer)
+    return rate - up * fmax(rate, 0.0) + down * fmax(-rate, 0.0)
+
+
+def current_observer(m, qh1, qh2, ch1, ch2, o):
+    """The observer's rates and the estimate's derivatives: ``(q_hat1', q_hat2', c_hat1', c_hat2', c_hat1'',
+    c_hat2'')`` on a measurement ``m = (q1, q2, q3, v1, v2, eta2)``.
+
+    ``c_hat''`` is the certainty-equivalent ``-l_q c_hat'`` (exact once ``c~ = 0``).
+    """
+    c, s = cos(m[2]), sin(m[2])
+    qt1, qt2 = m[0] - qh1, m[1] - qh2
+    qhd1 = m[3] * c - m[5] * s + ch1 + o.l_q * qt1
+    qhd2 = m[3] * s + m[5] * c + ch2 + o.l_q * qt2
+    cd1 = projected_rate(ch1, o.l_c * qt1, -o.c_max, o.c_max, o.layer)
+    cd2 = projected_rate(ch2, o.l_c * qt2, -o.c_max, o.c_max, o.layer)
+    return qhd1, qhd2, cd1, cd2, -o.l_q * cd1, -o.l_q * cd2
+
+
+@dataclass(frozen=True)
+class CurrentObserver:
+    """The current observer's rate and bound.
+
+    Parameters
+    ----------
+    omega : float
+        Rate [1/s] of the observer: its error has a double pole at ``-omega``.
+    c_max : float
+        Bound [m/s] of each component of the estimate (anti-windup).
+    layer : float
+        The projection's boundary layer, a fraction of ``c_max`` in (0, 1).
+
+    Examples
+    --------
+    >>> CurrentObserver().hot()
+    ObserverHot(l_q=4.0, l_c=4.0, c_max=2.0, layer=0.2)
+    """
+
+    omega: float = 2.0
+    c_max: float = 2.0
+    layer: float = 0.1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "omega", positive("CurrentObserver", "omega", self.omega, "pass a rate in 1/s"))
+        object.__setattr__(self, "c_max", positive("CurrentObserver", "c_max", self.c_max, "pass a bound in m/s"))
+        object.__setattr__(self, "layer", positive("CurrentObserver", "layer", self.layer, "pass a fraction in (0, 1)"))
+        if not self.layer < 1.0:
+            raise ParameterError(f"CurrentObserver.layer must be < 1 (got {self.layer}); it is a fraction of c_max")
+
+    def hot(self):
+        """The :data:`ObserverHot` struct."""
+        return ObserverHot(2.0 * self.omega, self.omega ** 2, self.c_max, self.layer * self.c_max)
