@@ -21,10 +21,11 @@ Examples
 >>> CONTROLLERS.create("pid")
 Traceback (most recent call last):
 ...
-nhtrack.errors.ParameterError: unknown controller 'pid'; registered: backstepping, dfl, geometric, kanayama, nmpc, samson
+nhtrack.errors.ParameterError: unknown controller 'pid'; registered: backstepping, dfl, geometric, kanayama, nmpc, robust, samson, sideslip
 """
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
@@ -33,7 +34,10 @@ from typing import Any
 from .control.baselines import BacksteppingController, DFLController, KanayamaController, SamsonController
 from .control.gains import DEFAULT_GAINS
 from .control.geometric import GeometricController
+from .control.current import CurrentObserver
 from .control.nmpc import NMPCController
+from .control.robust import Adaptation, RobustController
+from .control.sideslip import SideslipController
 from .control.terminal import NoTerminal
 from .errors import ParameterError
 from .references.families import CircleReference, LemniscateReference, PointReference, SquareReference
@@ -149,11 +153,49 @@ def _refuse_geometric_options(cls, gains, terminal) -> None:
 
 
 def _baseline(cls):
-    def factory(gains=None, model=None, terminal=None):
+    def factory(gains=None, model=None, terminal=None, reference=None, **fields):
         _refuse_geometric_options(cls, gains, terminal)
-        return cls() if model is None else cls(model=model)
+        _known_fields(cls, fields, cls.gain_names())
+        return cls(**fields) if model is None else cls(model=model, **fields)
     factory.__doc__ = (cls.__doc__ or "").strip().split("\n")[0]
     return factory
+
+
+def _known_fields(cls, given, names) -> None:
+    """Refuse, in one line, a keyword (a ``[controller]`` key) that ``cls`` does not take."""
+    unknown = sorted(k for k in given if k not in names)
+    if unknown:
+        raise ParameterError(f"the {cls.name} controller takes no {', '.join(map(repr, unknown))}; its options "
+                             f"([controller] keys) are {', '.join(names)}")
+
+
+def _part(cls, value, what: str):
+    """An options object (``CurrentObserver``, ``Adaptation``) from itself or from a table of its fields."""
+    if value is None or isinstance(value, cls):
+        return cls() if value is None else value
+    if not isinstance(value, Mapping):
+        raise ParameterError(f"{what} must be a table of {cls.__name__} fields (got {type(value).__name__})")
+    names = tuple(f.name for f in dataclasses.fields(cls))
+    unknown = sorted(k for k in value if k not in names)
+    if unknown:
+        raise ParameterError(f"{what} has no {', '.join(map(repr, unknown))}; its keys are {', '.join(names)}")
+    return cls(**value)
+
+
+def _robust(gains=None, model=None, terminal=None, observer=None, adaptation=None, c0=(0.0, 0.0)):
+    """The paper's law with a current observer and adaptive drags (docs/robust.md)."""
+    kw = {k: v for k, v in (("gains", gains), ("model", model), ("terminal", terminal)) if v is not None}
+    return RobustController(observer=_part(CurrentObserver, observer, "[controller.observer]"),
+                            adaptation=_part(Adaptation, adaptation, "[controller.adaptation]"), c0=c0, **kw)
+
+
+def _sideslip(gains=None, model=None, terminal=None, reference=None, observer=None, **fields):
+    """Hand-position feedback linearization of the AUV with sway (docs/robust.md)."""
+    _refuse_geometric_options(SideslipController, gains, terminal)
+    _known_fields(SideslipController, fields, ("eps", "p1", "p2", "observer"))
+    obs = _part(CurrentObserver, observer, "[controller.observer]")
+    return SideslipController(observer=obs, **fields) if model is None else SideslipController(
+        observer=obs, model=model, **fields)
 
 
 def _nmpc(gains=None, model=None, terminal=None, reference=None):
@@ -175,6 +217,8 @@ register_controller("dfl", _baseline(DFLController), "dynamic feedback lineariza
 register_controller("nmpc", _nmpc, "NMPC: CasADi Opti + IPOPT on the RK4 reduced model (SciPy path; "
                     "needs nhtrack[dae])")
 register_controller("backstepping", _baseline(BacksteppingController), "backstepping (Jiang & Nijmeijer 1997)")
+register_controller("robust", _robust)
+register_controller("sideslip", _sideslip)
 register_reference("point", PointReference, "a constant point, the paper's (5, -5)")
 register_reference("circle", CircleReference, "a circle, the paper's (5 cos t, 5 sin t)")
 register_reference("lemniscate", LemniscateReference, "a figure-eight (lemniscate of Gerono)")

@@ -41,7 +41,7 @@ from ..solvers.grid import MAX_SAMPLES
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
 from ..solvers.simulate import simulate
 from ..validate import parse_floats
-from ..vehicles.auv.params import AUVParams, load_params_toml
+from ..vehicles.auv.params import AUVParams, read_params_file
 from .scenarios import SCENARIOS, get_scenario
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
@@ -163,8 +163,12 @@ def _add_simulate(sub) -> None:
                    help="reduced: (18), (20); constrained: (6) as an ODE, lambda eliminated; unconstrained: "
                         "sway only damped (no constraint); dae: (6) by IDAS (needs nhtrack[dae]); nhtrack list")
     s.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
-                   help="AUV parameters (plant and controller model), fields of AUVParams at top level or "
-                        "under [auv]")
+                   help="AUV parameters of the controller's model (and of the plant, unless --plant-params), "
+                        "fields of AUVParams at top level or under [auv]; a [controller] table gives the "
+                        "controller's own options (docs/robust.md)")
+    s.add_argument("--plant-params", type=Path, default=None, metavar="FILE.toml",
+                   help="the true vehicle's parameters (the plant), when they differ from the model's: a "
+                        "model-error run")
     s.add_argument("--terminal", choices=sorted(TERMINAL_POLICIES), default="none",
                    help="none = the law as printed; hold = nhtrack's terminal hold (points only)")
     s.add_argument("--terminal-tol", type=_number("--terminal-tol"), default=None, metavar="TOL",
@@ -341,10 +345,33 @@ def _terminal(a: argparse.Namespace):
     return TERMINAL_POLICIES[a.terminal]()
 
 
+def _plant_params(path: Path | None, model: AUVParams) -> AUVParams:
+    """The plant's parameters: ``--plant-params`` (without a [controller] table), else the model's."""
+    if path is None:
+        return model
+    params, table = read_params_file(path)
+    if table:
+        raise NhtrackError(f"--plant-params {path}: a [controller] table belongs in --params (the controller's "
+                           "file), not in the true vehicle's")
+    return params
+
+
+def _params_only(path: Path | None, command: str) -> AUVParams | None:
+    """``--params`` of a command that runs laws with their default options: a [controller] table is refused."""
+    if path is None:
+        return None
+    params, table = read_params_file(path)
+    if table:
+        raise NhtrackError(f"--params {path}: nhtrack {command} runs each law with its default options; a "
+                           "[controller] table is for nhtrack simulate")
+    return params
+
+
 def _cmd_simulate(a: argparse.Namespace) -> int:
     out = check_output_path(a.out, "--out")
     gains = Gains.parse(a.gains)
-    params = load_params_toml(a.params) if a.params else AUVParams()
+    params, options_table = read_params_file(a.params) if a.params else (AUVParams(), {})
+    plant_params = _plant_params(a.plant_params, params)
     if a.scenario:
         sc = get_scenario(a.scenario)
         ref, x0, t_final = sc.reference, sc.x0, sc.t_final
@@ -353,8 +380,9 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     if a.x0 is not None:
         x0 = parse_floats(a.x0, 5, "--x0")
     t_final = a.t_final or t_final
-    ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a), reference=ref)
-    plant = PLANTS.create(a.plant, params=params)
+    ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a), reference=ref,
+                              **options_table)
+    plant = PLANTS.create(a.plant, params=plant_params)
     options = _plant_options(a)
     is_dae = plant.is_dae
     if options is not None and is_dae:
@@ -391,7 +419,7 @@ def _write_rows(res: SimResult, out: Path) -> None:
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .reproduce import reproduce
     gains = Gains.parse(a.gains)
-    params = load_params_toml(a.params) if a.params else None
+    params = _params_only(a.params, "reproduce")
     t0 = time.perf_counter()
     with output_dir(a.out, "--out"):
         rep = reproduce(a.out, gains=gains, params=params)
@@ -403,7 +431,7 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
 
 def _cmd_compare(a: argparse.Namespace) -> int:
     from .compare import CompareSettings, compare, default_workers
-    params = load_params_toml(a.params) if a.params else AUVParams()
+    params = _params_only(a.params, "compare") or AUVParams()
     settings = CompareSettings(controllers=a.controllers, scenarios=a.scenarios, plant=a.plant, params=params,
                                mc_runs=a.mc_runs, mc_spread=a.mc_spread, mc_scenarios=a.mc_scenarios,
                                nmpc_mc_runs=a.nmpc_mc_runs, sway_factor=a.sway_factor, current=a.current,

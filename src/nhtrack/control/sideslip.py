@@ -147,8 +147,8 @@ class SideslipController(ModelledController, StartsFromMeasurement):
 
     def __post_init__(self) -> None:
         owner = "SideslipController"
-        object.__setattr__(self, "eps", positive(owner, "eps", self.eps, "the controlled point must be ahead of "
-                                                 "the centre of mass (eps > 0) for the heading to be stable"))
+        object.__setattr__(self, "eps", positive(owner, "eps", self.eps, "the controlled point must lie ahead of "
+                                                 "the centre of mass (docs/robust.md §4)"))
         for f in ("p1", "p2"):
             object.__setattr__(self, f, positive(owner, f, getattr(self, f), "pass a pole rate in 1/s"))
         if not isinstance(self.observer, CurrentObserver):

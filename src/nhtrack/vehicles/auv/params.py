@@ -18,7 +18,7 @@ from ...errors import ConfigError, ParameterError
 from ...structs import struct
 from ...validate import finite
 
-__all__ = ["AUVParams", "AUVHot", "load_params_toml"]
+__all__ = ["AUVParams", "AUVHot", "load_params_toml", "read_params_file"]
 
 DragSign = Literal["physical", "printed"]
 SwayCoriolis = Literal["printed", "standard"]
@@ -206,10 +206,20 @@ class AUVParams:
 
 
 def load_params_toml(path: str | Path) -> AUVParams:
-    """Read :class:`AUVParams` from a TOML file.
+    """Read :class:`AUVParams` from a TOML file (its ``[controller]`` table, if any, is ignored here).
 
     The keys are the field names of :class:`AUVParams`, at top level or in a
     table ``[auv]``.
+    """
+    return read_params_file(path)[0]
+
+
+def read_params_file(path: str | Path) -> tuple[AUVParams, dict[str, Any]]:
+    """Read a parameter file: the :class:`AUVParams` (top level or ``[auv]``) and the ``[controller]`` table.
+
+    The ``[controller]`` table holds the controller's own options (its gains,
+    ``[controller.observer]``, ``[controller.adaptation]``); it is ``{}``
+    when absent. The registry checks its keys against the controller chosen.
     """
     p = Path(path)
     try:
@@ -221,11 +231,14 @@ def load_params_toml(path: str | Path) -> AUVParams:
         raise ConfigError(f"params file {str(p)!r} cannot be read ({why}); pass a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"params file {str(p)!r} is not valid TOML: {exc}") from None
+    controller = data.pop("controller", {})
+    if not isinstance(controller, dict):
+        raise ConfigError(f"{p}: 'controller' must be a table ([controller]) of the controller's options")
     if "auv" in data:
         extra = set(data) - {"auv"}
         if extra:
-            raise ConfigError(f"{p}: unexpected top-level key {sorted(extra)[0]!r} beside [auv]")
+            raise ConfigError(f"{p}: unexpected top-level key {sorted(extra)[0]!r} beside [auv] and [controller]")
         data = data["auv"]
         if not isinstance(data, dict):
             raise ConfigError(f"{p}: 'auv' must be a table")
-    return AUVParams.from_mapping(data, source=str(p))
+    return AUVParams.from_mapping(data, source=str(p)), controller
