@@ -45,6 +45,12 @@ FILES = {
         notcallable = 3
     """),
     "importfail.py": "raise ImportError('no such thing')\n",
+    "ctl_unknown.toml": "[controller]\nfoo = 1\n",
+    "ctl_adapt.toml": "[controller.adaptation]\ngamma_r2 = -1.0\n",
+    "ctl_adapt_key.toml": "[controller.adaptation]\ngamma = 1.0\n",
+    "ctl_not_table.toml": "controller = 3\n",
+    "ctl_eps.toml": "[controller]\neps = 0.0\n",
+    "true_with_ctl.toml": "D_r = -2.0\n[controller]\neps = 0.1\n",
     "importexit.py": "import sys\nsys.exit(5)\n",
 }
 
@@ -125,6 +131,24 @@ SIMULATE = [
     ("controller without a name", CIRCLE + ["--controller"], 2, "--controller: expected one argument"),
     ("controller twice, one unknown", CIRCLE + ["--controller", "geometric", "--controller", "pid"], 2,
      "invalid choice: 'pid'"),
+    ("controller table, unknown key", CIRCLE + ["--controller", "robust", "--params", "ctl_unknown.toml"], 2,
+     "takes no 'foo'"),
+    ("controller table for the geometric law", CIRCLE + ["--params", "ctl_unknown.toml"], 2, "takes no 'foo'"),
+    ("adaptation gain negative", CIRCLE + ["--controller", "robust", "--params", "ctl_adapt.toml"], 2,
+     "Adaptation.gamma_r2"),
+    ("adaptation key unknown", CIRCLE + ["--controller", "robust", "--params", "ctl_adapt_key.toml"], 2,
+     "[controller.adaptation] has no 'gamma'"),
+    ("controller not a table", CIRCLE + ["--controller", "robust", "--params", "ctl_not_table.toml"], 2,
+     "must be a table ([controller])"),
+    ("sideslip eps zero", CIRCLE + ["--controller", "sideslip", "--params", "ctl_eps.toml"], 2,
+     "SideslipController.eps"),
+    ("sideslip with the geometric gains", CIRCLE + ["--controller", "sideslip", "--gains", "2,5,25,10"], 2,
+     "--gains"),
+    ("plant params missing", CIRCLE + ["--plant-params", "nope.toml"], 2, "not found"),
+    ("plant params with a controller table", CIRCLE + ["--plant-params", "true_with_ctl.toml"], 2,
+     "belongs in --params"),
+    ("plant params broken", CIRCLE + ["--plant-params", "broken.toml"], 2, "not valid TOML"),
+    ("plant params bad value", CIRCLE + ["--plant-params", "izz0.toml"], 2, "Izz"),
 ]
 
 # commands whose --out (or other path) is itself the bad input; (id, argv, exit code, needle)
@@ -151,6 +175,10 @@ PATHS = [
     ("list with an option", ["list", "--out", "x.csv"], 2, "unrecognized arguments: --out x.csv"),
     ("list with a simulate option", ["list", "--controller", "geometric"], 2, "unrecognized arguments"),
     ("compare without out", ["compare"], 2, "--out"),
+    ("compare with a controller table", ["compare", "--params", "ctl_eps.toml", "--out", "cmpx"], 2,
+     "for nhtrack simulate"),
+    ("reproduce with a controller table", ["reproduce", "--params", "ctl_eps.toml", "--out", "figx"], 2,
+     "for nhtrack simulate"),
     ("compare unknown controller", ["compare", "--controllers", "pid", "--out", "cmpx"], 2,
      "compare controllers: 'pid'"),
     ("compare unknown scenario", ["compare", "--scenarios", "circle,mars", "--out", "cmpx"], 2,

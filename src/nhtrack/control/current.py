@@ -43,8 +43,8 @@ def projected_rate(x, rate, lo, hi, layer):
     error times ``(projected - rate)`` is never positive, so the projection
     only adds a term ``<= 0`` to a gradient law's Lyapunov derivative.
     """
-    up = unit_clip((x - (hi - layer)) / layer)
-    down = unit_clip(((lo + layer) - x) / layer)
+    up = unit_clip((x - hi) / layer + 1.0)            # exactly 1 at x = hi: no outward rate at the bound
+    down = unit_clip((lo - x) / layer + 1.0)
     return rate - up * fmax(rate, 0.0) + down * fmax(-rate, 0.0)
 
 

@@ -22,7 +22,7 @@
   with ``z1 = v1 - v1r``, ``s = theta' + sin theta`` and
   ``h = (w x K1 (cos q3, sin q3)) / |w|^2`` (how a surge error reaches
   ``q3r''``). Then ``V_i' = -W - k2 z1^2 <= 0`` (W of (37)): checked
-  symbolically on this code by ``tests/test_robust.py``.
+  symbolically on this code by ``tests/test_robust_lyapunov.py``.
 
 Every estimate is kept in a box by a smooth projection
 (:func:`~nhtrack.control.current.projected_rate`), the anti-windup: inside the

@@ -21,6 +21,9 @@ A study is a TOML file (or a mapping of the same shape)::
     [engine]                   # EngineOptions
     rtol = 1e-7
 
+    [controller]               # the controller's own options (as in a params file; docs/robust.md)
+    adaptation = { gamma_r2 = 100.0 }
+
     [model]                    # the controller's model (AUVParams fields)
 
     [base]                     # fixed values of what is not varied
@@ -138,7 +141,7 @@ DIM_GROUPS = {"x0": X0_KEYS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "pl
               "options": tuple(OPTION_COLUMNS)}
 _INFINITE_OK = ("options.u_max",)    # no thrust limit
 
-_SECTIONS = ("study", "scenario", "engine", "model", "base", "vary", "plot")
+_SECTIONS = ("study", "scenario", "controller", "engine", "model", "base", "vary", "plot")
 _STUDY_KEYS = {"name": str, "description": str, "design": str, "n": int, "seed": int, "chunk": int,
                "t_final": float, "dt_out": float, "t_transient": float, "tol": float, "max_runs": int}
 _NOT_IN_DIGEST = ("description", "max_runs")     # they do not change any run
@@ -355,6 +358,7 @@ class StudySpec:
     plots: tuple[Mapping[str, Any], ...]
     description: str = ""
     max_runs: int = MAX_RUNS
+    controller_options: Mapping[str, Any] = field(default_factory=dict)
 
     # -- construction ---------------------------------------------------------------
     @classmethod
@@ -452,15 +456,16 @@ class StudySpec:
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
             raise _err(source, "[scenario] terminal_tol", "needs a point reference")
-        if controller != "geometric" and any(d.group == "gains" for d in dims):
+        ctl_options = _controller_options(source, data, controller, ref, model)
+        if any(d.group == "gains" for d in dims) and not ctl_options[1]:
             raise _err(source, "[vary] gains.*", f"the gains k1..k4 are the geometric law's; controller "
-                                                 f"{controller!r} has its own (vary them in Python)")
+                                                 f"{controller!r} has its own ([controller] table)")
         spec = cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=kind, n=int(n),
                    seed=int(seed), chunk=int(chunk), t_final=t_final, dt_out=dt_out, t_transient=t_tr, tol=tol,
                    reference=ref, plant=plant, controller=controller, terminal_tol=tt, release=rel, engine=engine,
                    model=model, x0=x0,
                    gains=gains, plant_rel=prel, plant_abs=pabs, options=options, dims=dims, plots=plots,
-                   description=st.get("description", ""), max_runs=int(max_runs))
+                   description=st.get("description", ""), max_runs=int(max_runs), controller_options=ctl_options[0])
         spec._check_values(source)
         return spec
 
@@ -740,6 +745,26 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
         raise _err(f"study {spec.name!r}", e.keys, f"{e.what}, in runs {start}..{stop - 1}") from None
 
 
+def reads_gains(controller: Any) -> bool:
+    """Whether the controller's parameters carry the geometric gains k1..k4 (a ``GainsHot``) as ``gains``:
+    the geometric law and the laws built on it (``robust``)."""
+    from ..control.gains import GainsHot
+    fields = type(controller.hot_params()).dtype.fields or {}
+    return "gains" in fields and fields["gains"][0] == GainsHot.dtype
+
+
+def _controller_options(source: str, data: Mapping[str, Any], controller: str, ref: Any,
+                        model: AUVParams) -> tuple[dict[str, Any], bool]:
+    """The ``[controller]`` table, checked by building the controller; and whether it reads k1..k4."""
+    from ..registry import CONTROLLERS
+    table = _table(source, data, "controller")
+    try:
+        ctrl = CONTROLLERS.create(controller, model=model, reference=ref, **table)
+    except NhtrackError as e:
+        raise _err(source, "[controller]", str(e)) from None
+    return dict(table), reads_gains(ctrl)
+
+
 def loop_of(spec: StudySpec):
     """The study's closed loop: its plant, controller and reference, with the structure every run needs
     (lag states, noise, limits if any run has them)."""
@@ -749,7 +774,7 @@ def loop_of(spec: StudySpec):
     from ..registry import CONTROLLERS, PLANTS
     terminal = TerminalHold(spec.terminal_tol, spec.release) if spec.terminal_tol > 0 else NoTerminal()
     controller = CONTROLLERS.create(spec.controller, gains=Gains(*spec.gains), model=spec.model, terminal=terminal,
-                                    reference=spec.reference)
+                                    reference=spec.reference, **spec.controller_options)
     plant = PLANTS.create(spec.plant, params=spec.model)
     varied = {d.field: d for d in spec.dims if d.group == "options"}
 
@@ -788,7 +813,7 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
         raise _BadRows(", ".join(bad), "gains must be positive and finite")
     if "x0.theta0" in D:
         X0[:, 2] = heading_reference(spec.reference, X0, G[:, 0]) + D["x0.theta0"]
-    if spec.controller == "geometric":
+    if reads_gains(loop.controller):
         gains = A["controller"]["gains"]            # GainsHot: K1 = k1 I
         gains["k11"], gains["k22"], gains["k12"], gains["k21"] = G[:, 0], G[:, 0], 0.0, 0.0
         gains["k2"], gains["k3"], gains["k4"] = G[:, 1], G[:, 2], G[:, 3]
