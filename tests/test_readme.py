@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 BLOCKS = re.findall(r"```(\w+)\n(.*?)```", README, flags=re.S)
 PYTHON = [b for lang, b in BLOCKS if lang == "python"]
-FILES = {m.group(1): b for b in PYTHON if (m := re.match(r"# file: (\S+)\n", b))}
+FILES = {m.group(1): b for lang, b in BLOCKS if lang in ("python", "toml") and (m := re.match(r"# file: (\S+)\n", b))}
 SCRIPTS = [b for b in PYTHON if not b.startswith("# file: ")]
 
 

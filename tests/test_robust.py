@@ -93,6 +93,20 @@ def test_sideslip_hand_point_is_exact_on_its_own_model():
     assert res.ok and np.hypot(res.ep1[-1], res.ep2[-1]) < 1e-6
 
 
+@pytest.mark.parametrize("speed", [2.0, 5.0])
+def test_sideslip_internal_dynamics_on_a_straight_run(speed):
+    """docs/robust.md §4: on a straight run the internal dynamics keep beta = 0 below the critical speed
+    U_c = d_v l / (2 (m22 - m11)) = 2.33 m/s, and settle at cos beta = U_c / U above it (1.085 rad at 5 m/s)."""
+    from nhtrack.references.user import CallableReference
+    line = CallableReference(lambda t: ((speed * t, 0.0), (speed, 0.0), (0.0, 0.0), (0.0, 0.0)))
+    res = simulate(UnconstrainedPlant(), SideslipController(), line, (0, 0, 0.05, speed, 0), 40.0, dt_out=0.1)
+    p = MODEL.hot()
+    u_c = p.d_v * MODEL.l / (2.0 * (p.m22 - p.m11))
+    assert u_c == pytest.approx(2.334, abs=1e-3)
+    expected = 0.0 if speed < u_c else np.arccos(u_c / speed)
+    assert res.ok and abs(abs(res.beta[-1]) - expected) < 2e-3
+
+
 @pytest.mark.parametrize("ctrl, plant", [(RobustController(), ConstrainedPlant(TRUE)),
                                          (SideslipController(), UnconstrainedPlant())], ids=["robust", "sideslip"])
 def test_engine_matches_scipy(ctrl, plant):

@@ -21,9 +21,14 @@ paper's vehicle), so ``ubar`` assigns ``p'' = a`` exactly, sideslip included:
 hand point follows ``p_r = y_r + eps t_r``, ``t_r`` the reference's unit
 tangent, so the centre of mass is off the reference only by
 ``eps |t_r - (cos q3, sin q3)|``, about ``eps |beta|`` for a crab angle
-``beta``. What is left, the heading, is the internal dynamics; for forward
-motion (``eps > 0``) it is stable (docs/robust.md §4, checked by
-``tests/test_sideslip.py`` on the linearisation of this code).
+``beta``. What is left, the heading and the sway, is the internal dynamics
+(docs/robust.md §4). For this vehicle the Munk moment ``(m11 - m22) eta1 eta2``
+makes the straight run an unstable internal equilibrium above
+``U_c = d_v l / (2 (m22 - m11))`` = 2.33 m/s,
+for every ``eps > 0``; the internal dynamics then settle on the stable
+crabbing equilibrium ``cos beta = U_c / U`` (1.085 rad at 5 m/s), where the
+law still tracks, at the thrust that sideways motion costs.
+``tests/test_robust.py`` checks both regimes on this code.
 """
 from __future__ import annotations
 
