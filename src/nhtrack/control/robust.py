@@ -250,9 +250,9 @@ class RobustController(ModelledController, StartsFromMeasurement):
 
     def evaluate(self, m, r, xc=None, cs=(0.0, 0.0)) -> dict[str, Any]:
         """The law's outputs at one instant, by name (as :meth:`GeometricController.evaluate`), with the
-        estimates' rates as ``d_<estimate>``."""
+        estimates' rates as ``d_<estimate>`` (by default the states the loop would start from at ``m``)."""
         p = self.hot_params()
-        xc = tuple(self.initial_state() if xc is None else xc)
+        xc = tuple(self.initial_state_from(m) if xc is None else xc)
         u, dxc, o = self._law(0.0, tuple(m), tuple(r), xc, tuple(cs), p)
         named = dict(zip(ROBUST_DIAG_NAMES + SIGNAL_NAMES, (float(v) for v in o + tuple(self._signals(o, u, p)))))
         named.update({f"d_{k}": float(v) for k, v in zip(ESTIMATES, dxc)})

@@ -129,7 +129,7 @@ class SideslipController(ModelledController, StartsFromMeasurement):
     law asks for the thrust the model needs to stay there:
 
     >>> ctrl = SideslipController()
-    >>> s = ctrl.evaluate((5.0, -0.1, 1.5707963, 5.0, 1.0, 0.0), (5, 0, 0, 5, -5, 0, 0, -5))
+    >>> s = ctrl.evaluate((5.0, 0.0, 1.5707963267948966, 5.0, 1.0, 0.0), (5, 0, 0, 5, -5, 0, 0, -5))
     >>> [round(x, 2) for x in s["ep"]]
     [0.0, 0.0]
     """
