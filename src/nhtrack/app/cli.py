@@ -345,25 +345,17 @@ def _terminal(a: argparse.Namespace):
     return TERMINAL_POLICIES[a.terminal]()
 
 
-def _plant_params(path: Path | None, model: AUVParams) -> AUVParams:
-    """The plant's parameters: ``--plant-params`` (without a [controller] table), else the model's."""
-    if path is None:
-        return model
-    params, table = read_params_file(path)
-    if table:
-        raise NhtrackError(f"--plant-params {path}: a [controller] table belongs in --params (the controller's "
-                           "file), not in the true vehicle's")
-    return params
+_DEFAULT_OPTIONS = ("nhtrack {command} runs each law with its default options; a [controller] table is for "
+                    "nhtrack simulate")
 
 
-def _params_only(path: Path | None, command: str) -> AUVParams | None:
-    """``--params`` of a command that runs laws with their default options: a [controller] table is refused."""
+def _params_without_table(path: Path | None, option: str, why: str) -> AUVParams | None:
+    """The AUVParams of a file that must not carry a [controller] table (``why`` says where it belongs)."""
     if path is None:
         return None
     params, table = read_params_file(path)
     if table:
-        raise NhtrackError(f"--params {path}: nhtrack {command} runs each law with its default options; a "
-                           "[controller] table is for nhtrack simulate")
+        raise NhtrackError(f"{option} {path}: {why}")
     return params
 
 
@@ -371,7 +363,8 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     out = check_output_path(a.out, "--out")
     gains = Gains.parse(a.gains)
     params, options_table = read_params_file(a.params) if a.params else (AUVParams(), {})
-    plant_params = _plant_params(a.plant_params, params)
+    plant_params = _params_without_table(a.plant_params, "--plant-params", "a [controller] table belongs in "
+                                         "--params (the controller's file), not in the true vehicle's") or params
     if a.scenario:
         sc = get_scenario(a.scenario)
         ref, x0, t_final = sc.reference, sc.x0, sc.t_final
@@ -419,7 +412,7 @@ def _write_rows(res: SimResult, out: Path) -> None:
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .reproduce import reproduce
     gains = Gains.parse(a.gains)
-    params = _params_only(a.params, "reproduce")
+    params = _params_without_table(a.params, "--params", _DEFAULT_OPTIONS.format(command="reproduce"))
     t0 = time.perf_counter()
     with output_dir(a.out, "--out"):
         rep = reproduce(a.out, gains=gains, params=params)
@@ -431,7 +424,7 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
 
 def _cmd_compare(a: argparse.Namespace) -> int:
     from .compare import CompareSettings, compare, default_workers
-    params = _params_only(a.params, "compare") or AUVParams()
+    params = _params_without_table(a.params, "--params", _DEFAULT_OPTIONS.format(command="compare")) or AUVParams()
     settings = CompareSettings(controllers=a.controllers, scenarios=a.scenarios, plant=a.plant, params=params,
                                mc_runs=a.mc_runs, mc_spread=a.mc_spread, mc_scenarios=a.mc_scenarios,
                                nmpc_mc_runs=a.nmpc_mc_runs, sway_factor=a.sway_factor, current=a.current,

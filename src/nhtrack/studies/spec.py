@@ -359,6 +359,8 @@ class StudySpec:
     description: str = ""
     max_runs: int = MAX_RUNS
     controller_options: Mapping[str, Any] = field(default_factory=dict)
+    #: whether the controller takes the study's gains k1..k4 (then every run's record carries them)
+    reads_gains: bool = False
 
     # -- construction ---------------------------------------------------------------
     @classmethod
@@ -465,7 +467,8 @@ class StudySpec:
                    reference=ref, plant=plant, controller=controller, terminal_tol=tt, release=rel, engine=engine,
                    model=model, x0=x0,
                    gains=gains, plant_rel=prel, plant_abs=pabs, options=options, dims=dims, plots=plots,
-                   description=st.get("description", ""), max_runs=int(max_runs), controller_options=ctl_options[0])
+                   description=st.get("description", ""), max_runs=int(max_runs), controller_options=ctl_options[0],
+                   reads_gains=ctl_options[1])
         spec._check_values(source)
         return spec
 
@@ -745,24 +748,26 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
         raise _err(f"study {spec.name!r}", e.keys, f"{e.what}, in runs {start}..{stop - 1}") from None
 
 
-def reads_gains(controller: Any) -> bool:
-    """Whether the controller's parameters carry the geometric gains k1..k4 (a ``GainsHot``) as ``gains``:
-    the geometric law and the laws built on it (``robust``)."""
-    from ..control.gains import GainsHot
-    fields = type(controller.hot_params()).dtype.fields or {}
-    return "gains" in fields and fields["gains"][0] == GainsHot.dtype
-
-
 def _controller_options(source: str, data: Mapping[str, Any], controller: str, ref: Any,
                         model: AUVParams) -> tuple[dict[str, Any], bool]:
-    """The ``[controller]`` table, checked by building the controller; and whether it reads k1..k4."""
+    """The ``[controller]`` table, checked by building the controller; and whether the controller takes the
+    study's gains k1..k4: its factory is given other gains and they reach its parameters (the geometric law
+    and the laws built on it; not a law that fixes its own)."""
+    from ..control.gains import Gains, GainsHot
     from ..registry import CONTROLLERS
     table = _table(source, data, "controller")
+    probe = Gains(1.5, 6.0, 26.0, 11.0)
     try:
-        ctrl = CONTROLLERS.create(controller, model=model, reference=ref, **table)
+        CONTROLLERS.create(controller, model=model, reference=ref, **table)
     except NhtrackError as e:
         raise _err(source, "[controller]", str(e)) from None
-    return dict(table), reads_gains(ctrl)
+    try:
+        params = CONTROLLERS.create(controller, gains=probe, model=model, reference=ref, **table).hot_params()
+    except NhtrackError:                           # a law with gains of its own refuses k1..k4
+        return dict(table), False
+    fields = type(params).dtype.fields or {}
+    takes = "gains" in fields and fields["gains"][0] == GainsHot.dtype and params.gains == probe.hot()
+    return dict(table), takes
 
 
 def loop_of(spec: StudySpec):
@@ -813,7 +818,7 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
         raise _BadRows(", ".join(bad), "gains must be positive and finite")
     if "x0.theta0" in D:
         X0[:, 2] = heading_reference(spec.reference, X0, G[:, 0]) + D["x0.theta0"]
-    if reads_gains(loop.controller):
+    if spec.reads_gains:
         gains = A["controller"]["gains"]            # GainsHot: K1 = k1 I
         gains["k11"], gains["k22"], gains["k12"], gains["k21"] = G[:, 0], G[:, 0], 0.0, 0.0
         gains["k2"], gains["k3"], gains["k4"] = G[:, 1], G[:, 2], G[:, 3]
