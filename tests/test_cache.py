@@ -100,3 +100,17 @@ def test_compiled_fresh_and_loaded_from_the_cache_give_the_same_bits(tmp_path):
     cold, warm = runs
     assert cold["rows_are_single_runs"] and warm["rows_are_single_runs"]
     assert cold == warm
+
+
+def test_the_cache_is_the_platforms_user_cache_unless_nhtrack_cache_dir_says(tmp_path, monkeypatch):
+    """platformdirs' user cache folder (on Linux ``$XDG_CACHE_HOME/nhtrack``); ``NHTRACK_CACHE_DIR`` overrides it."""
+    import platformdirs
+    from nhtrack.cachedir import cache_dir
+    monkeypatch.delenv("NHTRACK_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir("structs") == Path(platformdirs.user_cache_dir("nhtrack", appauthor=False)) / "structs"
+    if sys.platform.startswith("linux"):
+        assert cache_dir("structs") == tmp_path / "xdg" / "nhtrack" / "structs"
+    monkeypatch.setenv("NHTRACK_CACHE_DIR", str(tmp_path / "mine"))
+    assert cache_dir("codegen") == tmp_path / "mine"
+    assert cache_dir("structs") == tmp_path / "mine" / "structs"

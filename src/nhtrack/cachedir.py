@@ -1,4 +1,9 @@
-"""Where nhtrack keeps generated code: ``$NHTRACK_CACHE_DIR``, else ``~/.cache/nhtrack``.
+"""Where nhtrack keeps generated code: ``$NHTRACK_CACHE_DIR``, else the user cache folder of the platform.
+
+The default is :func:`platformdirs.user_cache_dir` ``("nhtrack")``: ``~/.cache/nhtrack`` on Linux (or
+``$XDG_CACHE_HOME/nhtrack``), ``~/Library/Caches/nhtrack`` on macOS, ``%LOCALAPPDATA%\\nhtrack\\Cache``
+on Windows. ``NHTRACK_CACHE_DIR`` overrides it: the generated models then sit at its top, the
+other generated modules in its sub-folders.
 
 Generated modules (the symbolic toolkit's models, the structs' unpackers) are
 written once per content hash and imported from there; numba caches their
@@ -14,6 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 from types import ModuleType
+
+import platformdirs
 
 __all__ = ["cache_dir", "load_generated"]
 
@@ -44,7 +51,7 @@ if not any(isinstance(f, _GeneratedFinder) for f in sys.meta_path):
 def cache_dir(sub: str = "codegen") -> Path:
     """The folder ``sub`` of the cache, created if missing (a temporary folder if the home one is read-only)."""
     root = os.environ.get("NHTRACK_CACHE_DIR")
-    d = Path(root) / sub if root else Path.home() / ".cache" / "nhtrack" / sub
+    d = Path(root) / sub if root else Path(platformdirs.user_cache_dir("nhtrack", appauthor=False)) / sub
     if root and sub == "codegen":
         d = Path(root)                     # the documented layout: generated models at the top
     try:
