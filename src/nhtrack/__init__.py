@@ -21,8 +21,8 @@ from .control.nmpc import NMPCController
 from .errors import ConfigError, InvalidReferenceError, NhtrackError, ParameterError, SimulationError
 from .loop.compose import ClosedLoop, compose
 from .loop.options import PlantOptions
-from .references import (CallableReference, CircleReference, LemniscateReference, NumbaReference, PointReference,
-                         SplineReference, SquareReference)
+from .references import (CallableReference, CircleReference, ExpressionReference, LemniscateReference, NumbaReference,
+                         PointReference, SplineReference, SquareReference, differentiate)
 from .registry import CONTROLLERS, PLANTS, REFERENCES, register_controller, register_plant, register_reference
 from .results import BatchResult, SimResult, Status
 from .solvers.compiled import EngineOptions, simulate_batch, simulate_fast
@@ -31,12 +31,12 @@ from .solvers.scipy_ivp import ScipyIntegrator, SimulationInterrupted
 from .solvers.simulate import run, simulate
 from .vehicles.auv import AUVParams, ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal", "TerminalHold",
            "KanayamaController", "SamsonController", "DFLController", "BacksteppingController", "NMPCController",
            "PointReference", "CircleReference", "LemniscateReference", "SquareReference", "SplineReference", "CallableReference",
-           "NumbaReference", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "PlantOptions",
+           "NumbaReference", "ExpressionReference", "differentiate", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "PlantOptions",
            "compose", "ClosedLoop", "simulate", "run", "simulate_fast", "simulate_batch", "EngineOptions",
            "ScipyIntegrator", "IdasIntegrator", "SimResult", "BatchResult", "Status", "SimulationInterrupted",
            "CONTROLLERS", "PLANTS", "REFERENCES", "register_controller", "register_plant", "register_reference",

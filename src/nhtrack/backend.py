@@ -45,8 +45,8 @@ import numpy as np
 __all__ = ["bind", "bind_used", "rebind", "namespace", "BACKENDS", "MATH_NAMES", "jit", "digest", "FASTMATH", "fmax",
            "sinc", "dsinc"]
 
-MATH_NAMES = ("sin", "cos", "tan", "sqrt", "hypot", "atan2", "exp", "log", "floor", "isfinite", "fabs", "copysign",
-              "fmax", "sinc", "dsinc")
+MATH_NAMES = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "sqrt", "hypot", "atan2", "exp",
+              "log", "floor", "isfinite", "fabs", "copysign", "fmax", "sinc", "dsinc")
 
 #: modules whose functions are library code, never copied or compiled as hot math
 _LIBRARY = ("numpy", "scipy", "numba", "math", "builtins", "sympy", "casadi", "typing", "functools")
@@ -82,7 +82,8 @@ def _math() -> dict[str, Any]:
 
 
 def _numpy() -> dict[str, Any]:
-    return {"sin": np.sin, "cos": np.cos, "tan": np.tan, "sqrt": np.sqrt, "hypot": np.hypot, "atan2": np.arctan2,
+    return {"sin": np.sin, "cos": np.cos, "tan": np.tan, "asin": np.arcsin, "acos": np.arccos, "atan": np.arctan,
+            "sinh": np.sinh, "cosh": np.cosh, "tanh": np.tanh, "sqrt": np.sqrt, "hypot": np.hypot, "atan2": np.arctan2,
             "exp": np.exp, "log": np.log, "floor": np.floor, "isfinite": np.isfinite, "fabs": np.abs,
             "copysign": np.copysign, "fmax": np.maximum, "sinc": lambda x: np.sinc(np.asarray(x) / np.pi),
             "dsinc": np.vectorize(dsinc)}
@@ -90,7 +91,8 @@ def _numpy() -> dict[str, Any]:
 
 def _symbolic(mod: Any, **own: Any) -> dict[str, Any]:
     """sympy and casadi: the same names; a symbol is always finite, hypot is the plain root."""
-    return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "sqrt": mod.sqrt,
+    return {"sin": mod.sin, "cos": mod.cos, "tan": mod.tan, "asin": mod.asin, "acos": mod.acos, "atan": mod.atan,
+            "sinh": mod.sinh, "cosh": mod.cosh, "tanh": mod.tanh, "sqrt": mod.sqrt,
             "hypot": lambda a, b: mod.sqrt(a * a + b * b), "atan2": mod.atan2,
             "exp": mod.exp, "log": mod.log, "floor": mod.floor, "isfinite": lambda x: True, **own}
 

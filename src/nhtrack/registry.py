@@ -40,6 +40,7 @@ from .control.robust import Adaptation, RobustController
 from .control.sideslip import SideslipController
 from .control.terminal import NoTerminal
 from .errors import ParameterError
+from .references.expression import ExpressionReference
 from .references.families import CircleReference, LemniscateReference, PointReference, SquareReference
 from .vehicles.auv.plants import ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
 
@@ -198,6 +199,16 @@ def _sideslip(gains=None, model=None, terminal=None, reference=None, observer=No
         observer=obs, model=model, **fields)
 
 
+def _expression(expr, params=None):
+    """Two formulas X(t), Y(t), differentiated exactly (``expr = ["X", "Y"]`` or ``"X; Y"``)."""
+    if isinstance(expr, str):
+        return ExpressionReference.parse(expr, params)
+    if not (isinstance(expr, (list, tuple)) and len(expr) == 2):
+        raise ParameterError(f"a formula reference's expr must be two formulas [\"X(t)\", \"Y(t)\"] or "
+                             f"\"X(t); Y(t)\" (got {expr!r})")
+    return ExpressionReference(expr[0], expr[1], params)
+
+
 def _nmpc(gains=None, model=None, terminal=None, reference=None):
     """NMPC on the reduced model (CasADi Opti + IPOPT; the SciPy path)."""
     if reference is None:
@@ -223,3 +234,4 @@ register_reference("point", PointReference, "a constant point, the paper's (5, -
 register_reference("circle", CircleReference, "a circle, the paper's (5 cos t, 5 sin t)")
 register_reference("lemniscate", LemniscateReference, "a figure-eight (lemniscate of Gerono)")
 register_reference("square", SquareReference, "a square with rounded corners (four odd harmonics)")
+register_reference("expr", _expression, "two formulas X(t), Y(t) in t, differentiated exactly (--reference-expr)")

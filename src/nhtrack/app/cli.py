@@ -30,12 +30,14 @@ from pathlib import Path
 from .. import __version__
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
-from ..errors import NhtrackError
+from ..errors import InvalidReferenceError, NhtrackError
 from ..fileio import check_output_dir, check_output_path, output_dir
 from ..loop.options import PlantOptions
+from ..references.expression import ExpressionReference, differentiate
 from ..references.user import CallableReference
 from ..registry import CONTROLLERS, PLANTS, REFERENCES
 from ..results import DEFAULT_TRACKING_TOL, SimResult
+from ..solvers.compiled import EngineOptions
 from ..solvers.dae import IdasIntegrator
 from ..solvers.grid import MAX_SAMPLES
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
@@ -65,7 +67,8 @@ examples in the project's studies/ folder):
   n = 1000                # the runs of a random design
   t_final = 30.0
   [scenario]
-  reference = "circle"    # point, circle, lemniscate
+  reference = "circle"    # point, circle, lemniscate, square, or formulas:
+  # reference = { expr = ["4*sin(t/2)", "3*sin(t)"], params = {} }
   plant = "constrained"   # reduced, constrained, unconstrained
   [vary]
   "plant.D_r" = { range = [-0.3, 0.3] }    # relative error of the plant's yaw drag
@@ -123,6 +126,26 @@ def _number(name: str, *, positive: bool = True, integer: bool = False):
     return conv
 
 
+def _assignment(text: str) -> tuple[str, float]:
+    """An argparse type: ``NAME=VALUE`` with a finite number."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"must be NAME=VALUE such as a=1.5 (got {text!r})")
+    try:
+        x = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name.strip()}: {value.strip()!r} is not a number") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"{name.strip()}: must be finite (got {value.strip()})")
+    return name.strip(), x
+
+
+_assignment.__name__ = "--reference-param"
+
+#: the choices of ``simulate --integrator``
+INTEGRATORS = ("scipy", "engine", "idas")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="nhtrack", description="Position tracking of nonholonomic vehicles (planar AUV).",
                 epilog=EXIT_CODES)
@@ -145,7 +168,17 @@ def _add_simulate(sub) -> None:
     src.add_argument("--scenario", choices=sorted(SCENARIOS),
                      help="a built-in reference: point (5, -5), circle (5 cos t, 5 sin t), lemniscate")
     src.add_argument("--reference", metavar="MODULE:CALLABLE",
-                     help="a callable t -> (y, y', y'', y''') of four length-2 sequences")
+                     help="a callable t -> (y, y', y'', y''') of four length-2 sequences (SciPy path only), or "
+                          "t -> (y1, y2) with --differentiate")
+    src.add_argument("--reference-expr", metavar="'X(t); Y(t)'",
+                     help="two formulas in t separated by ';', e.g. '4*sin(t/2); 3*sin(t)': numbers, t, + - * / "
+                          "** (or ^), pi, e, sin cos tan asin acos atan atan2 sinh cosh tanh exp log sqrt and "
+                          "the --reference-param names; differentiated exactly, runs on every path")
+    s.add_argument("--reference-param", action="append", type=_assignment, default=None, metavar="NAME=VALUE",
+                   help="a parameter of --reference-expr, e.g. a=1.5 (repeat for more)")
+    s.add_argument("--differentiate", action="store_true",
+                   help="the --reference callable gives only y = (y1, y2): differentiate it symbolically (SymPy), "
+                        "so it runs on every path")
     s.add_argument("--controller", choices=sorted(CONTROLLERS), default="geometric", metavar="NAME",
                    help=f"a registered controller ({', '.join(sorted(CONTROLLERS))}; nhtrack list)")
     s.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4",
@@ -173,6 +206,9 @@ def _add_simulate(sub) -> None:
                    help="none = the law as printed; hold = nhtrack's terminal hold (points only)")
     s.add_argument("--terminal-tol", type=_number("--terminal-tol"), default=None, metavar="TOL",
                    help="|e1| [m] at which --terminal hold switches to hold; default 1e-3")
+    s.add_argument("--integrator", choices=INTEGRATORS, default=None,
+                   help="scipy: SciPy's DOP853; engine: the compiled engine's DOP853 (numba; compiles once, "
+                        "then cached); idas: IDAS, for --plant dae (default: idas for --plant dae, else scipy)")
     s.add_argument("--rtol", type=_number("--rtol"), default=1e-9, metavar="R",
                    help="relative tolerance of the integrator (DOP853, or IDAS for --plant dae)")
     s.add_argument("--atol", type=_number("--atol"), default=1e-12, metavar="A",
@@ -300,7 +336,43 @@ def _add_list(sub) -> None:
                                      "nhtrack.register_controller (and register_plant, register_reference)."))
 
 
-def _load_reference(spec: str) -> CallableReference:
+def _reference_params(items: list[tuple[str, float]] | None) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for name, value in items or ():
+        if name in out:
+            raise NhtrackError(f"--reference-param {name} is given twice; give each parameter once")
+        out[name] = value
+    return out
+
+
+def _reference(a: argparse.Namespace):
+    """The run's reference, default start and horizon: a scenario, formulas or a callable."""
+    if a.reference_param and not a.reference_expr:
+        raise NhtrackError("--reference-param names a parameter of --reference-expr: give --reference-expr too")
+    if a.differentiate and not a.reference:
+        raise NhtrackError("--differentiate differentiates a --reference callable: give --reference MODULE:CALLABLE")
+    if a.scenario:
+        sc = get_scenario(a.scenario)
+        return sc.reference, sc.x0, sc.t_final
+    if a.reference_expr:
+        return ExpressionReference.parse(a.reference_expr, _reference_params(a.reference_param)), (0.0,) * 5, 20.0
+    return _load_reference(a.reference, a.differentiate), (0.0,) * 5, 20.0
+
+
+def _integrator(a: argparse.Namespace, is_dae: bool):
+    """The path of ``simulate``: SciPy, the compiled engine or IDAS, with the tolerances."""
+    name = a.integrator or ("idas" if is_dae else "scipy")
+    if is_dae != (name == "idas"):
+        raise NhtrackError("--integrator idas integrates the DAE plant: give --plant dae" if not is_dae else
+                           f"--plant dae runs on IDAS, not --integrator {name}: drop --integrator or give idas")
+    if name == "idas":
+        return IdasIntegrator(rtol=a.rtol, atol=a.atol)
+    if name == "engine":
+        return EngineOptions(method="dop853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps)
+    return ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps)
+
+
+def _load_reference(spec: str, differentiate_it: bool = False):
     mod_name, sep, attr = spec.partition(":")
     if not sep or not mod_name or not attr:
         raise NhtrackError(f"--reference must look like MODULE:CALLABLE (got {spec!r})")
@@ -314,8 +386,14 @@ def _load_reference(spec: str) -> CallableReference:
     func = getattr(mod, attr, None)
     if not callable(func):
         raise NhtrackError(f"--reference: {mod_name!r} has no callable {attr!r}")
+    if differentiate_it:
+        return differentiate(func, name=spec)
     ref = CallableReference(func, name=spec)
-    ref.evaluate(0.0)   # fail early and clearly on a bad shape or value
+    try:
+        ref.evaluate(0.0)   # fail early and clearly on a bad shape or value
+    except InvalidReferenceError as exc:
+        raise NhtrackError(f"--{exc}".replace("nhtrack.differentiate(func) (exact, symbolic; --differentiate on "
+                                              "the command line)", "--differentiate")) from None
     return ref
 
 
@@ -365,11 +443,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     params, options_table = read_params_file(a.params) if a.params else (AUVParams(), {})
     plant_params = _params_without_table(a.plant_params, "--plant-params", "a [controller] table belongs in "
                                          "--params (the controller's file), not in the true vehicle's") or params
-    if a.scenario:
-        sc = get_scenario(a.scenario)
-        ref, x0, t_final = sc.reference, sc.x0, sc.t_final
-    else:
-        ref, x0, t_final = _load_reference(a.reference), (0.0,) * 5, 20.0
+    ref, x0, t_final = _reference(a)
     if a.x0 is not None:
         x0 = parse_floats(a.x0, 5, "--x0")
     t_final = a.t_final or t_final
@@ -380,8 +454,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     is_dae = plant.is_dae
     if options is not None and is_dae:
         raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
-    integ = (IdasIntegrator(rtol=a.rtol, atol=a.atol) if is_dae
-             else ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps))
+    integ = _integrator(a, is_dae)
     try:
         res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ, plant_options=options,
                        max_samples=a.max_samples, progress=not a.no_progress and sys.stderr.isatty())

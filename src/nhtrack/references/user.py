@@ -4,7 +4,9 @@
   like the built-in families (plain Python that numba can compile), with named
   parameters: it runs on every path, the compiled engine and batches included.
 * :class:`CallableReference` wraps any Python callable ``t -> (y, y', y'', y''')``;
-  every value is checked. It runs on the SciPy path only.
+  every value is checked. It runs on the SciPy path only. A callable that
+  gives only ``y`` gets its derivatives exactly from
+  :func:`nhtrack.references.expression.differentiate`, and then runs on every path.
 
 Examples
 --------
@@ -125,6 +127,11 @@ class CallableReference(Reference):
         except (Exception, SystemExit) as exc:  # a user callable may raise anything, even sys.exit()
             raise InvalidReferenceError(
                 f"reference {self.name!r} raised {type(exc).__name__} at t={t}: {exc}") from exc
+        if a.shape == (2,):
+            raise InvalidReferenceError(
+                f"reference {self.name!r} gives only y (two numbers at t={t}); the laws need y', y'' and y''' "
+                "too: wrap it as nhtrack.differentiate(func) (exact, symbolic; --differentiate on the command "
+                "line), or return (y, y', y'', y''')")
         if a.shape != (4, 2):
             raise InvalidReferenceError(
                 f"reference {self.name!r} must return four length-2 sequences y, y', y'', y''' "

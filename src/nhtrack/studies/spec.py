@@ -15,7 +15,8 @@ A study is a TOML file (or a mapping of the same shape)::
     tol = 0.01                 # settling tolerance on |e1| [m]
 
     [scenario]
-    reference = "circle"       # "point", "circle", "lemniscate" (+ their fields)
+    reference = "circle"       # "point", "circle", "lemniscate", "square" (+ their fields), or formulas:
+    # reference = { expr = ["a*sin(t/2)", "3*sin(t)"], params = { a = 4.0 } }   (ExpressionReference)
     plant = "constrained"      # "reduced", "constrained", "unconstrained"
 
     [engine]                   # EngineOptions
@@ -188,6 +189,23 @@ def _unknown(source: str, where: str, given, allowed) -> None:
     for k in given:
         if k not in allowed:
             raise _err(source, where, f"unknown key {k!r}; valid keys are {', '.join(allowed)}")
+
+
+def _formula_reference(source: str, table: Mapping[str, Any]):
+    """``reference = { expr = ["X(t)", "Y(t)"], params = { a = 1.5 } }``: a factory of the formula reference."""
+    from ..registry import REFERENCES
+    where = "[scenario] reference"
+    _unknown(source, where, table, ("expr", "params"))
+    if "expr" not in table:
+        raise _err(source, where, 'a table of formulas needs expr = ["X(t)", "Y(t)"]')
+    params = table.get("params", {})
+    if not isinstance(params, Mapping):
+        raise _err(source, f"{where} params", f"must be a table of numbers such as {{ a = 1.5 }} (got {params!r})")
+    try:
+        ref = REFERENCES.create("expr", expr=table["expr"], params=dict(params))
+    except ValueError as e:
+        raise _err(source, where, str(e)) from None
+    return lambda: ref
 
 
 def _linspace_at(lo: float, hi: float, n: int, idx: np.ndarray) -> np.ndarray:
@@ -495,9 +513,13 @@ class StudySpec:
     @staticmethod
     def _scenario(source: str, sc: dict[str, Any]):
         name = sc.pop("reference", "circle")
-        if not isinstance(name, str) or name not in _REFS:
-            raise _err(source, "[scenario] reference", f"must be one of {', '.join(_REFS)} (got {name!r})")
-        cls_, fields = _REFS[name]
+        if isinstance(name, Mapping):
+            cls_, fields = _formula_reference(source, name), ()
+        elif not isinstance(name, str) or name not in _REFS:
+            raise _err(source, "[scenario] reference", f"must be one of {', '.join(_REFS)} or a table of formulas "
+                       f"{{ expr = [\"X(t)\", \"Y(t)\"], params = {{ ... }} }} (got {name!r})")
+        else:
+            cls_, fields = _REFS[name]
         plant = sc.pop("plant", "reduced")
         if not isinstance(plant, str) or plant not in _PLANTS:
             raise _err(source, "[scenario] plant", f"must be one of {', '.join(_PLANTS)} (got {plant!r})")
@@ -512,7 +534,7 @@ class StudySpec:
             raise _err(source, "[scenario] terminal_tol", f"must be >= 0 (got {tt}); 0 disables the terminal hold")
         if rel <= 1:
             raise _err(source, "[scenario] release", f"must be > 1 (got {rel})")
-        _unknown(source, f"[scenario] ({name})", sc, ("reference", "plant", "controller", "terminal_tol", "release")
+        _unknown(source, f"[scenario] ({name if isinstance(name, str) else 'expr'})", sc, ("reference", "plant", "controller", "terminal_tol", "release")
                  + fields)
         kw: dict[str, Any] = {}
         for k, v in sc.items():

@@ -41,12 +41,18 @@ from ...validate import finite
 from .reduction import ReducedModel, reduce
 from .simplify import is_zero
 
-__all__ = ["CompiledModel", "compile_model", "compiled_example", "BoundModel", "cache_dir"]
+__all__ = ["CompiledModel", "compile_model", "compiled_example", "BoundModel", "cache_dir", "function_source"]
 
 
-def _function(name: str, groups: list[tuple[str, tuple]], exprs: list[sp.Expr], doc: str,
-              params: tuple[sp.Symbol, ...] = ()) -> str:
-    """Source of one function: unpack each argument group (``p`` by name), CSE, return a tuple of floats."""
+def function_source(name: str, groups: list[tuple[str, tuple]], exprs: list[sp.Expr], doc: str) -> str:
+    """Source of one hot function ``name(ARGS)`` returning ``exprs`` as a tuple of floats.
+
+    ``groups`` are the arguments in order, each ``(NAME, symbols)``: the group ``p`` is read by field
+    name (``p.a``), any other by index (``x[0]``); a ``None`` symbol is skipped, and an argument with
+    no symbols (``("t", ())``) is used by its own name. Common subexpressions are shared (CSE); the
+    code calls the math functions by their bare names (``sin``, ``atan2``), so the module that holds it
+    imports them, and :func:`nhtrack.backend.rebind` can point them at NumPy, SymPy or CasADi.
+    """
     args = ", ".join(g for g, _ in groups)
     lines = [f"def {name}({args}):", f'    """{doc}"""']
     subs = {}
@@ -75,16 +81,16 @@ def _source(red: ReducedModel, params: tuple[sp.Symbol, ...], gamma: sp.Symbol) 
     X_qqd = ("x", tuple(s.q) + tuple(s.qd))
     qd_of_v = dict(zip(s.qd, red.kinematics))
     funcs = [
-        _function("G", [("q", s.q), P], list(red.G), "basis of ker A, row-major"),
-        _function("kinematics", [("q", s.q), ("v", red.v), P], list(red.kinematics), "q' = G(q) v (18)"),
-        _function("vdot", [("q", s.q), ("v", red.v), ("u", s.u), P], list(red.vdot), "reduced dynamics (20)"),
-        _function("rhs", [("q", s.q), ("v", red.v), ("u", s.u), P],
+        function_source("G", [("q", s.q), P], list(red.G), "basis of ker A, row-major"),
+        function_source("kinematics", [("q", s.q), ("v", red.v), P], list(red.kinematics), "q' = G(q) v (18)"),
+        function_source("vdot", [("q", s.q), ("v", red.v), ("u", s.u), P], list(red.vdot), "reduced dynamics (20)"),
+        function_source("rhs", [("q", s.q), ("v", red.v), ("u", s.u), P],
                   list(red.kinematics) + list(red.vdot), "(q', v') of the reduced model"),
-        _function("lam", [("q", s.q), ("qd", s.qd), ("u", s.u), P], list(red.lam), "reaction forces"),
-        _function("reduced_rhs", [("t", ()), X_qv, ("u", s.u), P], list(red.kinematics) + list(red.vdot),
+        function_source("lam", [("q", s.q), ("qd", s.qd), ("u", s.u), P], list(red.lam), "reaction forces"),
+        function_source("reduced_rhs", [("t", ()), X_qv, ("u", s.u), P], list(red.kinematics) + list(red.vdot),
                   "the reduced plant: (q', v') on x = (q, v)"),
-        _function("reduced_measure", [X_qv, P], list(s.q) + list(red.v), "the measurement (q, v)"),
-        _function("reduced_outputs", [X_qv, ("u", s.u), P], [e.subs(qd_of_v) for e in red.lam],
+        function_source("reduced_measure", [X_qv, P], list(s.q) + list(red.v), "the measurement (q, v)"),
+        function_source("reduced_outputs", [X_qv, ("u", s.u), P], [e.subs(qd_of_v) for e in red.lam],
                   "the reaction forces the constrained system would need here"),
     ]
     if red.accel is not None:
@@ -92,28 +98,28 @@ def _source(red: ReducedModel, params: tuple[sp.Symbol, ...], gamma: sp.Symbol) 
         lam_b = [a - gamma * b for a, b in zip(red.lam, red.lam_stab)]          # Baumgarte
         accel = [e.subs(dict(zip(red.lam_syms, lam_b)), simultaneous=True) for e in red.accel]
         funcs += [
-            _function("accel", [("q", s.q), ("qd", s.qd), L, ("u", s.u), P], list(red.accel),
+            function_source("accel", [("q", s.q), ("qd", s.qd), L, ("u", s.u), P], list(red.accel),
                       "q'' = M^-1 (F + A^T lambda + C u), form (1)"),
-            _function("constraint", [("q", s.q), ("qd", s.qd), P], list(red.constraint_vel), "A(q) q'"),
-            _function("constraint_acc", [("q", s.q), ("qd", s.qd), ("qdd", red.qdd_syms), P],
+            function_source("constraint", [("q", s.q), ("qd", s.qd), P], list(red.constraint_vel), "A(q) q'"),
+            function_source("constraint_acc", [("q", s.q), ("qd", s.qd), ("qdd", red.qdd_syms), P],
                       list(red.constraint_acc), "A q'' + A' q' (index-1 algebraic equation)"),
-            _function("v_of_qd", [("q", s.q), ("qd", s.qd), P], list(red.v_of_qd), "v = (G^T G)^-1 G^T q'"),
-            _function("lam_stab", [("q", s.q), ("qd", s.qd), P], list(red.lam_stab),
+            function_source("v_of_qd", [("q", s.q), ("qd", s.qd), P], list(red.v_of_qd), "v = (G^T G)^-1 G^T q'"),
+            function_source("lam_stab", [("q", s.q), ("qd", s.qd), P], list(red.lam_stab),
                       "(A M^-1 A^T)^-1 A q': Baumgarte direction"),
-            _function("constrained_rhs", [("t", ()), X_qqd, ("u", s.u), ("p", params + (gamma,))], list(s.qd) + accel,
+            function_source("constrained_rhs", [("t", ()), X_qqd, ("u", s.u), ("p", params + (gamma,))], list(s.qd) + accel,
                       "the constrained plant (1), lambda eliminated (with Baumgarte gamma), on x = (q, q')"),
-            _function("constrained_measure", [X_qqd, P], list(s.q) + list(red.v_of_qd), "the measurement (q, v)"),
-            _function("constrained_outputs", [X_qqd, ("u", s.u), ("p", params + (gamma,))],
+            function_source("constrained_measure", [X_qqd, P], list(s.q) + list(red.v_of_qd), "the measurement (q, v)"),
+            function_source("constrained_outputs", [X_qqd, ("u", s.u), ("p", params + (gamma,))],
                       [sp.sqrt(sum(c ** 2 for c in red.constraint_vel))] + lam_b,
                       "|A q'| and the reaction forces"),
         ]
     if red.feedback is not None:
-        funcs.append(_function("feedback", [("q", s.q), ("v", red.v), ("uhat", red.uhat), P],
+        funcs.append(function_source("feedback", [("q", s.q), ("v", red.v), ("uhat", red.uhat), P],
                                list(red.feedback), "feedback (22): v' = uhat"))
         if k == 2:
             uh = sp.symbols("uh1 uh2", real=True)                 # the arguments' own names
             fb = [e.subs(dict(zip(red.uhat, uh)), simultaneous=True) for e in red.feedback]
-            funcs.append(_function("measure_feedback", [("m", tuple(s.q) + tuple(red.v)), ("uh1", (None,)),
+            funcs.append(function_source("measure_feedback", [("m", tuple(s.q) + tuple(red.v)), ("uh1", (None,)),
                                                         ("uh2", (None,)), P], fb, "(22) on a measurement (q, v)"))
     head = (f"# generated by nhtrack.vehicles.symbolic.codegen from system {s.name!r}; do not edit\n"
             f"# params: {', '.join(p.name for p in params)}\n"
