@@ -1,4 +1,4 @@
-"""Command-line interface: ``nhtrack simulate``, ``study``, ``reproduce``, ``compare``, ``derive``, ``list``.
+"""Command-line interface: ``nhtrack simulate``, ``study``, ``reproduce``, ``compare``, ``animate``, ``derive``, ``list``.
 
 Exit codes (also in ``nhtrack --help``):
 
@@ -25,12 +25,13 @@ import sys
 import textwrap
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
-from ..errors import InvalidReferenceError, NhtrackError
+from ..errors import ConfigError, InvalidReferenceError, NhtrackError
 from ..fileio import check_output_dir, check_output_path, output_dir
 from ..loop.options import PlantOptions
 from ..references.expression import ExpressionReference, differentiate
@@ -43,7 +44,8 @@ from ..solvers.grid import MAX_SAMPLES
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
 from ..solvers.simulate import simulate
 from ..validate import parse_floats
-from ..vehicles.auv.params import AUVParams, read_params_file
+from ..vehicles.auv.params import AUVParams, params_from_table, params_table, read_params_file
+from .runconfig import apply_config, effective_config, given_options, provenance, sidecar_path, write_config
 from .scenarios import SCENARIOS, get_scenario
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
@@ -155,6 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_study(sub)
     _add_reproduce(sub)
     _add_compare(sub)
+    _add_animate(sub)
     _add_derive(sub)
     _add_list(sub)
     return p
@@ -164,7 +167,14 @@ def _add_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="simulate one closed loop and write a CSV", epilog=EXIT_CODES,
                        description=_wrap("Simulate one closed loop (SciPy, or IDAS for --plant dae) and "
                                          "write its series to a CSV."))
-    src = s.add_mutually_exclusive_group(required=True)
+    s.set_defaults(simulate_parser=s)
+    s.add_argument("--config", type=Path, default=None, metavar="RUN.toml",
+                   help="read the options from a TOML file (keys: the options' names, e.g. t_final = 30.0); "
+                        "options on the command line override it")
+    s.add_argument("--save-config", type=Path, default=None, metavar="FILE.toml",
+                   help="write the run's effective configuration (every option, the parameters inline): "
+                        "--config FILE.toml repeats the run; the CSV's sidecar FILE.csv.toml holds the same")
+    src = s.add_mutually_exclusive_group()
     src.add_argument("--scenario", choices=sorted(SCENARIOS),
                      help="a built-in reference: point (5, -5), circle (5 cos t, 5 sin t), lemniscate")
     src.add_argument("--reference", metavar="MODULE:CALLABLE",
@@ -219,8 +229,13 @@ def _add_simulate(sub) -> None:
     s.add_argument("--tracking-tol", type=_number("--tracking-tol"), default=DEFAULT_TRACKING_TOL, metavar="M",
                    help="the run counts as tracking when its final |e1| [m] is below this")
     s.add_argument("--no-progress", action="store_true", help="no progress bar (it shows after 2 s)")
-    s.add_argument("--out", type=Path, required=True, metavar="FILE.csv",
-                   help="the CSV to write (replaced atomically)")
+    s.add_argument("--out", type=Path, default=None, metavar="FILE.csv",
+                   help="the CSV to write (replaced atomically; required, here or in --config), with its "
+                        "sidecar FILE.csv.toml: the configuration that made it and the nhtrack version")
+    s.add_argument("--animate", type=Path, default=None, metavar="FILE.gif",
+                   help="also draw the run as an animation (.gif; .mp4 with nhtrack[video])")
+    an = s.add_argument_group("animation (with --animate; also nhtrack animate)")
+    _add_animation_options(an, defaults=False)
     po = s.add_argument_group("plant options (real actuators and sensors; not with --plant dae)")
     po.add_argument("--u-max", type=_number("--u-max"), default=None, metavar="N", help="thrust limit [N]")
     po.add_argument("--delta-max", type=_number("--delta-max"), default=None, metavar="RAD",
@@ -234,6 +249,32 @@ def _add_simulate(sub) -> None:
                     help="noise knot spacing [s] (with --noise); default 0.01")
     po.add_argument("--seed", type=_number("--seed", positive=False, integer=True), default=None, metavar="K",
                     help="noise seed, an integer in [0, 2**53) (with --noise); default 0")
+
+
+def _add_animation_options(group, *, defaults: bool) -> None:
+    """``--fps``, ``--speed``, ``--every`` (with their defaults for ``animate``; unset elsewhere, so that
+    giving one without ``--animate`` is refused)."""
+    group.add_argument("--fps", type=_number("--fps"), default=20.0 if defaults else None, metavar="F",
+                       help="frames per second of the animation" + ("" if defaults else " (default: 20)"))
+    group.add_argument("--speed", type=_number("--speed"), default=1.0 if defaults else None, metavar="X",
+                       help="playback factor: 2 plays the run twice as fast as real time"
+                            + ("" if defaults else " (default: 1)"))
+    group.add_argument("--every", type=_number("--every", integer=True), default=1 if defaults else None,
+                       metavar="N", help="keep every N-th frame (a lighter file, the same duration)"
+                                         + ("" if defaults else " (default: 1)"))
+
+
+def _add_animate(sub) -> None:
+    an = sub.add_parser("animate", help="draw a run's CSV as an animation (GIF, or MP4 with nhtrack[video])",
+                        epilog=EXIT_CODES,
+                        description=_wrap("Draw the vehicle of a CSV written by nhtrack simulate as an oriented "
+                                          "hull with its thrust vector (u1, u2), the reference point and its "
+                                          "trail, the vehicle's trail and the time."))
+    an.add_argument("csv", type=Path, metavar="RUN.csv", help="a CSV of nhtrack simulate")
+    an.add_argument("--out", type=Path, required=True, metavar="FILE.gif",
+                    help="the animation to write: .gif, or .mp4 (needs imageio-ffmpeg: pip install 'nhtrack[video]')")
+    _add_animation_options(an, defaults=True)
+    an.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _add_study(sub) -> None:
@@ -263,6 +304,9 @@ def _add_reproduce(sub) -> None:
                    help="directory of the figures (created if missing)")
     r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4", help="controller gains")
     r.add_argument("--params", type=Path, default=None, metavar="FILE.toml", help="AUV parameters")
+    r.add_argument("--animate", action="store_true",
+                   help="also draw the point and circle runs as DIR/point.gif and DIR/circle.gif")
+    _add_animation_options(r.add_argument_group("animation (with --animate)"), defaults=False)
 
 
 def _names(option: str):
@@ -359,12 +403,17 @@ def _reference(a: argparse.Namespace):
     return _load_reference(a.reference, a.differentiate), (0.0,) * 5, 20.0
 
 
-def _integrator(a: argparse.Namespace, is_dae: bool):
-    """The path of ``simulate``: SciPy, the compiled engine or IDAS, with the tolerances."""
+def _integrator_name(a: argparse.Namespace, is_dae: bool) -> str:
+    """``--integrator``, checked against the plant (default: idas for the DAE plant, else scipy)."""
     name = a.integrator or ("idas" if is_dae else "scipy")
     if is_dae != (name == "idas"):
         raise NhtrackError("--integrator idas integrates the DAE plant: give --plant dae" if not is_dae else
                            f"--plant dae runs on IDAS, not --integrator {name}: drop --integrator or give idas")
+    return name
+
+
+def _integrator(a: argparse.Namespace, name: str):
+    """The path of ``simulate``: SciPy, the compiled engine or IDAS, with the tolerances."""
     if name == "idas":
         return IdasIntegrator(rtol=a.rtol, atol=a.atol)
     if name == "engine":
@@ -437,61 +486,141 @@ def _params_without_table(path: Path | None, option: str, why: str) -> AUVParams
     return params
 
 
+def _read_params(value: Path | dict | None, option: str, config: Path | None):
+    """``--params`` / ``--plant-params``: a file, or a table inline in ``--config``; (AUVParams, [controller])."""
+    if value is None:
+        return AUVParams(), {}
+    if isinstance(value, dict):
+        where = f"{config} [{option[2:].replace('-', '_')}]"
+        try:
+            return params_from_table(value, where)
+        except ConfigError:
+            raise
+        except ValueError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+    return read_params_file(value)
+
+
+@dataclass(frozen=True)
+class _Outputs:
+    """The files of a run, checked before any work."""
+
+    csv: Path
+    sidecar: Path
+    config: Path | None
+    animation: Path | None
+
+
+def _outputs(a: argparse.Namespace) -> _Outputs:
+    if a.out is None:
+        raise NhtrackError('--out: give the CSV to write (--out FILE.csv, or out = "FILE.csv" in --config)')
+    csv = check_output_path(a.out, "--out")
+    animation = None
+    if a.animate is not None:
+        from .animate import check_animation_path
+        animation = check_animation_path(a.animate, "--animate")
+    elif any(v is not None for v in (a.fps, a.speed, a.every)):
+        raise NhtrackError("--fps, --speed and --every set the animation: give --animate FILE.gif too")
+    return _Outputs(csv, check_output_path(sidecar_path(csv), "the CSV's sidecar"),
+                    check_output_path(a.save_config, "--save-config") if a.save_config else None, animation)
+
+
 def _cmd_simulate(a: argparse.Namespace) -> int:
-    out = check_output_path(a.out, "--out")
+    if a.config is not None:
+        apply_config(a.simulate_parser, a, a.config, given_options(a.simulate_parser, a.command_args))
+    if not (a.scenario or a.reference or a.reference_expr):
+        raise NhtrackError("give the reference: --scenario, --reference or --reference-expr (or scenario = ... "
+                           "in --config)")
+    outs = _outputs(a)
     gains = Gains.parse(a.gains)
-    params, options_table = read_params_file(a.params) if a.params else (AUVParams(), {})
-    plant_params = _params_without_table(a.plant_params, "--plant-params", "a [controller] table belongs in "
-                                         "--params (the controller's file), not in the true vehicle's") or params
+    params, options_table = _read_params(a.params, "--params", a.config)
+    plant_params, table = _read_params(a.plant_params, "--plant-params", a.config)
+    if table:
+        raise NhtrackError("--plant-params: a [controller] table belongs in --params (the controller's file), not "
+                           "in the true vehicle's")
+    plant_params = plant_params if a.plant_params is not None else params
     ref, x0, t_final = _reference(a)
-    if a.x0 is not None:
-        x0 = parse_floats(a.x0, 5, "--x0")
+    x0 = parse_floats(a.x0, 5, "--x0") if a.x0 is not None else tuple(float(v) for v in x0)
     t_final = a.t_final or t_final
     ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a), reference=ref,
                               **options_table)
     plant = PLANTS.create(a.plant, params=plant_params)
     options = _plant_options(a)
-    is_dae = plant.is_dae
-    if options is not None and is_dae:
+    if options is not None and plant.is_dae:
         raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
-    integ = _integrator(a, is_dae)
+    integrator = _integrator_name(a, plant.is_dae)
+    resolved = {"x0": list(x0), "t_final": t_final, "integrator": integrator,
+                "params": params_table(params, options_table),
+                "plant_params": params_table(plant_params) if a.plant_params is not None else None}
+    if outs.config is not None:
+        write_config(outs.config, effective_config(a.simulate_parser, a, resolved, outs.config.parent),
+                     provenance(argv=a.argv))
     try:
-        res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=integ, plant_options=options,
-                       max_samples=a.max_samples, progress=not a.no_progress and sys.stderr.isatty())
+        res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=_integrator(a, integrator),
+                       plant_options=options, max_samples=a.max_samples,
+                       progress=not a.no_progress and sys.stderr.isatty())
     except SimulationInterrupted as stop:
         rows = stop.result.t.size
-        _write_rows(stop.result, out)
-        wrote = f"wrote {rows} rows to {out}" if rows else f"no rows to write; {out} untouched"
+        _write_rows(stop.result, outs, a, resolved, "INTERRUPTED")
+        wrote = f"wrote {rows} rows to {outs.csv}" if rows else f"no rows to write; {outs.csv} untouched"
         print(f"nhtrack: interrupted at t={stop.result.t_stop:.6g}; {wrote}", file=sys.stderr)
         return EXIT_INTERRUPTED
     if res.t.size == 0:
         raise NhtrackError(f"the run stopped before its first sample ({res.status.name}): {res.message}; "
                            f"nothing written")
-    _write_rows(res, out)
+    _write_rows(res, outs, a, resolved, res.status.name)
+    if outs.animation is not None:
+        _animate_run(res, outs.animation, a, progress=not a.no_progress and sys.stderr.isatty())
     if not res.ok:
         print(f"nhtrack: simulation stopped: {res.status.name}: {res.message}; wrote {res.t.size} rows "
-              f"to {out}", file=sys.stderr)
+              f"to {outs.csv}", file=sys.stderr)
         return EXIT_SIM_FAILED
-    print(f"wrote {out} ({res.t.size} rows): {res.summary()}")
+    print(f"wrote {outs.csv} ({res.t.size} rows): {res.summary()}")
     print(f"nhtrack: tracking {res.tracking(a.tracking_tol)}", file=sys.stderr)
     return EXIT_OK
 
 
-def _write_rows(res: SimResult, out: Path) -> None:
+def _write_rows(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: dict, status: str) -> None:
+    """The CSV and its sidecar (the configuration that made it, with the versions and the status)."""
     if res.t.size:
-        res.to_csv(out)
+        res.to_csv(outs.csv)
+        write_config(outs.sidecar, effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent),
+                     provenance(status=status, rows=res.t.size, argv=a.argv))
+
+
+def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bool = False) -> None:
+    """``--animate``: the run drawn at ``a``'s --fps, --speed, --every (20 fps, real time, every frame)."""
+    from .animate import animate
+    t0 = time.perf_counter()
+    animate(res, path, fps=a.fps or 20.0, speed=a.speed or 1.0, every=a.every or 1, progress=progress)
+    print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
 
 
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .reproduce import reproduce
     gains = Gains.parse(a.gains)
     params = _params_without_table(a.params, "--params", _DEFAULT_OPTIONS.format(command="reproduce"))
+    if not a.animate and any(v is not None for v in (a.fps, a.speed, a.every)):
+        raise NhtrackError("--fps, --speed and --every set the animations: give --animate too")
     t0 = time.perf_counter()
     with output_dir(a.out, "--out"):
         rep = reproduce(a.out, gains=gains, params=params)
-    for f in rep.figures:
-        print(f"wrote {f}")
-    print(f"wrote {rep.summary} in {time.perf_counter() - t0:.1f} s")
+        for f in rep.figures:
+            print(f"wrote {f}")
+        print(f"wrote {rep.summary} in {time.perf_counter() - t0:.1f} s")
+        if a.animate:
+            for name in ("point", "circle"):
+                _animate_run(rep.runs[name], a.out / f"{name}.gif", a)
+    return EXIT_OK
+
+
+def _cmd_animate(a: argparse.Namespace) -> int:
+    from .animate import animate, check_animation_path, read_run_csv
+    out = check_animation_path(a.out, "--out")
+    track = read_run_csv(a.csv)
+    t0 = time.perf_counter()
+    animate(track, out, fps=a.fps, speed=a.speed, every=a.every, progress=not a.no_progress and sys.stderr.isatty())
+    print(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
     return EXIT_OK
 
 
@@ -550,7 +679,7 @@ def _cmd_list(a: argparse.Namespace) -> int:
 
 
 _COMMANDS = {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "compare": _cmd_compare, "derive": _cmd_derive,
-             "study": _cmd_study, "list": _cmd_list}
+             "study": _cmd_study, "list": _cmd_list, "animate": _cmd_animate}
 _INTERRUPTED = {"study": "interrupted; finished study chunks are kept, run the same command to resume"}
 
 
@@ -558,8 +687,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     command = None
     try:
-        a = parser.parse_args(argv)
+        args = list(sys.argv[1:] if argv is None else argv)
+        a = parser.parse_args(args)
         command = a.command
+        a.argv = args
+        a.command_args = args[args.index(command) + 1:] if command in args else []
         if command is None:                      # a bare `nhtrack`: the usage, with the commands
             parser.print_help()
             return EXIT_OK

@@ -205,6 +205,32 @@ class AUVParams:
         return load_params_toml(path)
 
 
+def params_from_table(data: Mapping[str, Any], source: str) -> tuple[AUVParams, dict[str, Any]]:
+    """The :class:`AUVParams` and ``[controller]`` table of a parameter file's contents (see
+    :func:`read_params_file`); ``source`` names the file in errors."""
+    data = dict(data)
+    controller = data.pop("controller", {})
+    if not isinstance(controller, dict):
+        raise ConfigError(f"{source}: 'controller' must be a table ([controller]) of the controller's options")
+    if "auv" in data:
+        extra = set(data) - {"auv"}
+        if extra:
+            raise ConfigError(f"{source}: unexpected top-level key {sorted(extra)[0]!r} beside [auv] and [controller]")
+        data = data["auv"]
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: 'auv' must be a table")
+    return AUVParams.from_mapping(data, source=source), controller
+
+
+def params_table(params: AUVParams, controller: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The contents of a parameter file that :func:`params_from_table` reads back to ``params`` (and the
+    ``[controller]`` table): every field of :class:`AUVParams`."""
+    out: dict[str, Any] = {f.name: getattr(params, f.name) for f in dataclasses.fields(params)}
+    if controller:
+        out["controller"] = dict(controller)
+    return out
+
+
 def load_params_toml(path: str | Path) -> AUVParams:
     """Read :class:`AUVParams` from a TOML file (its ``[controller]`` table, if any, is ignored here).
 
@@ -231,14 +257,4 @@ def read_params_file(path: str | Path) -> tuple[AUVParams, dict[str, Any]]:
         raise ConfigError(f"params file {str(p)!r} cannot be read ({why}); pass a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"params file {str(p)!r} is not valid TOML: {exc}") from None
-    controller = data.pop("controller", {})
-    if not isinstance(controller, dict):
-        raise ConfigError(f"{p}: 'controller' must be a table ([controller]) of the controller's options")
-    if "auv" in data:
-        extra = set(data) - {"auv"}
-        if extra:
-            raise ConfigError(f"{p}: unexpected top-level key {sorted(extra)[0]!r} beside [auv] and [controller]")
-        data = data["auv"]
-        if not isinstance(data, dict):
-            raise ConfigError(f"{p}: 'auv' must be a table")
-    return AUVParams.from_mapping(data, source=str(p)), controller
+    return params_from_table(data, str(p))

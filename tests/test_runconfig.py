@@ -1,0 +1,144 @@
+"""One-file runs: ``simulate --config``, ``--save-config`` and the CSV's sidecar.
+
+The round trip is exact: a run, its ``--save-config``, and the run again from that file write the
+same CSV byte for byte; so does a run from the CSV's sidecar.
+"""
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+import nhtrack
+from nhtrack.app.cli import main
+
+ROBUST_PARAMS = """\
+D_r = -1.6
+[controller]
+observer = { omega = 3.0 }
+"""
+
+VARIANTS = {
+    "formula_noise_limits": ["--reference-expr", "a*sin(t/2); 3*sin(t)", "--reference-param", "a=4", "--u-max", "60",
+                             "--noise", "0.01,0.001,0.01,0.001", "--seed", "7", "--t-final", "6"],
+    "point_hold_model_error_engine": ["--scenario", "point", "--terminal", "hold", "--terminal-tol", "0.01",
+                                      "--plant", "constrained", "--plant-params", "{dir}/plant.toml",
+                                      "--integrator", "engine", "--t-final", "8"],
+    "robust_controller_table": ["--scenario", "circle", "--controller", "robust", "--params", "{dir}/robust.toml",
+                                "--x0", "1,-1,0.5,0,0", "--t-final", "6"],
+}
+
+
+def _run(argv, capsys):
+    rc = main(argv)
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+@pytest.fixture
+def files(tmp_path):
+    (tmp_path / "plant.toml").write_text("D_r = -2.0\nm = 3.2\n")
+    (tmp_path / "robust.toml").write_text(ROBUST_PARAMS)
+    return tmp_path
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, variant):
+    argv = [a.format(dir=files) for a in VARIANTS[variant]]
+    first, cfg = files / "a.csv", files / "cfg" / "run.toml"
+    cfg.parent.mkdir()
+    rc, _, err = _run(["simulate", *argv, "--out", str(first), "--save-config", str(cfg), "--no-progress"], capsys)
+    assert rc == 0, err
+    again = files / "b.csv"
+    rc, _, err = _run(["simulate", "--config", str(cfg), "--out", str(again), "--no-progress"], capsys)
+    assert rc == 0, err
+    assert again.read_bytes() == first.read_bytes()
+    saved = tomllib.loads(cfg.read_text())
+    assert saved["out"] == "../a.csv"                                 # relative to the config's folder
+    assert "params" in saved and saved["params"]["l"] == nhtrack.AUVParams().l      # the parameters inline
+    # the sidecar says the same, and repeats the run too
+    side = tomllib.loads((files / "b.csv.toml").read_text())
+    prov = side.pop("provenance")
+    assert prov["nhtrack"] == nhtrack.__version__ and prov["status"] == "OK"
+    assert prov["rows"] == len(again.read_text().splitlines()) - 1
+    assert {k: v for k, v in side.items() if k != "out"} == {k: v for k, v in saved.items()
+                                                               if k not in ("out", "provenance")}
+    (files / "b.csv").rename(files / "c.csv")
+    rc, _, err = _run(["simulate", "--config", str(files / "b.csv.toml"), "--no-progress"], capsys)
+    assert rc == 0, err
+    assert (files / "b.csv").read_bytes() == first.read_bytes()
+
+
+def test_the_command_line_overrides_the_file(tmp_path, capsys):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('reference_expr = ["a*sin(t/2)", "3*sin(t)"]\nreference_param = { a = 4.0 }\n'
+                   't-final = 3.0\ngains = [1, 5, 25, 10]\nout = "run.csv"\n')
+    rc, _, err = _run(["simulate", "--config", str(cfg), "--gains", "2,5,25,10", "--save-config",
+                       str(tmp_path / "eff.toml"), "--no-progress"], capsys)
+    assert rc == 0, err
+    eff = tomllib.loads((tmp_path / "eff.toml").read_text())
+    assert eff["gains"] == [2.0, 5.0, 25.0, 10.0] and eff["t_final"] == 3.0 and eff["reference_param"] == {"a": 4.0}
+    assert (tmp_path / "run.csv").is_file()                           # out from the file, beside it
+    # a source on the command line replaces the file's, with its parameters
+    rc, _, err = _run(["simulate", "--config", str(cfg), "--scenario", "circle", "--save-config",
+                       str(tmp_path / "eff2.toml"), "--no-progress"], capsys)
+    assert rc == 0, err
+    eff2 = tomllib.loads((tmp_path / "eff2.toml").read_text())
+    assert eff2["scenario"] == "circle" and "reference_expr" not in eff2 and "reference_param" not in eff2
+    assert eff2["t_final"] == 3.0
+
+
+@pytest.mark.parametrize("body, says", [
+    ('gainz = [1, 5, 25, 10]', "unknown key 'gainz'"),
+    ('no_progress = true', "'no_progress' (a command-line option)"),
+    ('config = "other.toml"', "unknown key 'config'"),
+    ('gains = [1, 2]', "run.toml: gains needs 4 comma-separated numbers"),
+    ('gains = [1, true, 2, 3]', "run.toml: gains: must be a string, a number or a list of numbers"),
+    ('t_final = -1.0', "run.toml: t_final: must be > 0"),
+    ('t_final = 1.0\nt-final = 2.0', "given twice"),
+    ('plant = "submarine"', "run.toml: plant: must be one of"),
+    ('scenario = "circle"', "scenario and reference_expr are both given"),
+    ('differentiate = 1', "run.toml: differentiate: must be true or false"),
+    ('reference_param = 3', "run.toml: reference_param: must be a table"),
+    ('reference_param = { a = "x" }', "run.toml: reference_param: a: 'x' is not a number"),
+    ('params = 3', "run.toml: params: must be a file name or a table"),
+    ('params = "missing.toml"', "params file"),
+    ('[params]\nm = -1.0', "run.toml [params]: AUVParams.m must be > 0"),
+    ('[params]\nmass = 3.0', "run.toml [params]: unknown AUV parameter 'mass'"),
+    ('x0 = "1,2"', "run.toml: x0 needs 5 comma-separated numbers"),
+    ('u_max = "lots"', "run.toml: u_max: 'lots' is not a number"),
+    ('gains = [1, 5, 25, 10', "is not valid TOML"),
+])
+def test_a_bad_configuration_is_one_line_and_writes_nothing(tmp_path, capsys, body, says):
+    cfg = tmp_path / "run.toml"
+    horizon = "" if "final" in body else "t_final = 1.0\n"
+    cfg.write_text(f'reference_expr = "t; t"\nout = "run.csv"\n{horizon}{body}\n')
+    rc, _, err = _run(["simulate", "--config", str(cfg), "--no-progress"], capsys)
+    assert rc == 2 and says in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.toml"]
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--config", "{dir}/none.toml", "--out", "{dir}/x.csv"], "--config '"),
+    (["--config", "{dir}/empty.toml", "--out", "{dir}/x.csv"], "give the reference: --scenario, --reference"),
+    (["--config", "{dir}/empty.toml", "--scenario", "circle"], "--out: give the CSV to write"),
+    (["--scenario", "circle"], "--out: give the CSV to write"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--save-config", "{dir}"], "--save-config"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--fps", "10"], "give --animate FILE.gif too"),
+])
+def test_missing_pieces_are_named(tmp_path, capsys, argv, says):
+    (tmp_path / "empty.toml").write_text("")
+    rc, _, err = _run(["simulate", *[a.format(dir=tmp_path) for a in argv], "--no-progress"], capsys)
+    assert rc == 2 and says in err and err.count("\n") == 1, err
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_every_option_of_simulate_is_a_key(tmp_path):
+    """The keys are derived from the parser: each option but --config, --save-config, --no-progress and
+    --help has one (a new option is a key without a table to keep)."""
+    from nhtrack.app.cli import build_parser
+    from nhtrack.app.runconfig import CONFIG_FREE, _actions
+    sub = build_parser()._subparsers._group_actions[0].choices["simulate"]     # noqa: SLF001
+    options = {a.dest for a in sub._actions if a.option_strings}              # noqa: SLF001
+    assert set(_actions(sub)) == options - set(CONFIG_FREE)
