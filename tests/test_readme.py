@@ -23,19 +23,25 @@ FILES = {m.group(1): b for lang, b in BLOCKS if lang in ("python", "toml") and (
 SCRIPTS = [b for b in PYTHON if not b.startswith("# file: ")]
 
 
-def _commands() -> list[list[str]]:
+def _commands() -> list[tuple[list[str], list[list[str]]]]:
+    """Each CLI line of a bash block, with the lines before it in its block (a reader pastes a block:
+    ``nhtrack animate run.csv`` may draw the CSV the line above wrote)."""
     out = []
     for lang, block in BLOCKS:
         if lang != "bash":
             continue
+        before: list[list[str]] = []
         for line in block.replace("\\\n", " ").splitlines():
             line = line.split("  #")[0].strip()
             if line.startswith("nhtrack "):
-                out.append(shlex.split(line)[1:])
+                argv = shlex.split(line)[1:]
+                out.append((argv, list(before)))
+                before.append(argv)
     return out
 
 
-COMMANDS = _commands()
+COMMANDS = [argv for argv, _ in _commands()]
+BEFORE = {tuple(argv): before for argv, before in _commands()}
 #: commands the README shows that need a cluster or a long run; they are parsed, not run
 PARSE_ONLY = ("--scheduler", "--local-cluster", "reproduce", "study")
 
@@ -79,5 +85,8 @@ def test_cli_line_runs(argv, folder, monkeypatch, capsys):
         return
     monkeypatch.chdir(folder)
     monkeypatch.syspath_prepend(str(folder))
+    for earlier in BEFORE[tuple(argv)]:
+        if not _parse_only(earlier):
+            assert main(earlier) == 0, capsys.readouterr().err
     rc = main(argv)
     assert rc == 0, capsys.readouterr().err

@@ -36,7 +36,7 @@ from typing import IO, Any
 
 from .errors import ParameterError
 
-__all__ = ["atomic_write", "check_output_path", "check_output_dir", "output_dir", "fsync_dir", "TEMP_PREFIX"]
+__all__ = ["atomic_write", "atomic_path", "check_output_path", "check_output_dir", "output_dir", "fsync_dir", "TEMP_PREFIX"]
 
 #: temporary files start with this (and the target's name), so a cleaner can recognise them
 TEMP_PREFIX = ".nhtrack-tmp-"
@@ -67,24 +67,17 @@ def _target_mode(path: Path) -> int:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[IO[Any]]:
-    """Open a temporary file beside ``path``; on success rename it over ``path``.
-
-    ``mode`` is ``"w"`` (text) or ``"wb"`` (binary); ``open_kw`` goes to
-    :func:`open` (``newline``, ``encoding``). On any exception, including
-    ``KeyboardInterrupt``, the temporary file is removed and ``path`` is left
-    as it was.
-    """
-    if mode not in ("w", "wb"):
-        raise ValueError(f"atomic_write mode must be 'w' or 'wb' (got {mode!r})")
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path``, for a writer that takes a file name (Pillow, ffmpeg): renamed over
+    ``path`` when the block succeeds; removed, ``path`` left as it was, on any exception (Ctrl-C too)."""
     path = Path(path)
     if path.is_symlink():                 # write the file the link names; keep the link
         path = Path(os.path.realpath(path))
     fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=path.parent or Path("."))
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode, **open_kw) as fh:
-            yield fh
-            fh.flush()
+        yield Path(tmp)
+        with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.chmod(tmp, _target_mode(path))
         os.replace(tmp, path)
@@ -93,6 +86,21 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[
             os.unlink(tmp)
         raise
     fsync_dir(path.parent)
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path``; on success rename it over ``path`` (:func:`atomic_path`).
+
+    ``mode`` is ``"w"`` (text) or ``"wb"`` (binary); ``open_kw`` goes to
+    :func:`open` (``newline``, ``encoding``). On any exception, including
+    ``KeyboardInterrupt``, the temporary file is removed and ``path`` is left
+    as it was.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_write mode must be 'w' or 'wb' (got {mode!r})")
+    with atomic_path(path) as tmp, open(tmp, mode, **open_kw) as fh:
+        yield fh
 
 
 def check_output_path(path: str | Path, what: str = "output") -> Path:

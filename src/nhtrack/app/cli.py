@@ -262,6 +262,9 @@ def _add_animation_options(group, *, defaults: bool) -> None:
     group.add_argument("--every", type=_number("--every", integer=True), default=1 if defaults else None,
                        metavar="N", help="keep every N-th frame (a lighter file, the same duration)"
                                          + ("" if defaults else " (default: 1)"))
+    group.add_argument("--dpi", type=_number("--dpi", integer=True), default=80 if defaults else None, metavar="D",
+                       help="pixels per inch of the 5.5 x 5 in frame: 80 gives 440 x 400 pixels"
+                            + ("" if defaults else " (default: 80)"))
 
 
 def _add_animate(sub) -> None:
@@ -518,9 +521,9 @@ def _outputs(a: argparse.Namespace) -> _Outputs:
     animation = None
     if a.animate is not None:
         from .animate import check_animation_path
-        animation = check_animation_path(a.animate, "--animate")
-    elif any(v is not None for v in (a.fps, a.speed, a.every)):
-        raise NhtrackError("--fps, --speed and --every set the animation: give --animate FILE.gif too")
+        animation = check_animation_path(a.animate, "--animate", fps=a.fps or 20.0, every=a.every or 1)
+    elif any(v is not None for v in (a.fps, a.speed, a.every, a.dpi)):
+        raise NhtrackError("--fps, --speed, --every and --dpi set the animation: give --animate FILE.gif too")
     return _Outputs(csv, check_output_path(sidecar_path(csv), "the CSV's sidecar"),
                     check_output_path(a.save_config, "--save-config") if a.save_config else None, animation)
 
@@ -569,13 +572,14 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
         raise NhtrackError(f"the run stopped before its first sample ({res.status.name}): {res.message}; "
                            f"nothing written")
     _write_rows(res, outs, a, resolved, res.status.name)
-    if outs.animation is not None:
+    if res.ok:
+        print(f"wrote {outs.csv} ({res.t.size} rows): {res.summary()}")
+    if outs.animation is not None and res.t.size > 1:
         _animate_run(res, outs.animation, a, progress=not a.no_progress and sys.stderr.isatty())
     if not res.ok:
         print(f"nhtrack: simulation stopped: {res.status.name}: {res.message}; wrote {res.t.size} rows "
               f"to {outs.csv}", file=sys.stderr)
         return EXIT_SIM_FAILED
-    print(f"wrote {outs.csv} ({res.t.size} rows): {res.summary()}")
     print(f"nhtrack: tracking {res.tracking(a.tracking_tol)}", file=sys.stderr)
     return EXIT_OK
 
@@ -592,7 +596,8 @@ def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bo
     """``--animate``: the run drawn at ``a``'s --fps, --speed, --every (20 fps, real time, every frame)."""
     from .animate import animate
     t0 = time.perf_counter()
-    animate(res, path, fps=a.fps or 20.0, speed=a.speed or 1.0, every=a.every or 1, progress=progress)
+    animate(res, path, fps=a.fps or 20.0, speed=a.speed or 1.0, every=a.every or 1, dpi=a.dpi or 80,
+            progress=progress)
     print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
 
 
@@ -600,8 +605,8 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .reproduce import reproduce
     gains = Gains.parse(a.gains)
     params = _params_without_table(a.params, "--params", _DEFAULT_OPTIONS.format(command="reproduce"))
-    if not a.animate and any(v is not None for v in (a.fps, a.speed, a.every)):
-        raise NhtrackError("--fps, --speed and --every set the animations: give --animate too")
+    if not a.animate and any(v is not None for v in (a.fps, a.speed, a.every, a.dpi)):
+        raise NhtrackError("--fps, --speed, --every and --dpi set the animations: give --animate too")
     t0 = time.perf_counter()
     with output_dir(a.out, "--out"):
         rep = reproduce(a.out, gains=gains, params=params)
@@ -616,10 +621,11 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
 
 def _cmd_animate(a: argparse.Namespace) -> int:
     from .animate import animate, check_animation_path, read_run_csv
-    out = check_animation_path(a.out, "--out")
+    out = check_animation_path(a.out, "--out", fps=a.fps, every=a.every)
     track = read_run_csv(a.csv)
     t0 = time.perf_counter()
-    animate(track, out, fps=a.fps, speed=a.speed, every=a.every, progress=not a.no_progress and sys.stderr.isatty())
+    animate(track, out, fps=a.fps, speed=a.speed, every=a.every, dpi=a.dpi,
+            progress=not a.no_progress and sys.stderr.isatty())
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
     return EXIT_OK
 
