@@ -335,3 +335,28 @@ def test_nothing_is_printed(run_csv, tmp_path, capsys):
     animate(run_csv, tmp_path / "bar.gif", fps=5, progress=True)
     captured = capsys.readouterr()
     assert captured.out == "" and "frame" in captured.err
+
+
+def test_the_cli_draws_a_run_as_it_goes_and_from_its_csv(tmp_path, capsys):
+    """``simulate --animate`` and ``animate RUN.csv`` give the frames :func:`frame_times` says, and the
+    options without ``--animate`` are refused before any work."""
+    from nhtrack.app.cli import main
+    run_csv, gif, gif2 = tmp_path / "run.csv", tmp_path / "run.gif", tmp_path / "again.gif"
+    assert main(["simulate", "--scenario", "circle", "--t-final", "2", "--out", str(run_csv), "--animate", str(gif),
+                 "--fps", "10", "--no-progress"]) == 0
+    assert main(["animate", str(run_csv), "--out", str(gif2), "--fps", "10", "--every", "2", "--speed", "2",
+                 "--no-progress"]) == 0
+    with Image.open(gif) as a, Image.open(gif2) as b:
+        assert a.n_frames == frame_times(0.0, 2.0, 10.0).size == 21
+        assert b.n_frames == frame_times(0.0, 2.0, 10.0, 2.0, 2).size == 6 and b.info["duration"] == 200
+    capsys.readouterr()
+    for argv, says in ((["simulate", "--scenario", "circle", "--out", str(tmp_path / "x.csv"), "--every", "2"],
+                        "give --animate FILE.gif too"),
+                       (["simulate", "--scenario", "circle", "--out", str(tmp_path / "x.csv"), "--animate",
+                         str(tmp_path / "x.gif"), "--fps", "100"], "--animate: GIF frames of 10 ms"),
+                       (["reproduce", "--out", str(tmp_path / "figs"), "--dpi", "50"], "give --animate too"),
+                       (["animate", str(run_csv), "--out", str(tmp_path / "x.webm")], "an animation is .gif or .mp4")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert says in err and err.count("\n") == 1, err
+    assert not (tmp_path / "x.csv").exists() and not (tmp_path / "figs").exists()

@@ -26,7 +26,8 @@ def out(tmp_path_factory):
     the one full reproduce of the test suite."""
     d = tmp_path_factory.mktemp("reproduce")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")]))}
-    proc = subprocess.run([sys.executable, "-m", "nhtrack.app.cli", "reproduce", "--out", str(d)],
+    proc = subprocess.run([sys.executable, "-m", "nhtrack.app.cli", "reproduce", "--out", str(d), "--animate",
+                           "--every", "4"],
                           capture_output=True, text=True, timeout=600, env=env)
     assert proc.returncode == 0, proc.stderr
     return d
@@ -51,6 +52,15 @@ def test_console_script_reproduce_writes_seven_figures(out):
     assert all((out / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (out / p).stat().st_size > 20_000
                for p in pngs)
     assert not [p for p in out.iterdir() if p.name.startswith(".nhtrack-tmp-")]   # atomic writes left nothing
+
+
+def test_reproduce_animates_the_point_and_the_circle(out):
+    from PIL import Image
+    from nhtrack.app.animate import frame_times
+    for name in ("point", "circle"):
+        with Image.open(out / f"{name}.gif") as im:
+            assert im.n_frames == frame_times(0.0, 20.0, 20.0, 1.0, 4).size == 101
+            assert im.size == (440, 400) and im.info["duration"] == 200      # every 4th frame of 20 fps
 
 
 def test_summary_rows(rows):

@@ -11,7 +11,9 @@ Exit codes (also in ``nhtrack --help``):
 * 130: interrupted (Ctrl-C); ``simulate`` writes the rows computed so far, an
   interrupted study keeps its finished chunks.
 
-Every output file is checked before any work and written atomically.
+Every output file is checked before any work and written atomically. Beside
+every CSV, ``simulate`` writes its sidecar ``RUN.csv.toml``: the run's effective
+configuration and provenance (:mod:`nhtrack.app.runconfig`).
 """
 from __future__ import annotations
 
