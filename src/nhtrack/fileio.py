@@ -30,13 +30,14 @@ import contextlib
 import os
 import re
 import tempfile
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import ParameterError
+from .errors import ConfigError, ParameterError
 
-__all__ = ["atomic_write", "atomic_path", "check_output_path", "check_output_dir", "output_dir", "fsync_dir", "TEMP_PREFIX"]
+__all__ = ["read_toml", "atomic_write", "atomic_path", "check_output_path", "check_output_dir", "output_dir", "fsync_dir", "TEMP_PREFIX"]
 
 #: temporary files start with this (and the target's name), so a cleaner can recognise them
 TEMP_PREFIX = ".nhtrack-tmp-"
@@ -64,6 +65,21 @@ def _target_mode(path: Path) -> int:
         umask = os.umask(0)
         os.umask(umask)
         return 0o666 & ~umask
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The table of the TOML file ``path``, or a one-line :class:`~nhtrack.errors.ConfigError` naming ``what``
+    (``"params file"``, ``"--config"``) and the file."""
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{what} {str(p)!r} not found; pass an existing TOML file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
+        raise ConfigError(f"{what} {str(p)!r} cannot be read ({why}); pass a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{what} {str(p)!r} is not valid TOML: {exc}") from None
 
 
 @contextlib.contextmanager

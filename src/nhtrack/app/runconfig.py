@@ -36,14 +36,13 @@ import argparse
 import datetime
 import os
 import platform
-import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from .. import __version__
 from ..errors import ConfigError
-from ..fileio import atomic_write
+from ..fileio import atomic_write, read_toml
 from ..validate import parse_floats
 
 __all__ = ["CONFIG_FREE", "SOURCES", "given_options", "apply_config", "effective_config", "write_config",
@@ -80,15 +79,7 @@ def given_options(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[s
 
 def read_config(path: Path) -> dict[str, Any]:
     """The table of a config file, or a one-line :class:`~nhtrack.errors.ConfigError`."""
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"--config {str(path)!r} not found; pass an existing TOML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
-        raise ConfigError(f"--config {str(path)!r} cannot be read ({why}); pass a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"--config {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "--config")
     data.pop("provenance", None)                         # what made a saved config: informative only
     return data
 

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 from ...errors import ConfigError, ParameterError
+from ...fileio import read_toml
 from ...structs import struct
 from ...validate import finite
 
@@ -248,13 +248,5 @@ def read_params_file(path: str | Path) -> tuple[AUVParams, dict[str, Any]]:
     when absent. The registry checks its keys against the controller chosen.
     """
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"params file {str(p)!r} not found; pass an existing TOML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
-        raise ConfigError(f"params file {str(p)!r} cannot be read ({why}); pass a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"params file {str(p)!r} is not valid TOML: {exc}") from None
+    data = read_toml(p, "params file")
     return params_from_table(data, str(p))
