@@ -114,3 +114,6 @@ def test_the_cache_is_the_platforms_user_cache_unless_nhtrack_cache_dir_says(tmp
     monkeypatch.setenv("NHTRACK_CACHE_DIR", str(tmp_path / "mine"))
     assert cache_dir("codegen") == tmp_path / "mine"
     assert cache_dir("structs") == tmp_path / "mine" / "structs"
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("NHTRACK_CACHE_DIR", "~/cache")                 # a home written as ~ is the home
+    assert cache_dir("structs") == tmp_path / "home" / "cache" / "structs"

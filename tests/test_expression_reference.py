@@ -121,6 +121,8 @@ def test_every_function_is_the_same_on_math_numpy_and_casadi():
     ("t; 1/0", "not a finite real formula"),
     ("(" * 400 + "t" + ")" * 400 + "; t", "reference expression"),
     ("t*" * 1500 + "t; t", "more than 2000"),
+    ("sin(" * 21 + "t" + ")" * 21 + "; t", "nests function calls more than 20 deep"),
+    ("t; (t + 2)**100000", "overflows a double at t = 0"),
 ])
 def test_a_bad_formula_is_one_line_naming_it(text, says):
     with pytest.raises(ParameterError) as err:
@@ -182,6 +184,10 @@ def test_a_callable_that_cannot_be_traced_says_how():
         differentiate(branchy)
     with pytest.raises(ParameterError, match="must give two numbers"):
         differentiate(lambda t: (t, t, t))
+    with pytest.raises(ParameterError, match=r"traced to \('Abs\(t\)', 't'\), which nhtrack cannot differentiate"):
+        differentiate(lambda t: (abs(t), t))
+    with pytest.raises(ParameterError, match="gives four values.*without --differentiate"):
+        differentiate(lambda t: (t, 0.0, 1.0, 0.0))
     with pytest.raises(InvalidReferenceError, match=r"gives only y.*differentiate"):
         CallableReference(lambda t: (t, 0.0)).evaluate(0.0)
 

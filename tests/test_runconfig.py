@@ -126,12 +126,38 @@ def test_a_bad_configuration_is_one_line_and_writes_nothing(tmp_path, capsys, bo
     (["--scenario", "circle"], "--out: give the CSV to write"),
     (["--scenario", "circle", "--out", "{dir}/x.csv", "--save-config", "{dir}"], "--save-config"),
     (["--scenario", "circle", "--out", "{dir}/x.csv", "--fps", "10"], "give --animate FILE.gif too"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--save-config", "{dir}/x.csv"],
+     "--out and --save-config name the same file"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--save-config", "{dir}/x.csv.toml"],
+     "the CSV's sidecar and --save-config name the same file"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--save-config", "{dir}/a.gif", "--animate", "{dir}/a.gif"],
+     "--save-config and --animate name the same file"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--animate", "{dir}/a.gif", "--dpi", "10"],
+     "--animate: animate dpi must be an integer in [20, 400]"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--animate", "{dir}/a.gif", "--speed", "1e-6"],
+     "more than 20000"),
+    (["--scenario", "circle", "--out", "{dir}/x.csv", "--animate", "{dir}/a.gif", "--fps", "0.001"],
+     "a GIF frame lasts at most 655.35 s"),
+    (["--reference-expr", "", "--out", "{dir}/x.csv"], "two formulas separated by ';'"),
 ])
 def test_missing_pieces_are_named(tmp_path, capsys, argv, says):
     (tmp_path / "empty.toml").write_text("")
     rc, _, err = _run(["simulate", *[a.format(dir=tmp_path) for a in argv], "--no-progress"], capsys)
     assert rc == 2 and says in err and err.count("\n") == 1, err
-    assert not (tmp_path / "x.csv").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.toml"]       # nothing written
+
+
+def test_the_sidecar_leaves_the_animation_out_and_quotes_the_command(tmp_path, capsys):
+    """A rerun from a CSV's sidecar does not redraw (and replace) the run's GIF; --save-config keeps it."""
+    argv = ["simulate", "--reference-expr", "4*sin(t/2); 3*sin(t)", "--t-final", "1", "--out", str(tmp_path / "r.csv"),
+            "--animate", str(tmp_path / "r.gif"), "--fps", "10", "--save-config", str(tmp_path / "all.toml"),
+            "--no-progress"]
+    rc, _, err = _run(argv, capsys)
+    assert rc == 0, err
+    side = tomllib.loads((tmp_path / "r.csv.toml").read_text())
+    full = tomllib.loads((tmp_path / "all.toml").read_text())
+    assert not {"animate", "fps"} & set(side) and full["animate"] == "r.gif" and full["fps"] == 10.0
+    assert "'4*sin(t/2); 3*sin(t)'" in side["provenance"]["command"]          # shell-quoted
 
 
 def test_every_option_of_simulate_is_a_key(tmp_path):

@@ -50,7 +50,7 @@ if not any(isinstance(f, _GeneratedFinder) for f in sys.meta_path):
 
 def cache_dir(sub: str = "codegen") -> Path:
     """The folder ``sub`` of the cache, created if missing (a temporary folder if the home one is read-only)."""
-    root = os.environ.get("NHTRACK_CACHE_DIR")
+    root = os.path.expanduser(os.environ.get("NHTRACK_CACHE_DIR", ""))
     d = Path(root) / sub if root else Path(platformdirs.user_cache_dir("nhtrack", appauthor=False)) / sub
     if root and sub == "codegen":
         d = Path(root)                     # the documented layout: generated models at the top

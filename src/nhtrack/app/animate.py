@@ -106,6 +106,7 @@ _SNAP = 0.01
 _DRAWN_IN = ("white", "black", "0.82", "tab:blue", "tab:orange", "tab:red", "tab:green", "#c6dbef", "#08519c")
 #: GIF delays are counted in 1/100 s; most viewers show delays under 2/100 s as 1/10 s
 _GIF_MIN_CS = 2
+_GIF_MAX_CS = 65535                      # a GIF's frame delay is a 16-bit count of 10 ms
 
 
 # -- the run ---------------------------------------------------------------------------------------------
@@ -176,8 +177,8 @@ class RunTrack:
         steps = np.diff(data["t"])
         if not np.all(steps > 0):
             k = int(np.argmin(steps > 0)) + 1
-            raise ParameterError(f"{name}: t is not increasing at {where(k)} (t = {data['t'][k]!r} after "
-                                 f"{data['t'][k - 1]!r}); {_HINT}")
+            raise ParameterError(f"{name}: t is not increasing at {where(k)} (t = {float(data['t'][k])!r} after "
+                                 f"{float(data['t'][k - 1])!r}); {_HINT}")
         thrust = (data[pair[0]], data[pair[1]]) if pair else (None, None)
         return cls(data["t"], data["q1"], data["q2"], data["q3"], _frozen(data["q1"] - data["e1x"]),
                    _frozen(data["q2"] - data["e1y"]), *thrust, name=name)
@@ -604,6 +605,9 @@ def _gif_centiseconds(fps: float, every: int) -> int:
         raise ParameterError(f"GIF frames of {1000.0 * every / fps:.3g} ms (fps {fps:g}, every {every}) are "
                              "too short: GIF counts 10 ms steps and most viewers show frames under 20 ms for 100 ms; "
                              "use --fps 50 or less, raise --every, or write .mp4")
+    if 100.0 * every / fps > _GIF_MAX_CS:
+        raise ParameterError(f"GIF frames of {every / fps:.3g} s (fps {fps:g}, every {every}) are too long: a GIF "
+                             f"frame lasts at most {_GIF_MAX_CS / 100:g} s; raise --fps or lower --every")
     return round(100.0 * every / fps)
 
 
@@ -633,19 +637,49 @@ def _suffix_of(out: Path) -> str:
     return suffix
 
 
-def check_animation_path(out: str | os.PathLike[str], option: str = "animate output", *, fps: float = 20.0,
-                         every: int = 1) -> Path:
-    """Check, before any work, that ``out`` is a writable ``.gif`` (whose frames at ``fps`` and ``every``
-    viewers honour) or ``.mp4`` (with its ffmpeg)."""
-    out = Path(out)
+@dataclass(frozen=True)
+class _Plan:
+    """The checked options of one animation."""
+
+    out: Path
+    suffix: str
+    fps: float
+    speed: float
+    every: int
+    dpi: int
+    centiseconds: int          # of a GIF frame (0 for an MP4)
+    ffmpeg: str                # the ffmpeg binary of an MP4 ("" for a GIF)
+
+
+def _plan(out: str | os.PathLike[str], option: str | None, fps: Any, speed: Any, every: Any, dpi: Any,
+          duration: float | None = None) -> _Plan:
+    """The output path and every option checked (and, given the run's ``duration``, its frames); errors
+    name ``option`` (the command line's) when given."""
+    out = check_output_path(out, option or "animate output")
     try:
-        if _suffix_of(out) == ".mp4":
-            _ffmpeg_exe()
-        else:
-            _gif_centiseconds(*_timing(fps, 1.0, every)[::2])
+        suffix = _suffix_of(out)
+        fps, speed, every = _timing(fps, speed, every)
+        dpi = integer_in("animate dpi", dpi, 20, 400)
+        centiseconds = _gif_centiseconds(fps, every) if suffix == ".gif" else 0
+        ffmpeg = _ffmpeg_exe() if suffix == ".mp4" else ""
+        if duration is not None:
+            n_frames = frame_times(0.0, duration, fps, speed, every).size
+            if suffix == ".gif":
+                _check_gif_memory(n_frames, dpi)
     except ParameterError as exc:
+        if option is None:
+            raise
         raise ParameterError(f"{option}: {exc}") from None
-    return check_output_path(out, option)
+    return _Plan(out, suffix, fps, speed, every, dpi, centiseconds, ffmpeg)
+
+
+def check_animation_path(out: str | os.PathLike[str], option: str = "animate output", *, fps: Any = 20.0,
+                         speed: Any = 1.0, every: Any = 1, dpi: Any = DEFAULT_DPI,
+                         duration: float | None = None) -> Path:
+    """Check, before any work, what :func:`animate` would refuse: the path (a writable ``.gif``, or an
+    ``.mp4`` with its ffmpeg) and the options; given the run's ``duration`` [s], its frames too
+    (:data:`MAX_FRAMES`, a GIF's memory). Errors name ``option``."""
+    return _plan(out, option, fps, speed, every, dpi, duration).out
 
 
 # -- the animation ---------------------------------------------------------------------------------------
@@ -690,31 +724,26 @@ def animate(source: RunTrack | SimResult | str | os.PathLike[str], out: str | os
         20 ms or over :data:`GIF_MAX_BYTES` in all, ``.mp4`` without imageio-ffmpeg, or an output path
         that cannot be written.
     """
-    out = Path(out)
-    suffix = _suffix_of(out)
-    fps, speed, every = _timing(fps, speed, every)
-    dpi = integer_in("animate dpi", dpi, 20, 400)
+    plan = _plan(out, None, fps, speed, every, dpi)
     if hull_length is not None:
         hull_length = positive("animate", "hull_length", hull_length, "pass the drawn hull's length in m")
     if thrust_per_hull is not None:
         thrust_per_hull = positive("animate", "thrust_per_hull", thrust_per_hull,
                                    "pass the thrust in N to draw one hull length long")
-    centiseconds = _gif_centiseconds(fps, every) if suffix == ".gif" else 0
-    ffmpeg = _ffmpeg_exe() if suffix == ".mp4" else ""
-    check_output_path(out, "animate output")
     track = track_of(source)
-    times = frame_times(float(track.t[0]), float(track.t[-1]), fps, speed, every)
-    if suffix == ".gif":
-        _check_gif_memory(times.size, dpi)
-    scene = _Scene(track, times, hull_length or _default_hull_length(track), dpi,
+    times = frame_times(float(track.t[0]), float(track.t[-1]), plan.fps, plan.speed, plan.every)
+    if plan.suffix == ".gif":
+        _check_gif_memory(times.size, plan.dpi)
+    scene = _Scene(track, times, hull_length or _default_hull_length(track), plan.dpi,
                    thrust_per_hull or _thrust_per_hull(track))
-    if suffix == ".gif":
-        writer: PillowWriter | FFMpegWriter = _PaletteGifWriter(fps / every, _palette(scene, times.size),
-                                                                10 * centiseconds)
+    rate = plan.fps / plan.every
+    if plan.suffix == ".gif":
+        writer: PillowWriter | FFMpegWriter = _PaletteGifWriter(rate, _palette(scene, times.size),
+                                                                10 * plan.centiseconds)
     else:
-        writer = _RawFFMpegWriter(fps=fps / every, codec="h264", extra_args=["-f", "mp4"])
-    _save(scene, times.size, writer, out, ffmpeg, progress)
-    return out
+        writer = _RawFFMpegWriter(fps=rate, codec="h264", extra_args=["-f", "mp4"])
+    _save(scene, times.size, writer, plan.out, plan.ffmpeg, progress)
+    return plan.out
 
 
 def _save(scene: _Scene, n_frames: int, writer: PillowWriter | FFMpegWriter, out: Path, ffmpeg: str,

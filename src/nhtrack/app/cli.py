@@ -47,7 +47,8 @@ from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationIn
 from ..solvers.simulate import simulate
 from ..validate import parse_floats
 from ..vehicles.auv.params import AUVParams, params_from_table, params_table, read_params_file
-from .runconfig import apply_config, effective_config, given_options, provenance, sidecar_path, write_config
+from .runconfig import (ANIMATION, apply_config, effective_config, given_options, provenance, sidecar_path,
+                        write_config)
 from .scenarios import SCENARIOS, get_scenario
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
@@ -396,16 +397,17 @@ def _reference_params(items: list[tuple[str, float]] | None) -> dict[str, float]
 
 def _reference(a: argparse.Namespace):
     """The run's reference, default start and horizon: a scenario, formulas or a callable."""
-    if a.reference_param and not a.reference_expr:
+    if a.reference_param and a.reference_expr is None:
         raise NhtrackError("--reference-param names a parameter of --reference-expr: give --reference-expr too")
-    if a.differentiate and not a.reference:
+    if a.differentiate and a.reference is None:
         raise NhtrackError("--differentiate differentiates a --reference callable: give --reference MODULE:CALLABLE")
     if a.scenario:
         sc = get_scenario(a.scenario)
         return sc.reference, sc.x0, sc.t_final
-    if a.reference_expr:
+    if a.reference_expr is not None:
         return ExpressionReference.parse(a.reference_expr, _reference_params(a.reference_param)), (0.0,) * 5, 20.0
-    return _load_reference(a.reference, a.differentiate), (0.0,) * 5, 20.0
+    beside = [a.config.parent] if a.config is not None else []       # a config's module sits beside it
+    return _load_reference(a.reference, a.differentiate, beside), (0.0,) * 5, 20.0
 
 
 def _integrator_name(a: argparse.Namespace, is_dae: bool) -> str:
@@ -426,12 +428,15 @@ def _integrator(a: argparse.Namespace, name: str):
     return ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps)
 
 
-def _load_reference(spec: str, differentiate_it: bool = False):
+def _load_reference(spec: str, differentiate_it: bool = False, folders: Sequence[Path] = ()):
     mod_name, sep, attr = spec.partition(":")
     if not sep or not mod_name or not attr:
         raise NhtrackError(f"--reference must look like MODULE:CALLABLE (got {spec!r})")
     if "" not in sys.path and "." not in sys.path:
         sys.path.insert(0, "")
+    for folder in folders:
+        if str(folder) not in sys.path:
+            sys.path.append(str(folder))
     try:
         mod = importlib.import_module(mod_name)
     except (Exception, SystemExit) as exc:  # user code may raise anything while importing, even exit
@@ -516,27 +521,40 @@ class _Outputs:
     animation: Path | None
 
 
-def _outputs(a: argparse.Namespace) -> _Outputs:
+def _animation_options(a: argparse.Namespace) -> dict:
+    """``--fps``, ``--speed``, ``--every``, ``--dpi`` as :func:`nhtrack.app.animate.animate` takes them."""
+    return {"fps": a.fps or 20.0, "speed": a.speed or 1.0, "every": a.every or 1, "dpi": a.dpi or 80}
+
+
+def _outputs(a: argparse.Namespace, t_final: float) -> _Outputs:
+    """The run's files, each checked (the animation's options too, for a run of ``t_final`` s), and distinct."""
     if a.out is None:
         raise NhtrackError('--out: give the CSV to write (--out FILE.csv, or out = "FILE.csv" in --config)')
     csv = check_output_path(a.out, "--out")
     animation = None
     if a.animate is not None:
         from .animate import check_animation_path
-        animation = check_animation_path(a.animate, "--animate", fps=a.fps or 20.0, every=a.every or 1)
+        animation = check_animation_path(a.animate, "--animate", duration=t_final, **_animation_options(a))
     elif any(v is not None for v in (a.fps, a.speed, a.every, a.dpi)):
         raise NhtrackError("--fps, --speed, --every and --dpi set the animation: give --animate FILE.gif too")
-    return _Outputs(csv, check_output_path(sidecar_path(csv), "the CSV's sidecar"),
+    outs = _Outputs(csv, check_output_path(sidecar_path(csv), "the CSV's sidecar"),
                     check_output_path(a.save_config, "--save-config") if a.save_config else None, animation)
+    named = [(n, Path(os.path.realpath(f))) for n, f in (("--out", outs.csv), ("the CSV's sidecar", outs.sidecar),
+                                                         ("--save-config", outs.config), ("--animate", animation))
+             if f is not None]
+    for i, (name, path) in enumerate(named):
+        for other, path2 in named[:i]:
+            if path == path2:
+                raise NhtrackError(f"{other} and {name} name the same file {str(path)!r}; give each its own")
+    return outs
 
 
 def _cmd_simulate(a: argparse.Namespace) -> int:
     if a.config is not None:
         apply_config(a.simulate_parser, a, a.config, given_options(a.simulate_parser, a.command_args))
-    if not (a.scenario or a.reference or a.reference_expr):
+    if a.scenario is None and a.reference is None and a.reference_expr is None:
         raise NhtrackError("give the reference: --scenario, --reference or --reference-expr (or scenario = ... "
                            "in --config)")
-    outs = _outputs(a)
     gains = Gains.parse(a.gains)
     params, options_table = _read_params(a.params, "--params", a.config)
     plant_params, table = _read_params(a.plant_params, "--plant-params", a.config)
@@ -547,6 +565,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     ref, x0, t_final = _reference(a)
     x0 = parse_floats(a.x0, 5, "--x0") if a.x0 is not None else tuple(float(v) for v in x0)
     t_final = a.t_final or t_final
+    outs = _outputs(a, t_final)
     ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a), reference=ref,
                               **options_table)
     plant = PLANTS.create(a.plant, params=plant_params)
@@ -590,7 +609,7 @@ def _write_rows(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved:
     """The CSV and its sidecar (the configuration that made it, with the versions and the status)."""
     if res.t.size:
         res.to_csv(outs.csv)
-        write_config(outs.sidecar, effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent),
+        write_config(outs.sidecar, effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent, ANIMATION),
                      provenance(status=status, rows=res.t.size, argv=a.argv))
 
 
@@ -598,8 +617,7 @@ def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bo
     """``--animate``: the run drawn at ``a``'s --fps, --speed, --every (20 fps, real time, every frame)."""
     from .animate import animate
     t0 = time.perf_counter()
-    animate(res, path, fps=a.fps or 20.0, speed=a.speed or 1.0, every=a.every or 1, dpi=a.dpi or 80,
-            progress=progress)
+    animate(res, path, progress=progress, **_animation_options(a))
     print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
 
 
@@ -611,6 +629,10 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
         raise NhtrackError("--fps, --speed, --every and --dpi set the animations: give --animate too")
     t0 = time.perf_counter()
     with output_dir(a.out, "--out"):
+        if a.animate:
+            from .animate import check_animation_path
+            for name in ("point", "circle"):
+                check_animation_path(a.out / f"{name}.gif", "--animate", duration=20.0, **_animation_options(a))
         rep = reproduce(a.out, gains=gains, params=params)
         for f in rep.figures:
             print(f"wrote {f}")

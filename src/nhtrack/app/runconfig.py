@@ -26,9 +26,10 @@ file's, with its companions (``reference_param``, ``differentiate``).
 ``--save-config FILE`` writes the effective configuration of a run: every
 option with the value the run used (the scenario's start and horizon, the
 parameters inline), so ``--config FILE`` repeats the run bit for bit. The same
-file is written beside every CSV as its sidecar ``RUN.csv.toml``, with a
-``[provenance]`` table (nhtrack and library versions, time, status), which a
-config ignores when read.
+file, less the animation options (:data:`ANIMATION`: a rerun does not redraw
+the GIF), is written beside every CSV as its sidecar ``RUN.csv.toml``, with a
+``[provenance]`` table (nhtrack and library versions, time, command, status),
+which a config ignores when read.
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ import argparse
 import datetime
 import os
 import platform
+import shlex
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -45,7 +47,7 @@ from ..errors import ConfigError
 from ..fileio import atomic_write, read_toml
 from ..validate import parse_floats
 
-__all__ = ["CONFIG_FREE", "SOURCES", "given_options", "apply_config", "effective_config", "write_config",
+__all__ = ["CONFIG_FREE", "SOURCES", "ANIMATION", "given_options", "apply_config", "effective_config", "write_config",
            "sidecar_path", "provenance"]
 
 #: options of ``simulate`` that are not keys of a config file
@@ -177,13 +179,18 @@ def _file_value(value: Any, base: Path) -> Any:
     return value
 
 
+#: the options that draw a run rather than make it: not in a CSV's sidecar
+ANIMATION = ("animate", "fps", "speed", "every", "dpi")
+
+
 def effective_config(parser: argparse.ArgumentParser, a: argparse.Namespace, resolved: Mapping[str, Any],
-                     base: Path) -> dict[str, Any]:
+                     base: Path, leave_out: Sequence[str] = ()) -> dict[str, Any]:
     """The configuration a run used, in the order of ``simulate``'s options: ``a``'s values with ``resolved``
-    (the start, horizon, integrator and parameters the run chose) in place; paths relative to ``base``."""
+    (the start, horizon, integrator and parameters the run chose) in place; paths relative to ``base``;
+    without the options ``leave_out``."""
     out: dict[str, Any] = {}
     for dest in _actions(parser):
-        if dest == "command":
+        if dest == "command" or dest in leave_out:
             continue
         value = resolved[dest] if dest in resolved else getattr(a, dest, None)
         if value is None or value is False:
@@ -210,7 +217,7 @@ def provenance(status: str | None = None, rows: int | None = None, argv: Sequenc
     if rows is not None:
         out["rows"] = int(rows)
     if argv is not None:
-        out["command"] = " ".join(["nhtrack", *argv])
+        out["command"] = shlex.join(["nhtrack", *argv])
     return out
 
 

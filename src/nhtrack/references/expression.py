@@ -43,7 +43,8 @@ from ..structs import struct
 from ..validate import finite
 from .families import Reference
 
-__all__ = ["ExpressionReference", "differentiate", "parse_formula", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH"]
+__all__ = ["ExpressionReference", "differentiate", "parse_formula", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH",
+           "MAX_NESTING"]
 
 #: the functions a formula may call, with their number of arguments (the SymPy function of the same name)
 FUNCTIONS = {"sin": 1, "cos": 1, "tan": 1, "asin": 1, "acos": 1, "atan": 1, "atan2": 2, "sinh": 1, "cosh": 1,
@@ -52,6 +53,9 @@ FUNCTIONS = {"sin": 1, "cos": 1, "tan": 1, "asin": 1, "acos": 1, "atan": 1, "ata
 CONSTANTS = ("pi", "e", "E")
 #: the longest formula accepted [characters]
 MAX_LENGTH = 2000
+#: the deepest nesting of function calls accepted: the third derivative of 20 nested functions takes SymPy
+#: about 2 s, of 25 about 5 s, of 60 two minutes
+MAX_NESTING = 20
 _COMPONENTS = ("y1", "y2", "y1'", "y2'", "y1''", "y2''", "y1'''", "y2'''")
 _AXES = ("X(t)", "Y(t)")
 
@@ -72,6 +76,7 @@ class _Formula:
     def __init__(self, where: str, symbols: Mapping[str, Any]) -> None:
         import sympy as sp
         self.sp, self.where, self.symbols = sp, where, symbols
+        self.nesting = 0
         self.binary = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
                        ast.Div: lambda a, b: a / b, ast.Pow: self._power}
 
@@ -118,7 +123,12 @@ class _Formula:
             raise self.fail(f"unknown function {fname!r}; the functions are {', '.join(FUNCTIONS)}")
         if node.keywords or len(node.args) != FUNCTIONS[fname] or any(isinstance(a, ast.Starred) for a in node.args):
             raise self.fail(f"{fname} takes {FUNCTIONS[fname]} argument(s) (got {ast.unparse(node)!r})")
-        return getattr(self.sp, fname)(*(self(a) for a in node.args))
+        self.nesting += 1
+        if self.nesting > MAX_NESTING:
+            raise self.fail(f"nests function calls more than {MAX_NESTING} deep; simplify it")
+        args = [self(a) for a in node.args]
+        self.nesting -= 1
+        return getattr(self.sp, fname)(*args)
 
     def _power(self, base: Any, exponent: Any) -> Any:
         if base.is_Number and exponent.is_Number:       # never an exact 9**9**9: a float, checked
@@ -260,9 +270,12 @@ class ExpressionReference(Reference):
                                      f"({e} is {v} there); shift it (t -> t + 1) or change the formula")
         try:
             out = self.evaluate(0.0)
-        except (ValueError, ZeroDivisionError, OverflowError) as exc:
-            raise ParameterError(f"reference expression X(t) = {self.x!r}, Y(t) = {self.y!r}: evaluating it at "
-                                 f"t = 0 failed ({exc})") from None
+        except OverflowError:
+            raise ParameterError(f"reference expression X(t) = {_brief(self.x)}, Y(t) = {_brief(self.y)}: it "
+                                 "overflows a double at t = 0; scale it down") from None
+        except (ValueError, ZeroDivisionError) as exc:
+            raise ParameterError(f"reference expression X(t) = {_brief(self.x)}, Y(t) = {_brief(self.y)}: "
+                                 f"evaluating it at t = 0 failed ({exc})") from None
         if not np.all(np.isfinite(out)):
             raise ParameterError(f"reference expression X(t) = {self.x!r}, Y(t) = {self.y!r} is not finite at "
                                  f"t = 0 ({dict(zip(_COMPONENTS, out))})")
@@ -324,14 +337,17 @@ def _sympy_twins() -> dict[int, Any]:
     functions, pi and e), by the object's identity."""
     import sympy as sp
     shim = types.SimpleNamespace(**{k: getattr(sp, k) for k in FUNCTIONS}, arcsin=sp.asin, arccos=sp.acos,
-                                 arctan=sp.atan, arctan2=sp.atan2, pi=sp.pi, e=sp.E)
+                                 arctan=sp.atan, arctan2=sp.atan2, pi=sp.pi, e=sp.E, power=sp.Pow,
+                                 hypot=lambda a, b: sp.sqrt(a * a + b * b), square=lambda a: a * a)
     twins: dict[int, Any] = {id(np): shim, id(math): shim, id(math.pi): sp.pi, id(math.e): sp.E}
     for k in FUNCTIONS:
         twins[id(getattr(math, k))] = getattr(sp, k)
     for k, v in (("sin", sp.sin), ("cos", sp.cos), ("tan", sp.tan), ("arcsin", sp.asin), ("arccos", sp.acos),
                  ("arctan", sp.atan), ("arctan2", sp.atan2), ("sinh", sp.sinh), ("cosh", sp.cosh),
-                 ("tanh", sp.tanh), ("exp", sp.exp), ("log", sp.log), ("sqrt", sp.sqrt)):
+                 ("tanh", sp.tanh), ("exp", sp.exp), ("log", sp.log), ("sqrt", sp.sqrt), ("power", sp.Pow),
+                 ("hypot", shim.hypot), ("square", shim.square)):
         twins[id(getattr(np, k))] = v
+    twins[id(math.hypot)] = shim.hypot
     return twins
 
 
@@ -388,6 +404,15 @@ def differentiate(func: Callable[[float], Any], *, name: str | None = None) -> E
     except (TypeError, ValueError, sp.SympifyError):
         y1 = y2 = None
     if not all(isinstance(v, sp.Expr) for v in (y1, y2)) or {s.name for s in (y1.free_symbols | y2.free_symbols)} - {"t"}:
+        given = len(out) if isinstance(out, (tuple, list)) else None
+        if given == 4:
+            raise ParameterError(f"reference {label!r} gives four values, as y and its three derivatives are "
+                                 "given: use it as it is (CallableReference, or --reference without "
+                                 "--differentiate); differentiate takes a callable t -> (y1, y2)")
         raise ParameterError(f"reference {label!r} must give two numbers y1(t), y2(t) (got {_brief(str(out))}); "
                              f"{how}")
-    return ExpressionReference(str(y1), str(y2), name=label)
+    try:
+        return ExpressionReference(str(y1), str(y2), name=label)
+    except ParameterError as exc:
+        raise ParameterError(f"reference {label!r} traced to ({_brief(str(y1), 40)}, {_brief(str(y2), 40)}), which "
+                             f"nhtrack cannot differentiate three times: {exc}") from None
