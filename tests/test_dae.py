@@ -71,8 +71,20 @@ def test_dae_terminal_event_matches_ode():
 def test_dae_failure_has_status_and_time():
     d = simulate(DAEPlant(), GeometricController(), PointReference(), [0] * 5, 20.0,
                  integrator=IdasIntegrator(max_num_steps=2000))
-    assert d.status == Status.FAILED and "IDA_TOO_MUCH_WORK" in d.message
+    assert d.status == Status.MAX_STEPS and "IDA_TOO_MUCH_WORK" in d.message
     assert 0 < d.t_stop < 20 and np.all(np.isfinite(d.q)) and d.t[-1] <= d.t_stop
+
+
+def test_a_failed_chunk_keeps_the_samples_before_the_failure(capsys):
+    """A reference that blows up at t = 1 inside the first 2 s chunk: the rows up to it are kept, t_stop is
+    the last sample IDAS reached, and SUNDIALS' own text goes into the message, not to the terminal."""
+    from nhtrack import ExpressionReference
+    capsys.readouterr()
+    d = simulate(DAEPlant(), GeometricController(), ExpressionReference("1/(t - 1)", "t"), [0] * 5, 2.0,
+                 dt_out=0.01)
+    cap = capsys.readouterr()
+    assert not d.ok and 0.95 <= d.t_stop < 1.0 and d.t[-1] == d.t_stop and d.t.size >= 96
+    assert cap.out == "" and cap.err == "" and "IDAS failed" in d.message
 
 
 def test_dae_needs_closed_form_reference_and_idas():

@@ -241,13 +241,13 @@ def test_cli_formula_runs_and_bad_input_is_one_line(tmp_path, capsys):
 
 
 def test_cli_differentiates_a_callable_on_request(tmp_path, capsys, monkeypatch):
-    (tmp_path / "myref.py").write_text("import numpy as np\n\ndef path(t):\n    return 4 * np.sin(t / 2), 3 * np.sin(t)\n")
+    (tmp_path / "position_only.py").write_text("import numpy as np\n\ndef path(t):\n    return 4 * np.sin(t / 2), 3 * np.sin(t)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    rc = main(["simulate", "--reference", "myref:path", "--t-final", "2", "--out", str(tmp_path / "a.csv"),
+    rc = main(["simulate", "--reference", "position_only:path", "--t-final", "2", "--out", str(tmp_path / "a.csv"),
                "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 2 and "gives only y" in err and "--differentiate" in err and err.count("\n") == 1, err
-    assert main(["simulate", "--reference", "myref:path", "--differentiate", "--t-final", "2",
+    assert main(["simulate", "--reference", "position_only:path", "--differentiate", "--t-final", "2",
                  "--out", str(tmp_path / "a.csv"), "--no-progress"]) == 0
     assert main(["simulate", "--reference-expr", "4*sin(t/2); 3*sin(t)", "--t-final", "2",
                  "--out", str(tmp_path / "b.csv"), "--no-progress"]) == 0

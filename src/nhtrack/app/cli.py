@@ -422,7 +422,7 @@ def _integrator_name(a: argparse.Namespace, is_dae: bool) -> str:
 def _integrator(a: argparse.Namespace, name: str):
     """The path of ``simulate``: SciPy, the compiled engine or IDAS, with the tolerances."""
     if name == "idas":
-        return IdasIntegrator(rtol=a.rtol, atol=a.atol)
+        return IdasIntegrator(rtol=a.rtol, atol=a.atol, max_num_steps=a.max_steps)
     if name == "engine":
         return EngineOptions(method="dop853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps)
     return ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps)

@@ -223,7 +223,8 @@ class ExpressionReference(Reference):
             raise ParameterError(f"reference parameter(s) {', '.join(unused)} not used by X(t) = {x!r}, Y(t) = {y!r}; "
                                  "drop them or fix the formula")
         self.x, self.y, self.params = x.strip(), y.strip(), values
-        self.name = name or "expr"                                                  # type: ignore[misc]
+        both = f"{x.strip()}; {y.strip()}"
+        self.name = name or (both if len(both) <= 60 else "expr")                 # type: ignore[misc]
         self.is_constant = not any(e.has(t) for e in exprs)                         # type: ignore[misc]
         self.derivatives = tuple(zip(*(_three_derivatives(e, t) for e in exprs)))
         self.source = _module_source(self.derivatives, t, tuple(sp.Symbol(k, real=True) for k in values))

@@ -17,6 +17,8 @@ CasADi is the optional extra ``nhtrack[dae]``.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -51,9 +53,10 @@ class IdasIntegrator:
     rtol, atol : float
         Tolerances (default 1e-8, 1e-10).
     max_num_steps : int
-        Per call (one chunk).
+        Per call (one chunk); a run that needs more stops with status ``MAX_STEPS``.
     chunk : float
-        Seconds of output per IDAS call; a failure is located to its chunk.
+        Seconds of output per IDAS call; after a failure the chunk is run again one output interval at
+        a time, so the samples before the failure are kept and ``t_stop`` is the last one reached.
     """
 
     rtol: float = 1e-8
@@ -103,9 +106,17 @@ class _Builder:
         self.opts = integ.options()
 
     def run(self, cs: tuple[float, ...], t0: float, tout: np.ndarray, x0, z0):
+        """IDAS from ``t0`` over the output times ``tout``; what SUNDIALS and CasADi print goes to
+        :attr:`said` (a failure's message quotes it), not to the user's terminal."""
         mode, rest = (cs[0], list(cs[1:])) if cs else (0.0, [])
-        F = self.ca.integrator("F", "idas", self.dae[float(mode)], float(t0), [float(s) for s in tout], self.opts)
-        r = F(x0=x0, z0=z0, p=rest)
+        said = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+                F = self.ca.integrator("F", "idas", self.dae[float(mode)], float(t0), [float(s) for s in tout],
+                                       self.opts)
+                r = F(x0=x0, z0=z0, p=rest)
+        finally:
+            self.said = said.getvalue()
         return np.array(r["xf"]).T, np.array(r["zf"]).T
 
 
@@ -137,14 +148,20 @@ def run_dae(loop, x0, grid: np.ndarray, integ: IdasIntegrator | None = None, *, 
     run.CS[0], Z[0] = run.cs, z
     status, message, t_stop = Status.OK, "", float(grid[-1])
     k, t = 1, float(grid[0])
+    sample_by_sample = -1.0                # up to this time, after a failed chunk: keep what IDAS reaches
     while k < grid.size:
         j = int(min(grid.size, np.searchsorted(grid, t + integ.chunk, side="right")))
-        j = max(j, k + 1)
+        j = k + 1 if t < sample_by_sample else max(j, k + 1)
         try:
             Xc, Zc = b.run(run.cs, t, grid[k:j], x, z)
         except RuntimeError as exc:
-            status, t_stop = Status.FAILED, t
-            message = f"IDAS failed in [{t:.6g}, {grid[j - 1]:.6g}]: {_idas_reason(exc)}"
+            if j > k + 1:                  # the chunk again, one output interval at a time
+                sample_by_sample = float(grid[j - 1])
+                continue
+            reason = _idas_reason(exc)
+            status, t_stop = (Status.MAX_STEPS if reason == "IDA_TOO_MUCH_WORK" else Status.FAILED), t
+            said = " ".join(b.said.split())[:200]
+            message = f"IDAS failed in [{t:.6g}, {grid[j - 1]:.6g}]: {reason}" + (f" ({said})" if said else "")
             break
         bad = ~np.all(np.isfinite(Xc), axis=1) | (np.max(np.abs(Xc), axis=1) > divergence_bound)
         if bad.any():

@@ -9,6 +9,7 @@ default for DAE plants). All three integrate the same closed loop
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -52,9 +53,29 @@ def run(loop: ClosedLoop, x0: Any, t_final: float | None = None, *, dt_out: floa
         raise ParameterError(f"plant {loop.plant.name!r} is an ODE: pass a ScipyIntegrator or EngineOptions "
                              f"(got {type(integrator).__name__})")
     res = integrator.integrate(loop, x0, grid, divergence_bound=divergence_bound, progress=progress, meta=meta)
+    if not res.ok and loop.reference.compilable:
+        res.message += _reference_trouble(loop.reference, res.t_stop, grid, divergence_bound)
     if raise_on_failure and not res.ok:
         raise SimulationError(f"{res.status.name}: {res.message}")
     return res
+
+
+def _reference_trouble(reference: Any, t_stop: float, grid: np.ndarray, bound: float) -> str:
+    """Why a failed run may have failed: its reference leaves its domain (or blows up) between the last
+    sample reached and the next one; "" if the reference is finite and moderate there."""
+    if not np.isfinite(t_stop):
+        return ""
+    after = grid[grid > t_stop]
+    t_next = float(after[0]) if after.size else t_stop
+    for t in np.linspace(t_stop, max(t_next, t_stop), 101):
+        try:
+            values = reference.evaluate(float(t))
+        except (ValueError, ZeroDivisionError, OverflowError, ArithmeticError):
+            values = (float("nan"),)
+        if not all(math.isfinite(v) and abs(v) <= bound for v in values):
+            return (f"; the reference {reference.name!r} is not finite (or beyond {bound:g}) near t={t:.6g}: it "
+                    "may have left its domain there")
+    return ""
 
 
 def simulate(plant: Any, controller: Any, reference: Any, x0: Any, t_final: float | None = None, *,
