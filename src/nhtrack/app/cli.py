@@ -168,8 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="simulate one closed loop and write a CSV", epilog=EXIT_CODES,
-                       description=_wrap("Simulate one closed loop (SciPy, or IDAS for --plant dae) and "
-                                         "write its series to a CSV."))
+                       description=_wrap("Simulate one closed loop (SciPy, the compiled engine, or IDAS for "
+                                         "--plant dae) and write its series to a CSV, with a sidecar "
+                                         "FILE.csv.toml that says how it was made."))
     s.set_defaults(simulate_parser=s)
     s.add_argument("--config", type=Path, default=None, metavar="RUN.toml",
                    help="read the options from a TOML file (keys: the options' names, e.g. t_final = 30.0); "
@@ -200,7 +201,8 @@ def _add_simulate(sub) -> None:
                    help="initial state: position [m], heading [rad], surge speed [m/s], yaw rate [rad/s]; "
                         "default: the scenario's (all zero)")
     s.add_argument("--t-final", type=_number("--t-final"), default=None, metavar="T",
-                   help="horizon [s]; default: 20 for point, circle and --reference, 40 for lemniscate")
+                   help="horizon [s]; default: 20 for point, circle, --reference and --reference-expr, 40 for "
+                        "lemniscate and square")
     s.add_argument("--dt-out", type=_number("--dt-out"), default=0.01, metavar="DT",
                    help="output spacing [s] (rows of the CSV)")
     s.add_argument("--max-samples", type=_number("--max-samples", integer=True), default=MAX_SAMPLES,
@@ -266,7 +268,7 @@ def _add_animation_options(group, *, defaults: bool) -> None:
                        metavar="N", help="keep every N-th frame (a lighter file, the same duration)"
                                          + ("" if defaults else " (default: 1)"))
     group.add_argument("--dpi", type=_number("--dpi", integer=True), default=80 if defaults else None, metavar="D",
-                       help="pixels per inch of the 5.5 x 5 in frame: 80 gives 440 x 400 pixels"
+                       help="pixels per inch of the 5.5 x 5 in frame, 20 to 400: 80 gives 440 x 400 pixels"
                             + ("" if defaults else " (default: 80)"))
 
 
@@ -305,7 +307,12 @@ def _add_study(sub) -> None:
 
 
 def _add_reproduce(sub) -> None:
-    r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6, Fig. 5b (model mismatch) and summary.md", epilog=EXIT_CODES)
+    r = sub.add_parser("reproduce", help="write the paper's Figs. 1-6, Fig. 5b (model mismatch) and summary.md",
+                       epilog=EXIT_CODES,
+                       description=_wrap("Run the paper's two scenarios of Section 6 (the point (5, -5) and the "
+                                         "circle), with the terminal hold and a model mismatch beside them, and "
+                                         "write Figs. 1-6, Fig. 5b and summary.md to DIR (about a minute from a "
+                                         "cold cache, seconds from a warm one)."))
     r.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR",
                    help="directory of the figures (created if missing)")
     r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4", help="controller gains")
