@@ -360,3 +360,10 @@ def test_the_cli_draws_a_run_as_it_goes_and_from_its_csv(tmp_path, capsys):
         err = capsys.readouterr().err
         assert says in err and err.count("\n") == 1, err
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "figs").exists()
+
+
+def test_the_clis_animation_defaults_are_the_apis():
+    import inspect
+    from nhtrack.app.cli import ANIMATION_DEFAULTS
+    params = inspect.signature(animate).parameters
+    assert ANIMATION_DEFAULTS == {k: params[k].default for k in ANIMATION_DEFAULTS}

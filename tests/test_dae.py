@@ -75,14 +75,14 @@ def test_dae_failure_has_status_and_time():
     assert 0 < d.t_stop < 20 and np.all(np.isfinite(d.q)) and d.t[-1] <= d.t_stop
 
 
-def test_a_failed_chunk_keeps_the_samples_before_the_failure(capsys):
+def test_a_failed_chunk_keeps_the_samples_before_the_failure(capfd):
     """A reference that blows up at t = 1 inside the first 2 s chunk: the rows up to it are kept, t_stop is
     the last sample IDAS reached, and SUNDIALS' own text goes into the message, not to the terminal."""
     from nhtrack import ExpressionReference
-    capsys.readouterr()
+    capfd.readouterr()
     d = simulate(DAEPlant(), GeometricController(), ExpressionReference("1/(t - 1)", "t"), [0] * 5, 2.0,
                  dt_out=0.01)
-    cap = capsys.readouterr()
+    cap = capfd.readouterr()                          # the process's file descriptors, not only sys.stdout
     assert not d.ok and 0.95 <= d.t_stop < 1.0 and d.t[-1] == d.t_stop and d.t.size >= 96
     assert cap.out == "" and cap.err == "" and "IDAS failed" in d.message
 

@@ -121,8 +121,12 @@ def test_every_function_is_the_same_on_math_numpy_and_casadi():
     ("t; 1/0", "not a finite real formula"),
     ("(" * 400 + "t" + ")" * 400 + "; t", "reference expression"),
     ("t*" * 1500 + "t; t", "more than 2000"),
-    ("sin(" * 21 + "t" + ")" * 21 + "; t", "nests function calls more than 20 deep"),
-    ("t; (t + 2)**100000", "overflows a double at t = 0"),
+    ("sin(" * 21 + "t" + ")" * 21 + "; t", "nests function calls and powers more than 20 deep"),
+    ("(" * 21 + "t" + "+1)^0.5" * 21 + "; t", "nests function calls and powers more than 20 deep"),
+    ("t; sqrt((t - 1)^2)", "SymPy reads it as 'Abs(t - 1)', which uses Abs"),
+    ("t; exp(exp(exp(100)))", "its value is not finite at t = 0"),
+    ("t; 1" + "0" * 400, "is not finite as a double"),
+    ("t; (t + 2)**100000", "Y(t) = '(t + 2)**100000': its value is not finite at t = 0"),
 ])
 def test_a_bad_formula_is_one_line_naming_it(text, says):
     with pytest.raises(ParameterError) as err:

@@ -40,7 +40,19 @@ def _run(argv, capsys):
 def files(tmp_path):
     (tmp_path / "plant.toml").write_text("D_r = -2.0\nm = 3.2\n")
     (tmp_path / "robust.toml").write_text(ROBUST_PARAMS)
+    (tmp_path / "robust_plant.toml").write_text("D_u = -0.2\n")
     return tmp_path
+
+
+#: every option of simulate at a value other than its default (the sources and flags that exclude these aside)
+EVERY_OPTION = ["--reference-expr", "a*sin(t/2); 3*sin(t)", "--reference-param", "a=4", "--controller", "geometric",
+                "--gains", "1,4,20,8", "--x0", "0.5,-0.5,0.2,0.1,0", "--t-final", "3", "--dt-out", "0.02",
+                "--max-samples", "5000", "--plant", "constrained", "--params", "{dir}/plant.toml",
+                "--plant-params", "{dir}/robust_plant.toml", "--terminal", "none", "--integrator", "scipy",
+                "--rtol", "1e-8", "--atol", "1e-11", "--max-steps", "100000", "--tracking-tol", "0.02",
+                "--u-max", "80", "--delta-max", "1.4", "--tau", "0.05", "--current", "0.1,0",
+                "--noise", "0.001,0.0005,0.001,0.001", "--noise-dt", "0.02", "--seed", "3"]
+VARIANTS["every_option"] = EVERY_OPTION
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
@@ -56,6 +68,13 @@ def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, varian
     assert again.read_bytes() == first.read_bytes()
     saved = tomllib.loads(cfg.read_text())
     assert saved["out"] == "../a.csv"                                 # relative to the config's folder
+    if variant == "every_option":                                     # the file holds every option given
+        from nhtrack.app.runconfig import ANIMATION, CONFIG_FREE, SOURCES, _actions
+        from nhtrack.app.cli import build_parser
+        sub = build_parser()._subparsers._group_actions[0].choices["simulate"]      # noqa: SLF001
+        other_sources = {"scenario", "reference", "differentiate", "terminal_tol"}
+        assert set(saved) - {"provenance"} == set(_actions(sub)) - set(CONFIG_FREE) - other_sources - set(ANIMATION)
+        assert saved["dt_out"] == 0.02 and saved["noise_dt"] == 0.02 and saved["delta_max"] == 1.4
     assert "params" in saved and saved["params"]["l"] == nhtrack.AUVParams().l      # the parameters inline
     # the sidecar says the same, and repeats the run too
     side = tomllib.loads((files / "b.csv.toml").read_text())
@@ -68,6 +87,30 @@ def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, varian
     rc, _, err = _run(["simulate", "--config", str(files / "b.csv.toml"), "--no-progress"], capsys)
     assert rc == 0, err
     assert (files / "b.csv").read_bytes() == first.read_bytes()
+
+
+def test_a_reference_param_on_the_command_line_keeps_the_files_others(tmp_path, capsys):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('reference_expr = ["a*cos(t)", "b*sin(t)"]\nreference_param = { a = 2.0, b = 3.0 }\n'
+                   't_final = 1.0\nout = "run.csv"\n')
+    rc, _, err = _run(["simulate", "--config", str(cfg), "--reference-param", "a=5", "--save-config",
+                       str(tmp_path / "eff.toml"), "--no-progress"], capsys)
+    assert rc == 0, err
+    assert tomllib.loads((tmp_path / "eff.toml").read_text())["reference_param"] == {"a": 5.0, "b": 3.0}
+
+
+def test_a_refused_run_writes_no_configuration(tmp_path, capsys):
+    """--save-config is written with the CSV, after the run: a run the engine refuses leaves nothing."""
+    (tmp_path / "full.py").write_text("def path(t):\n    return (t, 0.0), (1.0, 0.0), (0.0, 0.0), (0.0, 0.0)\n")
+    import sys
+    sys.path.insert(0, str(tmp_path))
+    try:
+        rc, _, err = _run(["simulate", "--reference", "full:path", "--integrator", "engine", "--out",
+                           str(tmp_path / "r.csv"), "--save-config", str(tmp_path / "s.toml"), "--no-progress"], capsys)
+    finally:
+        sys.path.remove(str(tmp_path))
+    assert rc == 2 and "cannot run reference" in err and "--reference-expr" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix != ".pyc" and p.name != "__pycache__") == ["full.py"]
 
 
 def test_the_command_line_overrides_the_file(tmp_path, capsys):

@@ -35,7 +35,10 @@ def finite(owner: str, name: str, value: Any) -> float:
     """``value`` as a finite float, or an error naming ``owner.name``."""
     if not is_real(value):
         raise ParameterError(f"{owner}.{name} must be a real number (got {value!r}); pass a float")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:                    # an int beyond a double
+        x = math.inf
     if not math.isfinite(x):
         raise ParameterError(f"{owner}.{name} must be finite (got {x}); pass a finite float")
     return x

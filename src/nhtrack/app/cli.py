@@ -256,28 +256,30 @@ def _add_simulate(sub) -> None:
                     help="noise seed, an integer in [0, 2**53) (with --noise); default 0")
 
 
+#: the animation's defaults (those of :func:`nhtrack.app.animate.animate`, which tests/test_animate.py checks)
+ANIMATION_DEFAULTS = {"fps": 20.0, "speed": 1.0, "every": 1, "dpi": 80}
+
+
 def _add_animation_options(group, *, defaults: bool) -> None:
-    """``--fps``, ``--speed``, ``--every`` (with their defaults for ``animate``; unset elsewhere, so that
-    giving one without ``--animate`` is refused)."""
-    group.add_argument("--fps", type=_number("--fps"), default=20.0 if defaults else None, metavar="F",
-                       help="frames per second of the animation" + ("" if defaults else " (default: 20)"))
-    group.add_argument("--speed", type=_number("--speed"), default=1.0 if defaults else None, metavar="X",
-                       help="playback factor: 2 plays the run twice as fast as real time"
-                            + ("" if defaults else " (default: 1)"))
-    group.add_argument("--every", type=_number("--every", integer=True), default=1 if defaults else None,
-                       metavar="N", help="keep every N-th frame (a lighter file, the same duration)"
-                                         + ("" if defaults else " (default: 1)"))
-    group.add_argument("--dpi", type=_number("--dpi", integer=True), default=80 if defaults else None, metavar="D",
-                       help="pixels per inch of the 5.5 x 5 in frame, 20 to 400: 80 gives 440 x 400 pixels"
-                            + ("" if defaults else " (default: 80)"))
+    """``--fps``, ``--speed``, ``--every``, ``--dpi`` (with their defaults for ``animate``; unset elsewhere, so
+    that giving one without ``--animate`` is refused)."""
+    helps = {"fps": "frames per second of the animation",
+             "speed": "playback factor: 2 plays the run twice as fast as real time",
+             "every": "keep every N-th frame (a lighter file, the same duration)",
+             "dpi": "pixels per inch of the 5.5 x 5 in frame, 20 to 400: 80 gives 440 x 400 pixels"}
+    for (name, default), metavar in zip(ANIMATION_DEFAULTS.items(), ("F", "X", "N", "D")):
+        group.add_argument(f"--{name}", type=_number(f"--{name}", integer=isinstance(default, int)),
+                           default=default if defaults else None, metavar=metavar,
+                           help=helps[name] + ("" if defaults else f" (default: {default:g})"))
 
 
 def _add_animate(sub) -> None:
     an = sub.add_parser("animate", help="draw a run's CSV as an animation (GIF, or MP4 with nhtrack[video])",
                         epilog=EXIT_CODES,
                         description=_wrap("Draw the vehicle of a CSV written by nhtrack simulate as an oriented "
-                                          "hull with its thrust vector (u1, u2), the reference point and its "
-                                          "trail, the vehicle's trail and the time."))
+                                          "hull with its thrust (the force ubar = (ubar1, ubar2) of the vectored "
+                                          "thruster, at the stern), the reference point and its trail, the "
+                                          "vehicle's trail and the time."))
     an.add_argument("csv", type=Path, metavar="RUN.csv", help="a CSV of nhtrack simulate")
     an.add_argument("--out", type=Path, required=True, metavar="FILE.gif",
                     help="the animation to write: .gif, or .mp4 (needs imageio-ffmpeg: pip install 'nhtrack[video]')")
@@ -458,8 +460,7 @@ def _load_reference(spec: str, differentiate_it: bool = False, folders: Sequence
     try:
         ref.evaluate(0.0)   # fail early and clearly on a bad shape or value
     except InvalidReferenceError as exc:
-        raise NhtrackError(f"--{exc}".replace("nhtrack.differentiate(func) (exact, symbolic; --differentiate on "
-                                              "the command line)", "--differentiate")) from None
+        raise NhtrackError(f"--{exc}") from None
     return ref
 
 
@@ -530,18 +531,18 @@ class _Outputs:
 
 def _animation_options(a: argparse.Namespace) -> dict:
     """``--fps``, ``--speed``, ``--every``, ``--dpi`` as :func:`nhtrack.app.animate.animate` takes them."""
-    return {"fps": a.fps or 20.0, "speed": a.speed or 1.0, "every": a.every or 1, "dpi": a.dpi or 80}
+    return {k: default if getattr(a, k) is None else getattr(a, k) for k, default in ANIMATION_DEFAULTS.items()}
 
 
-def _outputs(a: argparse.Namespace, t_final: float) -> _Outputs:
-    """The run's files, each checked (the animation's options too, for a run of ``t_final`` s), and distinct."""
+def _outputs(a: argparse.Namespace) -> _Outputs:
+    """The run's files, each checked (the animation's options too), and distinct."""
     if a.out is None:
         raise NhtrackError('--out: give the CSV to write (--out FILE.csv, or out = "FILE.csv" in --config)')
     csv = check_output_path(a.out, "--out")
     animation = None
     if a.animate is not None:
         from .animate import check_animation_path
-        animation = check_animation_path(a.animate, "--animate", duration=t_final, **_animation_options(a))
+        animation = check_animation_path(a.animate, "--animate", **_animation_options(a))
     elif any(v is not None for v in (a.fps, a.speed, a.every, a.dpi)):
         raise NhtrackError("--fps, --speed, --every and --dpi set the animation: give --animate FILE.gif too")
     outs = _Outputs(csv, check_output_path(sidecar_path(csv), "the CSV's sidecar"),
@@ -562,6 +563,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     if a.scenario is None and a.reference is None and a.reference_expr is None:
         raise NhtrackError("give the reference: --scenario, --reference or --reference-expr (or scenario = ... "
                            "in --config)")
+    outs = _outputs(a)
     gains = Gains.parse(a.gains)
     params, options_table = _read_params(a.params, "--params", a.config)
     plant_params, table = _read_params(a.plant_params, "--plant-params", a.config)
@@ -572,7 +574,9 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     ref, x0, t_final = _reference(a)
     x0 = parse_floats(a.x0, 5, "--x0") if a.x0 is not None else tuple(float(v) for v in x0)
     t_final = a.t_final or t_final
-    outs = _outputs(a, t_final)
+    if outs.animation is not None:                       # its frames, now that the horizon is known
+        from .animate import check_animation_path
+        check_animation_path(outs.animation, "--animate", duration=t_final, **_animation_options(a))
     ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a), reference=ref,
                               **options_table)
     plant = PLANTS.create(a.plant, params=plant_params)
@@ -583,9 +587,6 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     resolved = {"x0": list(x0), "t_final": t_final, "integrator": integrator,
                 "params": params_table(params, options_table),
                 "plant_params": params_table(plant_params) if a.plant_params is not None else None}
-    if outs.config is not None:
-        write_config(outs.config, effective_config(a.simulate_parser, a, resolved, outs.config.parent),
-                     provenance(argv=a.argv))
     try:
         res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=_integrator(a, integrator),
                        plant_options=options, max_samples=a.max_samples,
@@ -613,11 +614,17 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
 
 
 def _write_rows(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: dict, status: str) -> None:
-    """The CSV and its sidecar (the configuration that made it, with the versions and the status)."""
-    if res.t.size:
-        res.to_csv(outs.csv)
-        write_config(outs.sidecar, effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent, ANIMATION),
-                     provenance(status=status, rows=res.t.size, argv=a.argv))
+    """The CSV and its sidecar (the configuration that made it, with the versions, the status and t_stop),
+    then --save-config. An old sidecar goes first: a CSV never sits beside another run's sidecar."""
+    if not res.t.size:
+        return
+    prov = provenance(status=status, rows=res.t.size, t_stop=res.t_stop, argv=a.argv)
+    outs.sidecar.unlink(missing_ok=True)
+    res.to_csv(outs.csv)
+    write_config(outs.sidecar, effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent, ANIMATION),
+                 prov)
+    if outs.config is not None:
+        write_config(outs.config, effective_config(a.simulate_parser, a, resolved, outs.config.parent), prov)
 
 
 def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bool = False) -> None:
@@ -639,7 +646,8 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
         if a.animate:
             from .animate import check_animation_path
             for name in ("point", "circle"):
-                check_animation_path(a.out / f"{name}.gif", "--animate", duration=20.0, **_animation_options(a))
+                check_animation_path(a.out / f"{name}.gif", "--animate", duration=get_scenario(name).t_final,
+                                     **_animation_options(a))
         rep = reproduce(a.out, gains=gains, params=params)
         for f in rep.figures:
             print(f"wrote {f}")

@@ -21,7 +21,8 @@ what the option takes, typed as TOML::
 
 Relative paths are relative to the file's folder. A command-line source of the
 reference (``--scenario``, ``--reference``, ``--reference-expr``) replaces the
-file's, with its companions (``reference_param``, ``differentiate``).
+file's, with its companions (``reference_param``, ``differentiate``); a
+``--reference-param`` alone replaces that parameter of the file's and keeps the others.
 
 ``--save-config FILE`` writes the effective configuration of a run: every
 option with the value the run used (the scenario's start and horizon, the
@@ -148,7 +149,7 @@ def apply_config(parser: argparse.ArgumentParser, a: argparse.Namespace, path: P
     values = {}
     for key, value in data.items():
         dest = key.replace("-", "_")
-        if dest not in actions or dest in ("command",):
+        if dest not in actions:
             hint = " (a command-line option)" if dest in CONFIG_FREE else ""
             raise ConfigError(f"{source}: unknown key {key!r}{hint}; the keys are the options of nhtrack simulate: "
                               f"{', '.join(d for d in actions if d != 'command')}")
@@ -162,6 +163,9 @@ def apply_config(parser: argparse.ArgumentParser, a: argparse.Namespace, path: P
         for s in in_file:
             for dest in (s, *SOURCES[s]):
                 values.pop(dest, None)
+    elif "reference_param" in given and "reference_param" in values:  # the file's parameters, some replaced
+        mine = {k for k, _ in a.reference_param}
+        a.reference_param = [(k, v) for k, v in values.pop("reference_param") if k not in mine] + a.reference_param
     for dest, value in values.items():
         if dest not in given:
             setattr(a, dest, value)
@@ -190,7 +194,7 @@ def effective_config(parser: argparse.ArgumentParser, a: argparse.Namespace, res
     without the options ``leave_out``."""
     out: dict[str, Any] = {}
     for dest in _actions(parser):
-        if dest == "command" or dest in leave_out:
+        if dest in leave_out:
             continue
         value = resolved[dest] if dest in resolved else getattr(a, dest, None)
         if value is None or value is False:
@@ -203,8 +207,10 @@ def effective_config(parser: argparse.ArgumentParser, a: argparse.Namespace, res
     return out
 
 
-def provenance(status: str | None = None, rows: int | None = None, argv: Sequence[str] | None = None) -> dict:
-    """What made a result file: versions, time, and the run's status."""
+def provenance(status: str | None = None, rows: int | None = None, t_stop: float | None = None,
+               argv: Sequence[str] | None = None) -> dict:
+    """What made a result file: versions, time, the command, and the run's status, rows and ``t_stop`` (an
+    interrupted or failed run's CSV ends there, though its configuration runs to ``t_final``)."""
     import numba
     import numpy
     import scipy
@@ -216,6 +222,8 @@ def provenance(status: str | None = None, rows: int | None = None, argv: Sequenc
         out["status"] = status
     if rows is not None:
         out["rows"] = int(rows)
+    if t_stop is not None:
+        out["t_stop"] = float(t_stop)
     if argv is not None:
         out["command"] = shlex.join(["nhtrack", *argv])
     return out

@@ -318,8 +318,8 @@ class ClosedLoop:
         if not self.reference.compilable:
             raise ParameterError(f"the compiled engine cannot run reference {self.reference.name!r}: a Python "
                                  "callable cannot be compiled; give a closed-form family, formulas (ExpressionReference, "
-                                 "or nhtrack.differentiate(func) for a callable that gives y), a SplineReference or "
-                                 "a NumbaReference, or use the SciPy path")
+                                 "--reference-expr; or nhtrack.differentiate(func), --differentiate, for a callable "
+                                 "that gives y), a SplineReference or a NumbaReference, or use the SciPy path")
         cache = self.__dict__.setdefault("_kernels", {})
         if method not in cache:
             if method not in TABLEAUX:

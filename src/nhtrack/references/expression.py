@@ -53,8 +53,8 @@ FUNCTIONS = {"sin": 1, "cos": 1, "tan": 1, "asin": 1, "acos": 1, "atan": 1, "ata
 CONSTANTS = ("pi", "e", "E")
 #: the longest formula accepted [characters]
 MAX_LENGTH = 2000
-#: the deepest nesting of function calls accepted: the third derivative of 20 nested functions takes SymPy
-#: about 2 s, of 25 about 5 s, of 60 two minutes
+#: the deepest nesting of function calls and powers accepted: the third derivative of 20 nested functions
+#: takes SymPy about 2 s, of 20 nested roots about 4 s, of 60 nested functions two minutes
 MAX_NESTING = 20
 _COMPONENTS = ("y1", "y2", "y1'", "y2'", "y1''", "y2''", "y1'''", "y2'''")
 _AXES = ("X(t)", "Y(t)")
@@ -78,7 +78,7 @@ class _Formula:
         self.sp, self.where, self.symbols = sp, where, symbols
         self.nesting = 0
         self.binary = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
-                       ast.Div: lambda a, b: a / b, ast.Pow: self._power}
+                       ast.Div: lambda a, b: a / b}
 
     def fail(self, what: str) -> ParameterError:
         return ParameterError(f"reference expression {self.where}: {what}")
@@ -88,18 +88,24 @@ class _Formula:
         if isinstance(node, ast.Expression):
             return self(node.body)
         if isinstance(node, ast.Constant) and type(node.value) in (int, float):
-            if not math.isfinite(node.value):
-                raise self.fail(f"the number {node.value!r} is not finite")
+            try:
+                finite_value = math.isfinite(float(node.value))
+            except OverflowError:
+                finite_value = False
+            if not finite_value:
+                raise self.fail(f"the number {_brief(str(node.value), 20)} is not finite as a double")
             return sp.Integer(node.value) if type(node.value) is int else sp.Float(node.value, 17)
         if isinstance(node, ast.Name):
             return self.name(node.id)
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
             v = self(node.operand)
             return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            return self.nested(node, lambda: self._power(self(node.left), self(node.right)))
         if isinstance(node, ast.BinOp) and type(node.op) in self.binary:
             return self.binary[type(node.op)](self(node.left), self(node.right))
         if isinstance(node, ast.Call):
-            return self.call(node)
+            return self.nested(node, lambda: self.call(node))
         raise self.fail(f"{ast.unparse(node)!r} is not allowed; a formula has numbers, t, parameters, "
                         f"+ - * / ** (or ^) and calls of {', '.join(FUNCTIONS)}")
 
@@ -123,12 +129,16 @@ class _Formula:
             raise self.fail(f"unknown function {fname!r}; the functions are {', '.join(FUNCTIONS)}")
         if node.keywords or len(node.args) != FUNCTIONS[fname] or any(isinstance(a, ast.Starred) for a in node.args):
             raise self.fail(f"{fname} takes {FUNCTIONS[fname]} argument(s) (got {ast.unparse(node)!r})")
+        return getattr(self.sp, fname)(*(self(a) for a in node.args))
+
+    def nested(self, node: ast.AST, build) -> Any:
+        """``build()`` one level deeper: calls and powers nest at most :data:`MAX_NESTING` deep."""
         self.nesting += 1
         if self.nesting > MAX_NESTING:
-            raise self.fail(f"nests function calls more than {MAX_NESTING} deep; simplify it")
-        args = [self(a) for a in node.args]
+            raise self.fail(f"nests function calls and powers more than {MAX_NESTING} deep; simplify it")
+        out = build()
         self.nesting -= 1
-        return getattr(self.sp, fname)(*args)
+        return out
 
     def _power(self, base: Any, exponent: Any) -> Any:
         if base.is_Number and exponent.is_Number:       # never an exact 9**9**9: a float, checked
@@ -218,6 +228,12 @@ class ExpressionReference(Reference):
         exprs = tuple(parse_formula(text, values, f"{axis} = {_brief(text)}" if isinstance(text, str) else axis)
                       for axis, text in zip(_AXES, (x, y)))
         t = sp.Symbol("t", real=True)
+        for axis, text, e in zip(_AXES, (x, y), exprs):
+            rough = sorted({type(f).__name__ for f in e.atoms(sp.Abs, sp.sign, sp.Heaviside, sp.DiracDelta)})
+            if rough:
+                raise ParameterError(f"reference expression {axis} = {_brief(text)}: SymPy reads it as {_brief(str(e))}, "
+                                     f"which uses {', '.join(rough)}: not three times differentiable; write a "
+                                     "smooth formula (sqrt(t**2) is |t|)")
         unused = sorted(set(values) - {s.name for e in exprs for s in e.free_symbols})
         if unused:
             raise ParameterError(f"reference parameter(s) {', '.join(unused)} not used by X(t) = {x!r}, Y(t) = {y!r}; "
@@ -226,9 +242,13 @@ class ExpressionReference(Reference):
         both = f"{x.strip()}; {y.strip()}"
         self.name = name or (both if len(both) <= 60 else "expr")                 # type: ignore[misc]
         self.is_constant = not any(e.has(t) for e in exprs)                         # type: ignore[misc]
-        self.derivatives = tuple(zip(*(_three_derivatives(e, t) for e in exprs)))
-        self.source = _module_source(self.derivatives, t, tuple(sp.Symbol(k, real=True) for k in values))
-        self._func = _load(self.source)
+        try:
+            self.derivatives = tuple(zip(*(_three_derivatives(e, t) for e in exprs)))
+            self.source = _module_source(self.derivatives, t, tuple(sp.Symbol(k, real=True) for k in values))
+            self._func = _load(self.source)
+        except (RecursionError, NotImplementedError, MemoryError) as exc:
+            raise ParameterError(f"reference expression X(t) = {_brief(x)}, Y(t) = {_brief(y)}: its derivatives "
+                                 f"cannot be generated as code ({type(exc).__name__}); simplify it") from None
         key = hashlib.sha256(self.source.encode()).hexdigest()[:12]
         Params = struct(f"expr_{key}_params", tuple(values) or ("unused",))
         self._hot = Params(*(values.values() or (0.0,)))
@@ -244,7 +264,7 @@ class ExpressionReference(Reference):
         if len(parts) != 2 or not all(p.strip() for p in parts):
             raise ParameterError(f"a reference expression is two formulas separated by ';', 'X(t); Y(t)' such as "
                                  f"'4*sin(t/2); 3*sin(t)' (got {text!r})")
-        return cls(parts[0], parts[1], params, name=name)
+        return cls(parts[0].strip(), parts[1].strip(), params, name=name)
 
     @property
     def expressions(self) -> tuple[Any, Any]:
@@ -259,27 +279,28 @@ class ExpressionReference(Reference):
         return self._func
 
     def _check_at_zero(self, t) -> None:
-        import sympy as sp
-        point = {t: 0, **{sp.Symbol(k, real=True): v for k, v in self.params.items()}}
-        flat = [e for order in self.derivatives for e in order]
-        for i, e in enumerate(flat):
-            v = sp.N(e.subs(point))
-            if not (v.is_real and v.is_finite):
-                axis, text = _AXES[i % 2], (self.x, self.y)[i % 2]
-                order = ("value", "first derivative", "second derivative", "third derivative")[i // 2]
-                raise ParameterError(f"reference expression {axis} = {text!r}: its {order} is not finite at t = 0 "
-                                     f"({e} is {v} there); shift it (t -> t + 1) or change the formula")
+        """Every value finite at t = 0, evaluated in doubles; a failure names the formula and its derivative."""
         try:
             out = self.evaluate(0.0)
-        except OverflowError:
-            raise ParameterError(f"reference expression X(t) = {_brief(self.x)}, Y(t) = {_brief(self.y)}: it "
-                                 "overflows a double at t = 0; scale it down") from None
-        except (ValueError, ZeroDivisionError) as exc:
-            raise ParameterError(f"reference expression X(t) = {_brief(self.x)}, Y(t) = {_brief(self.y)}: "
-                                 f"evaluating it at t = 0 failed ({exc})") from None
-        if not np.all(np.isfinite(out)):
-            raise ParameterError(f"reference expression X(t) = {self.x!r}, Y(t) = {self.y!r} is not finite at "
-                                 f"t = 0 ({dict(zip(_COMPONENTS, out))})")
+            if all(math.isfinite(v) for v in out):
+                return
+        except (ValueError, ZeroDivisionError, OverflowError):
+            pass
+        import sympy as sp
+        symbols = [t, *(sp.Symbol(k, real=True) for k in self.params)]
+        for i, e in enumerate(e for order in self.derivatives for e in order):
+            try:
+                v = float(sp.lambdify(symbols, e, modules="math")(0.0, *self.params.values()))
+            except (ValueError, ZeroDivisionError, OverflowError, TypeError):
+                v = math.nan
+            if not math.isfinite(v):
+                axis, text = _AXES[i % 2], (self.x, self.y)[i % 2]
+                order = ("value", "first derivative", "second derivative", "third derivative")[i // 2]
+                raise ParameterError(f"reference expression {axis} = {_brief(text)}: its {order} is not finite at "
+                                     f"t = 0 ({_brief(str(e), 50)} there, in doubles); shift it (t -> t + 1), "
+                                     "scale it or change the formula")
+        raise ParameterError(f"reference expression X(t) = {_brief(self.x)}, Y(t) = {_brief(self.y)} is not finite "
+                             "at t = 0")
 
     def with_params(self, **values: float) -> ExpressionReference:
         """The same formulas with some parameter values replaced (a batch row)."""
@@ -316,8 +337,7 @@ def _three_derivatives(expr, t) -> tuple:
 
 
 _HEADER = ("# generated by nhtrack.references.expression; do not edit\n"
-           "from math import sin, cos, tan, asin, acos, atan, atan2, sinh, cosh, tanh, exp, log, sqrt, pi, e  "
-           "# noqa: F401\n\n\n")
+           f"from math import {', '.join(FUNCTIONS)}, pi, e  # noqa: F401\n\n\n")
 
 
 def _module_source(derivatives, t, param_symbols) -> str:
@@ -334,31 +354,35 @@ def _load(source: str):
 
 
 def _sympy_twins() -> dict[int, Any]:
-    """SymPy's twin of each NumPy or math object a position function may use (the modules, their
-    functions, pi and e), by the object's identity."""
+    """SymPy's twin of each NumPy or math object a position function may use, by the object's identity: the
+    functions of :data:`FUNCTIONS` as the backends name them (:func:`nhtrack.backend.namespace`), both
+    modules (as a namespace of the twins under NumPy's and math's names), pi and e."""
     import sympy as sp
-    shim = types.SimpleNamespace(**{k: getattr(sp, k) for k in FUNCTIONS}, arcsin=sp.asin, arccos=sp.acos,
-                                 arctan=sp.atan, arctan2=sp.atan2, pi=sp.pi, e=sp.E, power=sp.Pow,
-                                 hypot=lambda a, b: sp.sqrt(a * a + b * b), square=lambda a: a * a)
-    twins: dict[int, Any] = {id(np): shim, id(math): shim, id(math.pi): sp.pi, id(math.e): sp.E}
+    from ..backend import namespace
+    numpy_ns, math_ns, sympy_ns = namespace("numpy"), namespace("math"), namespace("sympy")
+    extra = {"hypot": lambda a, b: sp.sqrt(a * a + b * b), "power": sp.Pow, "square": lambda a: a * a}
+    by_name = {**{k: sympy_ns[k] for k in FUNCTIONS}, **{numpy_ns[k].__name__: sympy_ns[k] for k in FUNCTIONS},
+               **extra, "pi": sp.pi, "e": sp.E}
+    shim = types.SimpleNamespace(**by_name)
+    twins: dict[int, Any] = {id(np): shim, id(math): shim}
     for k in FUNCTIONS:
-        twins[id(getattr(math, k))] = getattr(sp, k)
-    for k, v in (("sin", sp.sin), ("cos", sp.cos), ("tan", sp.tan), ("arcsin", sp.asin), ("arccos", sp.acos),
-                 ("arctan", sp.atan), ("arctan2", sp.atan2), ("sinh", sp.sinh), ("cosh", sp.cosh),
-                 ("tanh", sp.tanh), ("exp", sp.exp), ("log", sp.log), ("sqrt", sp.sqrt), ("power", sp.Pow),
-                 ("hypot", shim.hypot), ("square", shim.square)):
+        twins[id(numpy_ns[k])] = twins[id(math_ns[k])] = sympy_ns[k]
+    for k, v in extra.items():
         twins[id(getattr(np, k))] = v
-    twins[id(math.hypot)] = shim.hypot
+    twins[id(math.hypot)] = extra["hypot"]
+    for constant in (math.pi, np.pi):
+        twins[id(constant)] = sp.pi
+    for constant in (math.e, np.e):
+        twins[id(constant)] = sp.E
     return twins
 
 
 def _traceable(func: types.FunctionType) -> types.FunctionType:
-    """A copy of ``func`` whose globals and closure cells holding NumPy or math objects hold SymPy's."""
-    from ..backend import bind
+    """A copy of ``func`` (and of the functions it calls) whose globals and closure cells holding NumPy or
+    math objects hold SymPy's twins."""
+    from ..backend import bind_used
     twins = _sympy_twins()
-    g = func.__globals__
-    names = {n: twins[id(g[n])] for n in func.__code__.co_names if n in g and id(g[n]) in twins}
-    out = bind(func, **names) if names else func
+    out = bind_used(func, {n: twins[id(v)] for n, v in func.__globals__.items() if id(v) in twins})
     if func.__closure__:
         cells = []
         for cell in func.__closure__:
@@ -370,6 +394,12 @@ def _traceable(func: types.FunctionType) -> types.FunctionType:
             cells.append(types.CellType(twins.get(id(value), value)))
         out = types.FunctionType(out.__code__, out.__globals__, out.__name__, out.__defaults__, tuple(cells))
     return out
+
+
+def _exact_text(expr) -> str:
+    """``str(expr)`` with every float printed to 17 digits, so that it parses back to the same doubles."""
+    import sympy as sp
+    return str(expr.xreplace({f: sp.Float(float(f), 17) for f in expr.atoms(sp.Float)}))
 
 
 def differentiate(func: Callable[[float], Any], *, name: str | None = None) -> ExpressionReference:
@@ -413,7 +443,7 @@ def differentiate(func: Callable[[float], Any], *, name: str | None = None) -> E
         raise ParameterError(f"reference {label!r} must give two numbers y1(t), y2(t) (got {_brief(str(out))}); "
                              f"{how}")
     try:
-        return ExpressionReference(str(y1), str(y2), name=label)
+        return ExpressionReference(_exact_text(y1), _exact_text(y2), name=label)
     except ParameterError as exc:
         raise ParameterError(f"reference {label!r} traced to ({_brief(str(y1), 40)}, {_brief(str(y2), 40)}), which "
                              f"nhtrack cannot differentiate three times: {exc}") from None

@@ -133,8 +133,8 @@ def run_dae(loop, x0, grid: np.ndarray, integ: IdasIntegrator | None = None, *, 
     if not loop.reference.compilable:
         raise ParameterError(f"the DAE path needs a closed-form reference (a family, an ExpressionReference, a "
                              f"SplineReference or a NumbaReference); {loop.reference.name!r} is a Python callable, "
-                             "which CasADi cannot trace: give it as formulas (--reference-expr), or wrap a "
-                             "callable that gives y as nhtrack.differentiate(func)")
+                             "which CasADi cannot trace: give it as formulas (ExpressionReference, --reference-expr), "
+                             "or a callable that gives y through nhtrack.differentiate(func) (--differentiate)")
     run = _Run(loop, grid, loop.initial_state(x0))
     x = run.y0
     if run.guard(grid[0], x) <= 0:
