@@ -256,3 +256,31 @@ def test_cli_differentiates_a_callable_on_request(tmp_path, capsys, monkeypatch)
     assert main(["simulate", "--reference-expr", "4*sin(t/2); 3*sin(t)", "--t-final", "2",
                  "--out", str(tmp_path / "b.csv"), "--no-progress"]) == 0
     assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+
+
+def test_a_study_varies_a_formula_parameter_per_run(tmp_path):
+    """``"reference.a"`` in [vary]: each run's record carries its a, and its start heading (x0.theta0) is
+    taken from its own reference; the study's runs equal single engine runs of ``with_params(a=...)``."""
+    pytest.importorskip("pyarrow")
+    from nhtrack.studies.runner import run_study
+    from nhtrack.studies.spec import StudySpec, run_inputs
+    spec = StudySpec.from_mapping({
+        "study": {"name": "fa", "design": "grid", "t_final": 10.0, "dt_out": 0.05, "t_transient": 5.0},
+        "scenario": {"reference": {"expr": ["a*cos(t/2)", "a*sin(t)"], "params": {"a": 4.0}}},
+        "base": {"x0": [1.0, -1.0, 0.0, 0.0, 0.0]},
+        "vary": {"reference.a": {"values": [3.0, 5.0]}, "x0.theta0": {"values": [0.2]}}})
+    inputs = run_inputs(spec, 0, 2)
+    assert inputs["args"]["reference"]["a"].tolist() == [3.0, 5.0]
+    res = run_study(spec, tmp_path / "fa.parquet", progress=False)
+    for i, a in enumerate((3.0, 5.0)):
+        ref = spec.reference.with_params(a=a)
+        y1, y2, d1, d2 = ref.evaluate(0.0)[:4]
+        q3 = math.atan2(d2 - (-1.0 - y2), d1 - (1.0 - y1)) + 0.2                # (29)-(31) with k1 = 1
+        assert inputs["x0"][i, 2] == pytest.approx(q3, abs=1e-15)
+        one = simulate(ReducedPlant(), GeometricController(), ref, [1.0, -1.0, q3, 0.0, 0.0], 10.0, dt_out=0.05,
+                       integrator=spec.engine)
+        assert res["rms_e1"][i] == pytest.approx(one.metrics(5.0, spec.tol)["rms_e1"], rel=1e-12)
+    with pytest.raises(ParameterError, match="not finite at t = 0"):
+        StudySpec.from_mapping({"study": {"name": "fb", "design": "grid", "t_final": 5.0},
+                                "scenario": {"reference": {"expr": ["log(t + a)", "t"], "params": {"a": 1.0}}},
+                                "vary": {"reference.a": {"values": [1.0, -2.0]}}})

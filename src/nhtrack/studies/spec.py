@@ -50,8 +50,8 @@ Dimension keys are ``x0.{q1,q2,q3,v1,v2}``, ``x0.theta0`` (the initial
 heading error ``theta(0) = q3 - q3r(0)`` of (31), which sets q3 from the
 initial position, the reference and K1), ``gains.{k1,k2,k3,k4}``,
 ``plant.<AUVParams field>`` (relative error), ``plant_value.<field>``
-(absolute) and ``options.<PlantOptions field>`` (``current_x``, ``current_y``
-for the current). A dimension is ``values = [...]``, ``range = [lo, hi]``
+(absolute), ``options.<PlantOptions field>`` (``current_x``, ``current_y``
+for the current) and, for a formula reference, ``reference.<its parameter>``. A dimension is ``values = [...]``, ``range = [lo, hi]``
 with ``n`` (grid) or alone (random, uniform), or ``normal = [mean, std]``
 (random); ``log = true`` spaces a range geometrically.
 
@@ -114,6 +114,7 @@ import numpy as np
 from ..errors import ConfigError, NhtrackError
 from ..loop.options import PlantOptions
 from ..structs import records
+from ..references.expression import ExpressionReference
 from ..references.families import CircleReference, LemniscateReference, PointReference, Reference, SquareReference
 from ..vehicles.auv.params import AUVParams
 
@@ -286,15 +287,19 @@ class Dimension:
         return rng.uniform(lo, hi, size=n)
 
 
-def _dimension(source: str, key: str, d: Any, design_kind: str) -> Dimension:
+def _dimension(source: str, key: str, d: Any, design_kind: str, groups: Mapping[str, tuple[str, ...]] = DIM_GROUPS
+               ) -> Dimension:
     where = f"[vary] key {key!r}"
     if "." not in key:
-        raise _err(source, where, f"must be GROUP.FIELD with GROUP one of {', '.join(DIM_GROUPS)}")
+        raise _err(source, where, f"must be GROUP.FIELD with GROUP one of {', '.join(groups)}")
     group, fld = key.split(".", 1)
-    if group not in DIM_GROUPS:
-        raise _err(source, where, f"unknown group {group!r}; choose one of {', '.join(DIM_GROUPS)}")
-    if fld not in DIM_GROUPS[group]:
-        raise _err(source, where, f"unknown field {fld!r}; choose one of {', '.join(DIM_GROUPS[group])}")
+    if group == "reference" and group not in groups:
+        raise _err(source, where, "this reference has no parameters to vary; a formula reference's have "
+                                  "(reference = { expr = [...], params = { a = 1.0 } }, then \"reference.a\")")
+    if group not in groups:
+        raise _err(source, where, f"unknown group {group!r}; choose one of {', '.join(groups)}")
+    if fld not in groups[group]:
+        raise _err(source, where, f"unknown field {fld!r}; choose one of {', '.join(groups[group])}")
     if not isinstance(d, Mapping):
         raise _err(source, where, "must be a table such as { values = [...] } or { range = [lo, hi], n = 11 }")
     _unknown(source, where, d, ("values", "range", "n", "normal", "log"))
@@ -442,8 +447,11 @@ class StudySpec:
         if not 1 <= max_runs <= _INDEX_LIMIT:
             raise _err(source, "[study] max_runs", f"must be an integer in [1, 2**63 - 1] (got {max_runs})")
 
+        ref, plant, controller, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
+        formula = isinstance(ref, ExpressionReference) and ref.params
+        groups = dict(DIM_GROUPS, **({"reference": tuple(ref.params)} if formula else {}))
         vary = _table(source, data, "vary")
-        dims = tuple(_dimension(source, k, v, kind) for k, v in vary.items())
+        dims = tuple(_dimension(source, k, v, kind, groups) for k, v in vary.items())
         if kind == "random":
             if "n" not in st or st["n"] < 1:
                 raise _err(source, "[study] n", "a random design needs n >= 1 (the number of runs)")
@@ -462,7 +470,6 @@ class StudySpec:
                            f"{max_runs:,}{' (MAX_RUNS)' if 'max_runs' not in st else ' ([study] max_runs)'}; "
                            "use fewer points, or raise the limit with [study] max_runs = N")
 
-        ref, plant, controller, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
         engine = cls._engine(source, _table(source, data, "engine"))
         model_t = _table(source, data, "model")
         try:
@@ -838,8 +845,12 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
     if np.any(G <= 0) or not np.all(np.isfinite(G)):
         bad = [k for k in D if k.startswith("gains.")] or ["[base] gains"]
         raise _BadRows(", ".join(bad), "gains must be positive and finite")
+    ref_keys = [k for k in D if k.startswith("reference.")]
+    for key in ref_keys:
+        A["reference"][key.split(".", 1)[1]] = D[key]
+    starts = _reference_starts(spec.reference, A["reference"], ref_keys)
     if "x0.theta0" in D:
-        X0[:, 2] = heading_reference(spec.reference, X0, G[:, 0]) + D["x0.theta0"]
+        X0[:, 2] = heading_reference(starts, X0, G[:, 0]) + D["x0.theta0"]
     if spec.reads_gains:
         gains = A["controller"]["gains"]            # GainsHot: K1 = k1 I
         gains["k11"], gains["k22"], gains["k12"], gains["k21"] = G[:, 0], G[:, 0], 0.0, 0.0
@@ -878,10 +889,28 @@ def _check_options(opts: np.ndarray, keys: list[str]) -> None:
             raise _BadRows(", ".join(keys), f"plant_options: {what}")
 
 
-def heading_reference(ref: Reference, X0: np.ndarray, k1: np.ndarray) -> np.ndarray:
-    """``q3r(0) = angle(w(0))``, ``w = y_r' - K1 e1`` (29)-(30), for scalar gains k1 per run."""
-    y, yd = ref(0.0)[:2]
-    w = yd[None, :] - k1[:, None] * (X0[:, :2] - y[None, :])
+def _reference_starts(ref: Reference, records: np.ndarray, keys: list[str]) -> np.ndarray:
+    """``(y1, y2, y1', y2')`` of each run's reference at t = 0, shape (N, 4): the study's reference with each
+    run's parameters (``records``, varied by ``keys``), every value and derivative checked finite there."""
+    if not keys:
+        return np.tile(np.asarray(ref.evaluate(0.0)[:4], float), (len(records), 1))
+    Params = type(ref.hot_params())
+    out = np.empty((len(records), 4))
+    for i, rec in enumerate(records):
+        try:
+            values = ref.hot_eval(0.0, Params(*(float(rec[f]) for f in Params._fields)))
+        except (ValueError, ZeroDivisionError, OverflowError):
+            values = (math.nan,)
+        if not all(math.isfinite(v) for v in values):
+            raise _BadRows(", ".join(keys), "makes the reference (or a derivative) not finite at t = 0")
+        out[i] = values[:4]
+    return out
+
+
+def heading_reference(starts: np.ndarray, X0: np.ndarray, k1: np.ndarray) -> np.ndarray:
+    """``q3r(0) = angle(w(0))``, ``w = y_r' - K1 e1`` (29)-(30), for scalar gains k1 per run; ``starts`` holds
+    each run's ``(y1, y2, y1', y2')`` at t = 0."""
+    w = starts[:, 2:4] - k1[:, None] * (X0[:, :2] - starts[:, 0:2])
     return np.arctan2(w[:, 1], w[:, 0])
 
 
