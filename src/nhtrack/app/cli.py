@@ -404,19 +404,24 @@ def _reference_params(items: list[tuple[str, float]] | None) -> dict[str, float]
     return out
 
 
+def _horizon(a: argparse.Namespace) -> float:
+    """``--t-final``, else the scenario's horizon, else 20 s (formulas and callables)."""
+    return a.t_final or (get_scenario(a.scenario).t_final if a.scenario is not None else 20.0)
+
+
 def _reference(a: argparse.Namespace):
-    """The run's reference, default start and horizon: a scenario, formulas or a callable."""
+    """The run's reference and default start: a scenario, formulas or a callable."""
     if a.reference_param and a.reference_expr is None:
         raise NhtrackError("--reference-param names a parameter of --reference-expr: give --reference-expr too")
     if a.differentiate and a.reference is None:
         raise NhtrackError("--differentiate differentiates a --reference callable: give --reference MODULE:CALLABLE")
     if a.scenario:
         sc = get_scenario(a.scenario)
-        return sc.reference, sc.x0, sc.t_final
+        return sc.reference, sc.x0
     if a.reference_expr is not None:
-        return ExpressionReference.parse(a.reference_expr, _reference_params(a.reference_param)), (0.0,) * 5, 20.0
+        return ExpressionReference.parse(a.reference_expr, _reference_params(a.reference_param)), (0.0,) * 5
     beside = [a.config.parent] if a.config is not None else []       # a config's module sits beside it
-    return _load_reference(a.reference, a.differentiate, beside), (0.0,) * 5, 20.0
+    return _load_reference(a.reference, a.differentiate, beside), (0.0,) * 5
 
 
 def _integrator_name(a: argparse.Namespace, is_dae: bool) -> str:
@@ -494,13 +499,16 @@ _DEFAULT_OPTIONS = ("nhtrack {command} runs each law with its default options; a
                     "nhtrack simulate")
 
 
-def _params_without_table(path: Path | None, option: str, why: str) -> AUVParams | None:
-    """The AUVParams of a file that must not carry a [controller] table (``why`` says where it belongs)."""
-    if path is None:
+def _params_without_table(value: Path | dict | None, option: str, why: str,
+                          config: Path | None = None) -> AUVParams | None:
+    """The AUVParams of a file (or a table of ``config``) that must not carry a [controller] table (``why`` says
+    where it belongs)."""
+    if value is None:
         return None
-    params, table = read_params_file(path)
+    params, table = _read_params(value, option, config)
     if table:
-        raise NhtrackError(f"{option} {path}: {why}")
+        where = value if isinstance(value, Path) else f"(the [{option[2:].replace('-', '_')}] table of {config})"
+        raise NhtrackError(f"{option} {where}: {why}")
     return params
 
 
@@ -534,15 +542,16 @@ def _animation_options(a: argparse.Namespace) -> dict:
     return {k: default if getattr(a, k) is None else getattr(a, k) for k, default in ANIMATION_DEFAULTS.items()}
 
 
-def _outputs(a: argparse.Namespace) -> _Outputs:
-    """The run's files, each checked (the animation's options too), and distinct."""
+def _outputs(a: argparse.Namespace, t_final: float) -> _Outputs:
+    """The run's files, each checked (the animation's options and frames too, for a run of ``t_final`` s),
+    and distinct."""
     if a.out is None:
         raise NhtrackError('--out: give the CSV to write (--out FILE.csv, or out = "FILE.csv" in --config)')
     csv = check_output_path(a.out, "--out")
     animation = None
     if a.animate is not None:
         from .animate import check_animation_path
-        animation = check_animation_path(a.animate, "--animate", **_animation_options(a))
+        animation = check_animation_path(a.animate, "--animate", duration=t_final, **_animation_options(a))
     elif any(v is not None for v in (a.fps, a.speed, a.every, a.dpi)):
         raise NhtrackError("--fps, --speed, --every and --dpi set the animation: give --animate FILE.gif too")
     outs = _Outputs(csv, check_output_path(sidecar_path(csv), "the CSV's sidecar"),
@@ -563,20 +572,15 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     if a.scenario is None and a.reference is None and a.reference_expr is None:
         raise NhtrackError("give the reference: --scenario, --reference or --reference-expr (or scenario = ... "
                            "in --config)")
-    outs = _outputs(a)
+    t_final = _horizon(a)
+    outs = _outputs(a, t_final)
     gains = Gains.parse(a.gains)
     params, options_table = _read_params(a.params, "--params", a.config)
-    plant_params, table = _read_params(a.plant_params, "--plant-params", a.config)
-    if table:
-        raise NhtrackError("--plant-params: a [controller] table belongs in --params (the controller's file), not "
-                           "in the true vehicle's")
-    plant_params = plant_params if a.plant_params is not None else params
-    ref, x0, t_final = _reference(a)
+    plant_params = _params_without_table(a.plant_params, "--plant-params", "a [controller] table belongs in "
+                                         "--params (the controller's file), not in the true vehicle's",
+                                         a.config) or params
+    ref, x0 = _reference(a)
     x0 = parse_floats(a.x0, 5, "--x0") if a.x0 is not None else tuple(float(v) for v in x0)
-    t_final = a.t_final or t_final
-    if outs.animation is not None:                       # its frames, now that the horizon is known
-        from .animate import check_animation_path
-        check_animation_path(outs.animation, "--animate", duration=t_final, **_animation_options(a))
     ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a), reference=ref,
                               **options_table)
     plant = PLANTS.create(a.plant, params=plant_params)
@@ -660,11 +664,10 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
 
 def _cmd_animate(a: argparse.Namespace) -> int:
     from .animate import animate, check_animation_path, read_run_csv
-    out = check_animation_path(a.out, "--out", fps=a.fps, every=a.every)
+    out = check_animation_path(a.out, "--out", **_animation_options(a))
     track = read_run_csv(a.csv)
     t0 = time.perf_counter()
-    animate(track, out, fps=a.fps, speed=a.speed, every=a.every, dpi=a.dpi,
-            progress=not a.no_progress and sys.stderr.isatty())
+    animate(track, out, progress=not a.no_progress and sys.stderr.isatty(), **_animation_options(a))
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
     return EXIT_OK
 
