@@ -29,6 +29,7 @@ nhtrack.errors.ParameterError: reference expression Y(t) = 'exp(t) + b': unknown
 from __future__ import annotations
 
 import ast
+import copy
 import hashlib
 import keyword
 import math
@@ -303,12 +304,18 @@ class ExpressionReference(Reference):
                              "at t = 0")
 
     def with_params(self, **values: float) -> ExpressionReference:
-        """The same formulas with some parameter values replaced (a batch row)."""
+        """The same formulas with some parameter values replaced (a batch row): the derivatives and the
+        generated code are shared, the new values checked at t = 0."""
         unknown = sorted(set(values) - set(self.params))
         if unknown:
             raise ParameterError(f"reference {self.name!r} has no parameter(s) {', '.join(unknown)}; it has "
                                  f"{', '.join(self.params) or 'none'}")
-        return ExpressionReference(self.x, self.y, {**self.params, **values}, name=self.name)
+        import sympy as sp
+        out = copy.copy(self)
+        out.params = _check_names({**self.params, **values})
+        out._hot = type(self._hot)(**out.params) if out.params else self._hot
+        out._check_at_zero(sp.Symbol("t", real=True))
+        return out
 
     def fields(self) -> dict[str, Any]:
         """The registry's fields of this reference: ``{"expr": [X, Y], "params": {...}}`` (a study table)."""

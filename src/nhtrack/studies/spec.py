@@ -848,9 +848,10 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
     ref_keys = [k for k in D if k.startswith("reference.")]
     for key in ref_keys:
         A["reference"][key.split(".", 1)[1]] = D[key]
-    starts = _reference_starts(spec.reference, A["reference"], ref_keys)
-    if "x0.theta0" in D:
-        X0[:, 2] = heading_reference(starts, X0, G[:, 0]) + D["x0.theta0"]
+    if ref_keys or "x0.theta0" in D:                     # the varied values checked; the start headings
+        starts = _reference_starts(spec.reference, A["reference"], ref_keys)
+        if "x0.theta0" in D:
+            X0[:, 2] = heading_reference(starts, X0, G[:, 0]) + D["x0.theta0"]
     if spec.reads_gains:
         gains = A["controller"]["gains"]            # GainsHot: K1 = k1 I
         gains["k11"], gains["k22"], gains["k12"], gains["k21"] = G[:, 0], G[:, 0], 0.0, 0.0
