@@ -267,13 +267,13 @@ def test_files_that_are_not_run_csvs(tmp_path):
     ({"fps": float("nan")}, "animate.fps must be finite"),
     ({"speed": -1}, "animate.speed must be > 0"),
     ({"speed": float("inf")}, "animate.speed must be finite"),
-    ({"every": 0}, "animate every must be an integer >= 1 (got 0)"),
-    ({"every": 1.5}, "animate every must be an integer >= 1 (got 1.5)"),
-    ({"every": True}, "animate every must be an integer >= 1"),
+    ({"every": 0}, "animate.every must be an integer >= 1 (got 0)"),
+    ({"every": 1.5}, "animate.every must be an integer >= 1 (got 1.5)"),
+    ({"every": True}, "animate.every must be an integer >= 1"),
     ({"fps": "20"}, "animate.fps must be a real number"),
     ({"hull_length": 0}, "animate.hull_length must be > 0"),
     ({"thrust_per_hull": -2}, "animate.thrust_per_hull must be > 0"),
-    ({"dpi": 5}, "animate dpi must be an integer in [20, 400]"),
+    ({"dpi": 5}, "animate.dpi must be an integer in [20, 400]"),
     ({"fps": 60}, "GIF frames of 16.7 ms"),
 ])
 def test_bad_options(run_csv, tmp_path, kw, says):
@@ -353,7 +353,7 @@ def test_the_cli_draws_a_run_as_it_goes_and_from_its_csv(tmp_path, capsys):
     for argv, says in ((["simulate", "--scenario", "circle", "--out", str(tmp_path / "x.csv"), "--every", "2"],
                         "give --animate FILE.gif too"),
                        (["simulate", "--scenario", "circle", "--out", str(tmp_path / "x.csv"), "--animate",
-                         str(tmp_path / "x.gif"), "--fps", "100"], "--animate: GIF frames of 10 ms"),
+                         str(tmp_path / "x.gif"), "--fps", "100"], "--fps: GIF frames of 10 ms"),
                        (["reproduce", "--out", str(tmp_path / "figs"), "--dpi", "50"], "give --animate too"),
                        (["animate", str(run_csv), "--out", str(tmp_path / "x.webm")], "an animation is .gif or .mp4")):
         assert main(argv) == 2

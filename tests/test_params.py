@@ -75,7 +75,7 @@ def test_toml_errors(tmp_path, text, needle):
 
 
 def test_toml_missing_file(tmp_path):
-    with pytest.raises(ConfigError, match="not found"):
+    with pytest.raises(ConfigError, match="does not exist"):
         load_params_toml(tmp_path / "nope.toml")
 
 

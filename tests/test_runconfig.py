@@ -176,7 +176,7 @@ def test_a_bad_configuration_is_one_line_and_writes_nothing(tmp_path, capsys, bo
     (["--scenario", "circle", "--out", "{dir}/x.csv", "--save-config", "{dir}/a.gif", "--animate", "{dir}/a.gif"],
      "--save-config and --animate name the same file"),
     (["--scenario", "circle", "--out", "{dir}/x.csv", "--animate", "{dir}/a.gif", "--dpi", "10"],
-     "--animate: animate dpi must be an integer in [20, 400]"),
+     "--dpi must be an integer in [20, 400]"),
     (["--scenario", "circle", "--out", "{dir}/x.csv", "--animate", "{dir}/a.gif", "--speed", "1e-6"],
      "more than 20000"),
     (["--scenario", "circle", "--out", "{dir}/x.csv", "--animate", "{dir}/a.gif", "--fps", "0.001"],

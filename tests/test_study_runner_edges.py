@@ -142,7 +142,7 @@ def test_cli_out_in_a_missing_directory_and_a_study_file_that_is_a_directory(tmp
     assert not (tmp_path / "no").exists()                          # was created silently
     assert main(["study", str(tmp_path), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "is a directory; give the path of a study TOML file" in err
+    assert err.count("\n") == 0 and "is a directory, not a regular file" in err
     assert listing(tmp_path) == ["s.toml"]
 
 

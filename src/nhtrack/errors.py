@@ -11,6 +11,7 @@ __all__ = [
     "ConfigError",
     "InvalidReferenceError",
     "SimulationError",
+    "OutputError",
 ]
 
 
@@ -32,3 +33,8 @@ class InvalidReferenceError(NhtrackError, ValueError):
 
 class SimulationError(NhtrackError, RuntimeError):
     """A simulation could not proceed (raised only on request; results carry a status)."""
+
+
+class OutputError(NhtrackError, OSError):
+    """A file could not be written (a full disk, a folder that vanished). ``filename`` is the user's path,
+    never a temporary one."""

@@ -1,11 +1,27 @@
-"""Files nhtrack writes: checked before a run, written atomically.
+"""Files nhtrack reads and writes: checked at the boundary, read within limits, written atomically.
 
-Every output file (CSV results, figures, summaries, study tables) goes
-through :func:`atomic_write`: the data is written to a temporary file in the
-same directory, flushed to disk, and renamed over the target. A reader (or a
-``SIGKILL`` mid-write) therefore sees either the old file whole or the new file
-whole, never a truncated one. A failed or interrupted write removes its
-temporary file.
+**Reading.** Every file a user hands nhtrack (a params TOML, a run config, a
+study file, a run CSV for ``animate``) goes through :func:`read_limited`: it
+must be a regular file (not ``/dev/zero``, a FIFO or a folder) and at most the
+documented size (:data:`MAX_TOML_BYTES`, :data:`MAX_CSV_BYTES`); it is read
+with a bound, so a file that grows while it is read is refused too. Every
+refusal is one line naming the file and the limit.
+
+**Writing one file.** :func:`atomic_write` (and :func:`atomic_path`, for
+writers that take a file name) writes a temporary file in the same folder,
+flushes it to disk and renames it over the target. A reader, or a ``SIGKILL``
+mid-write, sees the old file whole or the new one whole. The target must be a
+regular file or a new path (a device such as ``/dev/full`` is refused, never
+replaced), and an error names the user's path, not the temporary one.
+
+**Writing a set.** :class:`OutputSet` replaces several files together (a CSV
+and its sidecar, a comparison's table and figures): each file is staged as a
+temporary beside its target, then a journal naming every rename is written
+(the commit point), then the renames run and the journal is removed. A run
+killed before the journal leaves the old set (its temporaries are removed by
+the next run); one killed after it is completed by the next run that checks or
+reads a path in that folder (:func:`recover`). Either way the set ends all old
+or all new.
 
 :func:`check_output_path` is called at the boundary, *before* any work, so a
 bad ``--out`` fails in one line instead of after a long run.
@@ -17,30 +33,75 @@ Examples
 ...     p = pathlib.Path(d) / "a.txt"
 ...     with atomic_write(p) as fh:
 ...         _ = fh.write("hello")
+...     with OutputSet() as outs:
+...         for name in ("b.txt", "c.txt"):
+...             with outs.open(pathlib.Path(d) / name) as fh:
+...                 _ = fh.write(name)
+...         outs.commit()
 ...     p.read_text(), sorted(x.name for x in pathlib.Path(d).iterdir())
-('hello', ['a.txt'])
+('hello', ['a.txt', 'b.txt', 'c.txt'])
 >>> check_output_path("/", "--out")
 Traceback (most recent call last):
 ...
 nhtrack.errors.ParameterError: --out: '/' is a directory; give a file path
+>>> read_limited("/dev/zero", "params file", MAX_TOML_BYTES)
+Traceback (most recent call last):
+...
+nhtrack.errors.ConfigError: params file '/dev/zero' is a character device, not a regular file; pass a file
 """
 from __future__ import annotations
 
 import contextlib
+import errno
+import json
 import os
 import re
+import secrets
+import signal
+import stat
 import tempfile
+import time
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import ConfigError, ParameterError
+from .errors import ConfigError, OutputError, ParameterError
 
-__all__ = ["read_toml", "atomic_write", "atomic_path", "check_output_path", "check_output_dir", "output_dir", "fsync_dir", "TEMP_PREFIX"]
+__all__ = ["read_toml", "read_limited", "atomic_write", "atomic_path", "check_output_path", "check_output_dir",
+           "output_dir", "fsync_dir", "OutputSet", "recover", "fault_point", "TEMP_PREFIX", "JOURNAL_PREFIX",
+           "MAX_TOML_BYTES", "MAX_CSV_BYTES", "STALE_SECONDS"]
 
 #: temporary files start with this (and the target's name), so a cleaner can recognise them
 TEMP_PREFIX = ".nhtrack-tmp-"
+#: the journal of an :class:`OutputSet` being committed: ``.nhtrack-journal-TOKEN.json``
+JOURNAL_PREFIX = ".nhtrack-journal-"
+#: the largest TOML file read (params files, run configs, study files): a params file is a few kB
+MAX_TOML_BYTES = 1 << 20
+#: the largest run CSV read (``nhtrack animate``): a run at the 1,000,000-row limit is about 150 MB
+MAX_CSV_BYTES = 256 << 20
+#: a temporary of ours untouched this long [s] was left by a killed writer, whatever its target
+STALE_SECONDS = 3600.0
+
+_RAND = r"[a-z0-9_]{8}"                           # the random part of a tempfile.mkstemp name
+_JOURNAL_RE = re.compile(rf"{re.escape(JOURNAL_PREFIX)}[0-9a-f]{{16}}\.json")
+
+
+def fault_point(name: str) -> None:
+    """A test seam: where ``NHTRACK_FAULT`` is ``NAME:kill`` (``:interrupt``, ``:enospc``), act as that fault
+    at the point ``NAME`` (tests/test_faults.py kills a writer at each of its steps). A no-op otherwise."""
+    spec = os.environ.get("NHTRACK_FAULT")
+    if not spec:
+        return
+    point, _, action = spec.partition(":")
+    if point != name:
+        return
+    if action == "kill":
+        os.kill(os.getpid(), signal.SIGKILL)
+    elif action == "interrupt":
+        raise KeyboardInterrupt
+    elif action == "enospc":
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
 
 def fsync_dir(directory: Path) -> None:
@@ -67,41 +128,149 @@ def _target_mode(path: Path) -> int:
         return 0o666 & ~umask
 
 
-def read_toml(path: str | Path, what: str) -> dict[str, Any]:
-    """The table of the TOML file ``path``, or a one-line :class:`~nhtrack.errors.ConfigError` naming ``what``
-    (``"params file"``, ``"--config"``) and the file."""
+# -- reading ---------------------------------------------------------------------------------------------
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"))
+
+
+def _kind(mode: int) -> str:
+    return next((what for test, what in _KINDS if test(mode)), "not a regular file")
+
+
+def _size(n: int) -> str:
+    for unit, scale in (("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n} bytes"
+
+
+def read_limited(path: str | Path, what: str, limit: int, error: type[ParameterError] = ConfigError,
+                 fix: str = "") -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them, or a one-line ``error`` naming
+    ``what`` (``"params file"``, ``"--config"``), the file and, for one too large, the limit; ``fix`` ends
+    the message (default: what to pass instead).
+
+    The file is opened without blocking (a FIFO would wait for a writer) and checked on its descriptor,
+    then read with a bound: a device, a FIFO, a folder, or a file that is or grows too large, is never
+    read whole.
+    """
     p = Path(path)
+    name = f"{what} {str(p)!r}"
+    with contextlib.suppress(OSError):
+        recover(p.parent)                          # a set committed by a killed writer: completed first
     try:
-        return tomllib.loads(p.read_text())
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
-        raise ConfigError(f"{what} {str(p)!r} not found; pass an existing TOML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
-        raise ConfigError(f"{what} {str(p)!r} cannot be read ({why}); pass a TOML file") from None
+        raise error(f"{name} does not exist; {fix or 'pass an existing file'}") from None
+    except OSError as exc:
+        raise error(f"{name} cannot be read ({exc.strerror or type(exc).__name__}); "
+                    f"{fix or 'pass a readable file'}") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise error(f"{name} is {_kind(mode)}, not a regular file; {fix or 'pass a file'}")
+    too_big = f"is larger than the limit of {_size(limit)} for a {what}; {fix or 'pass a smaller file'}"
+    with os.fdopen(fd, "rb") as fh:
+        size = os.fstat(fd).st_size
+        if size > limit:
+            raise error(f"{name} ({_size(size)}) {too_big}")
+        try:
+            data = fh.read(limit + 1)
+        except OSError as exc:
+            raise error(f"{name} cannot be read ({exc.strerror or type(exc).__name__}); "
+                        f"{fix or 'pass a readable file'}") from None
+    if len(data) > limit:                          # it grew while we read it
+        raise error(f"{name} {too_big}")
+    return data
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The table of the TOML file ``path`` (at most :data:`MAX_TOML_BYTES`), or a one-line
+    :class:`~nhtrack.errors.ConfigError` naming ``what`` (``"params file"``, ``"--config"``) and the file."""
+    p = Path(path)
+    data = read_limited(p, what, MAX_TOML_BYTES)
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {str(p)!r} is not UTF-8 text; pass a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{what} {str(p)!r} is not valid TOML: {exc}") from None
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """A temporary path beside ``path``, for a writer that takes a file name (Pillow, ffmpeg): renamed over
-    ``path`` when the block succeeds; removed, ``path`` left as it was, on any exception (Ctrl-C too)."""
-    path = Path(path)
-    if path.is_symlink():                 # write the file the link names; keep the link
-        path = Path(os.path.realpath(path))
-    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=path.parent or Path("."))
-    os.close(fd)
+# -- writing one file ------------------------------------------------------------------------------------
+def _check_target(path: str | Path, what: str) -> Path:
+    """``path`` (a symlink's file) if it is a regular file or a new name in an existing folder, else a one-line
+    :class:`~nhtrack.errors.ParameterError` naming the user's path."""
+    if str(path) == "":
+        raise ParameterError(f"{what} is empty; give a file path")
+    p = Path(path)
+    if p.is_symlink() and p.exists():              # write the file the link names; keep the link
+        p = Path(os.path.realpath(p))
+    if p.is_dir():
+        raise ParameterError(f"{what}: {str(path)!r} is a directory; give a file path")
+    if p.name in ("", ".", ".."):
+        raise ParameterError(f"{what}: {str(path)!r} is not a file name; give a file path")
     try:
-        yield Path(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.chmod(tmp, _target_mode(path))
-        os.replace(tmp, path)
-    except BaseException:
+        mode = os.stat(p).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:
+        raise ParameterError(f"{what}: {str(path)!r} cannot be reached ({exc.strerror}); choose another "
+                             "path") from None
+    if mode is not None and not stat.S_ISREG(mode):
+        raise ParameterError(f"{what}: {str(path)!r} exists and is {_kind(mode)}, not a regular file; give a "
+                             "file path")
+    if not p.parent.is_dir():
+        raise ParameterError(f"{what}: directory {str(p.parent)!r} does not exist; create it first")
+    return p
+
+
+def _temporary(target: Path, suffix: bool = False) -> Path:
+    """A new temporary file beside ``target`` (named after it; ending in its suffix when asked)."""
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{target.name}.", suffix=target.suffix if suffix else "",
+                               dir=target.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def _named(exc: OSError, path: Path, doing: str) -> OutputError:
+    """An OS error of a write as one line naming the user's file."""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    return OutputError(exc.errno or 0, f"cannot {doing} ({why})", str(path))
+
+
+def _finish(tmp: Path, target: Path) -> None:
+    """Flush ``tmp`` and give it the target's permissions (before it is renamed over it)."""
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.chmod(tmp, _target_mode(target))
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, what: str = "output file") -> Iterator[Path]:
+    """A temporary path beside ``path``, for a writer that takes a file name (Pillow, ffmpeg): renamed over
+    ``path`` when the block succeeds; removed, ``path`` left as it was, on any exception (Ctrl-C too).
+
+    ``path`` must be a regular file or a new name in an existing folder (:class:`ParameterError`
+    otherwise); a failed write raises :class:`~nhtrack.errors.OutputError` (an ``OSError``) naming ``path``.
+    """
+    target = _check_target(path, what)
+    try:
+        tmp = _temporary(target)
+    except OSError as exc:
+        raise _named(exc, Path(path), "create a file beside it") from None
+    try:
+        yield tmp
+        _finish(tmp, target)
+        fault_point("atomic-rename")
+        os.replace(tmp, target)
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
+            raise _named(exc, Path(path), "write it") from None
         raise
-    fsync_dir(path.parent)
+    fsync_dir(target.parent)
 
 
 @contextlib.contextmanager
@@ -114,9 +283,170 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[
     as it was.
     """
     if mode not in ("w", "wb"):
-        raise ValueError(f"atomic_write mode must be 'w' or 'wb' (got {mode!r})")
+        raise ParameterError(f"atomic_write mode must be 'w' or 'wb' (got {mode!r})")
     with atomic_path(path) as tmp, open(tmp, mode, **open_kw) as fh:
         yield fh
+
+
+# -- writing a set ---------------------------------------------------------------------------------------
+class OutputSet:
+    """Files replaced together: after any failure, Ctrl-C or kill, the set is all old or all new.
+
+    :meth:`stage` (or :meth:`open`) gives each file a temporary beside its
+    target; :meth:`remove` adds an old file that the new set does not have;
+    :meth:`commit` makes the set the new one. Used as a context manager, a set
+    left without :meth:`commit` (an exception, Ctrl-C) removes its temporaries
+    and changes nothing.
+
+    The commit writes a journal (the pairs temporary -> target, the files to
+    remove) into every folder of the set, atomically; that is the commit point.
+    The renames follow, then the journals go. A process killed between the two
+    leaves journals that the next :func:`recover` of any of those folders
+    completes (every check of an output path and every bounded read runs it).
+    """
+
+    def __init__(self) -> None:
+        self._staged: dict[Path, Path] = {}
+        self._removed: list[Path] = []
+        self.committed = False
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if not self.committed:
+            self.discard()
+
+    @property
+    def targets(self) -> list[Path]:
+        return list(self._staged)
+
+    def stage(self, target: str | Path, what: str = "output file", *, keep_suffix: bool = False) -> Path:
+        """A temporary path for ``target`` (checked: a regular file or a new path); ``keep_suffix`` ends it in
+        the target's suffix (a writer that picks the format by it)."""
+        user = Path(target)
+        real = _check_target(target, what)
+        if real in self._staged:
+            raise ParameterError(f"{what}: {str(user)!r} is already in this set of outputs; give each its own file")
+        fault_point(f"stage-{len(self._staged) + 1}")
+        try:
+            tmp = _temporary(real, keep_suffix)
+        except OSError as exc:
+            raise _named(exc, user, "create a file beside it") from None
+        self._staged[real] = tmp
+        return tmp
+
+    @contextlib.contextmanager
+    def open(self, target: str | Path, mode: str = "w", what: str = "output file", **open_kw: Any) -> Iterator[IO[Any]]:
+        """:meth:`stage` ``target`` and open its temporary (``"w"`` or ``"wb"``); an OS error names ``target``."""
+        if mode not in ("w", "wb"):
+            raise ParameterError(f"OutputSet.open mode must be 'w' or 'wb' (got {mode!r})")
+        tmp = self.stage(target, what)
+        try:
+            with open(tmp, mode, **open_kw) as fh:
+                yield fh
+        except OSError as exc:
+            if isinstance(exc, OutputError):
+                raise
+            raise _named(exc, Path(target), "write it") from None
+
+    def write(self, target: str | Path, data: bytes | str, what: str = "output file") -> None:
+        """Stage ``target`` with ``data`` (bytes, or UTF-8 text)."""
+        raw = data.encode("utf-8") if isinstance(data, str) else data
+        with self.open(target, "wb", what) as fh:
+            fh.write(raw)
+
+    def remove(self, target: str | Path) -> None:
+        """The commit removes ``target`` (an old file that the new set does not have), if it exists."""
+        p = Path(target)
+        self._removed.append(Path(os.path.realpath(p)) if p.is_symlink() else p)
+
+    def commit(self) -> None:
+        """Make the set the new one: journal, renames, journals removed. An OS error names the file."""
+        for target, tmp in self._staged.items():
+            try:
+                _finish(tmp, target)
+            except OSError as exc:
+                raise _named(exc, target, "write it") from None
+        plan = {"replace": [[str(tmp), str(t)] for t, tmp in self._staged.items()],
+                "remove": [str(p) for p in self._removed]}
+        folders = sorted({t.parent.resolve() for t in [*self._staged, *self._removed]}, key=str)
+        token = secrets.token_hex(8)
+        plan["journals"] = [str(d / f"{JOURNAL_PREFIX}{token}.json") for d in folders]
+        written = []
+        try:
+            for j in plan["journals"]:
+                with atomic_write(j, "w", encoding="utf-8") as fh:
+                    json.dump(plan, fh)
+                written.append(j)
+        except BaseException:
+            for j in written:
+                with contextlib.suppress(OSError):
+                    os.unlink(j)
+            raise
+        fault_point("journal")
+        self.committed = True                      # from here on the new set stands: recover() completes it
+        _apply(plan)
+
+    def discard(self) -> None:
+        """Remove the temporaries; the old files stay as they were."""
+        for tmp in self._staged.values():
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        self._staged.clear()
+
+
+def _apply(plan: dict[str, Any]) -> None:
+    """Carry out a journal: each temporary still there renamed over its target, the removals, then the
+    journals removed. Idempotent: a second pass (a concurrent recovery) finds nothing left to do."""
+    for i, (tmp, target) in enumerate(plan["replace"]):
+        fault_point(f"rename-{i + 1}")
+        with contextlib.suppress(FileNotFoundError):
+            os.replace(tmp, target)
+    for target in plan["remove"]:
+        with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+            os.unlink(target)
+    fault_point("renamed")
+    for j in plan["journals"]:
+        fsync_dir(Path(j).parent)
+    for j in plan["journals"]:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(j)
+
+
+def recover(directory: str | Path) -> int:
+    """Complete the sets whose commit a killed process left in ``directory`` (their journals); remove our
+    temporaries there that no one touched for :data:`STALE_SECONDS`. Returns the sets completed."""
+    d = Path(directory)
+    done = 0
+    try:
+        names = [e.name for e in os.scandir(d) if e.name.startswith(".nhtrack-")]
+    except OSError:
+        return 0
+    for name in names:
+        if _JOURNAL_RE.fullmatch(name):
+            try:
+                plan = json.loads((d / name).read_text(encoding="utf-8"))
+                _apply(plan)
+                done += 1
+            except (OSError, ValueError, KeyError, TypeError):
+                continue                            # not readable, or not ours: left alone
+    now = time.time()
+    for name in names:
+        if name.startswith(TEMP_PREFIX):
+            with contextlib.suppress(OSError):
+                if now - (d / name).stat().st_mtime > STALE_SECONDS:
+                    (d / name).unlink()
+    return done
+
+
+def _remove_stale(parent: Path, name: str) -> None:
+    """The temporaries of writers of ``name`` that were killed (and not another file's, nor a user's)."""
+    mine = re.compile(rf"{re.escape(TEMP_PREFIX + name)}\.{_RAND}(?:{re.escape(Path(name).suffix)})?")
+    for stale in parent.glob(f"{TEMP_PREFIX}{name}.*"):
+        if mine.fullmatch(stale.name):
+            with contextlib.suppress(OSError):
+                stale.unlink()
 
 
 def check_output_path(path: str | Path, what: str = "output") -> Path:
@@ -125,33 +455,19 @@ def check_output_path(path: str | Path, what: str = "output") -> Path:
     Refuses, in one line naming ``what``: a directory; an existing target that
     is not a regular file (``/dev/full``, a FIFO); a missing parent directory;
     and a parent where no file can be created (it is tried, with a temporary
-    file that is removed at once).
+    file that is removed at once). Completes a set a killed writer committed in
+    that folder (:func:`recover`) and removes the temporaries killed writers of
+    this file left.
     """
-    if str(path) == "":
-        raise ParameterError(f"{what} is empty; give a file path")
-    p = Path(path)
-    if p.is_symlink() and p.exists():
-        p = Path(os.path.realpath(p))
-    if p.is_dir():
-        raise ParameterError(f"{what}: {str(p)!r} is a directory; give a file path")
-    if p.name in ("", ".", ".."):
-        raise ParameterError(f"{what}: {str(path)!r} is not a file name; give a file path")
-    if p.exists() and not p.is_file():
-        raise ParameterError(f"{what}: {str(p)!r} exists and is not a regular file; give a file path")
+    p = _check_target(path, what)
     parent = p.parent
-    if not parent.is_dir():
-        raise ParameterError(f"{what}: directory {str(parent)!r} does not exist; create it first")
-    mine = re.compile(rf"{re.escape(TEMP_PREFIX + p.name)}\.[a-z0-9_]{{8}}")    # mkstemp's 8 random characters
-    for stale in parent.glob(f"{TEMP_PREFIX}{p.name}.*"):   # left by a writer of this file that was killed
-        if mine.fullmatch(stale.name):                      # not another file's (NAME.x) nor a user's
-            with contextlib.suppress(OSError):
-                stale.unlink()
+    recover(parent)
+    _remove_stale(parent, p.name)
     try:                                  # the very temporary name atomic_write will use
-        fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{p.name}.", dir=parent)
+        tmp = _temporary(p)
     except OSError as exc:
         raise ParameterError(f"{what}: cannot create {p.name!r} in {str(parent)!r} "
                              f"({exc.strerror or type(exc).__name__}); choose another path") from None
-    os.close(fd)
     os.unlink(tmp)
     return p
 
@@ -160,7 +476,8 @@ def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
     """Check that ``path`` is, or can be made, a folder where files can be written; create it.
 
     Refuses in one line: a file in the way, a folder that cannot be created,
-    or one where no file can be created (it is tried).
+    or one where no file can be created (it is tried). Completes a set a killed
+    writer committed there (:func:`recover`).
     """
     if str(path) == "":
         raise ParameterError(f"{what} is empty; give a folder")
@@ -175,6 +492,7 @@ def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
                              "choose another folder") from None
     os.close(fd)
     os.unlink(tmp)
+    recover(d)
     return d
 
 

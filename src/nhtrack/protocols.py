@@ -219,9 +219,11 @@ _MEMBERS = {proto: _members(proto) for proto in (Plant, TerminalPolicy, VehicleM
 
 
 def check(obj: Any, proto: type, what: str) -> None:
-    """Raise a one-line :class:`ParameterError` naming what ``obj`` lacks to be a ``proto``."""
-    if isinstance(obj, proto):
-        return
+    """Raise a one-line :class:`ParameterError` naming what ``obj`` lacks to be a ``proto`` (every declared
+    member is looked up, also on a class that subclasses the protocol and so passes ``isinstance``)."""
+    if isinstance(obj, type):
+        raise ParameterError(f"the {what} {obj.__name__} is a class; pass an instance, {obj.__name__}(...)")
     missing = [n for n in _MEMBERS[proto] if not hasattr(obj, n)]
-    raise ParameterError(f"the {what} {type(obj).__name__} does not implement the {what} protocol "
-                         f"(missing {', '.join(missing)}); see nhtrack.protocols.{proto.__name__}")
+    if missing or not isinstance(obj, proto):
+        raise ParameterError(f"the {what} {type(obj).__name__} does not implement the {what} protocol "
+                             f"(missing {', '.join(missing) or 'a member'}); see nhtrack.protocols.{proto.__name__}")

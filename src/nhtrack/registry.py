@@ -209,12 +209,17 @@ def _expression(expr, params=None):
     return ExpressionReference(expr[0], expr[1], params)
 
 
-def _nmpc(gains=None, model=None, terminal=None, reference=None):
+#: the NMPC options a [controller] table may set (every field but the reference and the model)
+NMPC_OPTIONS = tuple(f.name for f in dataclasses.fields(NMPCController) if f.name not in ("reference", "model"))
+
+
+def _nmpc(gains=None, model=None, terminal=None, reference=None, **fields):
     """NMPC on the reduced model (CasADi Opti + IPOPT; the SciPy path)."""
     if reference is None:
         raise ParameterError("the nmpc controller plans against the loop's reference: pass reference=...")
     _refuse_geometric_options(NMPCController, gains, terminal)
-    return NMPCController(reference) if model is None else NMPCController(reference, model=model)
+    _known_fields(NMPCController, fields, NMPC_OPTIONS)
+    return NMPCController(reference, **fields) if model is None else NMPCController(reference, model=model, **fields)
 
 
 register_plant("reduced", _plant(ReducedPlant), "the reduced model (18), (20): (24)-(25) under (22)")

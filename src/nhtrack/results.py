@@ -10,12 +10,12 @@ import math
 from collections.abc import Iterator, Mapping, MutableMapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 
 from .errors import ParameterError
-from .fileio import atomic_write
+from .fileio import atomic_path
 from .solvers.status import STATUS_TEXT, Status
 from .validate import finite, is_real, positive
 
@@ -245,7 +245,7 @@ class SimResult:
         (True, 6.2)
         """
         if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-            raise ValueError(f"tracking tol must be a positive length in m (got {tol!r})")
+            raise ParameterError(f"tracking tol must be a positive length in m (got {tol!r})")
         from .studies.metrics import settling_time
         e = self.e1_norm
         if e.size == 0:
@@ -361,18 +361,24 @@ class SimResult:
 
         Only the rows computed are written; check :attr:`status` for early stops.
         The file is replaced atomically: an interrupted write leaves the old
-        file as it was.
+        file as it was. ``path`` must be a regular file or a new path in an
+        existing folder (a one-line :class:`~nhtrack.errors.ParameterError`
+        otherwise); a failed write raises :class:`~nhtrack.errors.OutputError`
+        naming ``path``.
         """
-        path = Path(path)
+        with atomic_path(path, "to_csv path") as tmp, open(tmp, "w", newline="") as fh:
+            self.write_csv(fh)
+        return Path(path)
+
+    def write_csv(self, fh: IO[str]) -> None:
+        """Write the CSV of :meth:`to_csv` to the open text file ``fh`` (opened with ``newline=""``)."""
         cols = self.columns()
         names = list(cols)
         data = np.column_stack([cols[c] for c in names]) if self.t.size else np.zeros((0, len(names)))
-        with atomic_write(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(names)
-            for row in data:
-                w.writerow([repr(float(x)) for x in row])
-        return path
+        w = csv.writer(fh)
+        w.writerow(names)
+        for row in data:
+            w.writerow([repr(float(x)) for x in row])
 
     def to_pandas(self):
         """A :class:`pandas.DataFrame` indexed by t (needs pandas): the CSV columns and the other scalar series."""

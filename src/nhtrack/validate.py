@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["is_real", "finite", "positive", "integer", "integer_in", "parse_floats"]
+__all__ = ["is_real", "finite", "positive", "integer", "integer_in", "parse_floats", "vector"]
 
 
 def is_real(value: Any) -> bool:
@@ -31,16 +31,21 @@ def is_real(value: Any) -> bool:
     return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
 
 
+def _label(owner: str, name: str) -> str:
+    """``owner.name``, or ``name`` alone for an empty owner (a CLI option: ``--fps``)."""
+    return f"{owner}.{name}" if owner else name
+
+
 def finite(owner: str, name: str, value: Any) -> float:
-    """``value`` as a finite float, or an error naming ``owner.name``."""
+    """``value`` as a finite float, or an error naming ``owner.name`` (``name`` alone when ``owner`` is "")."""
     if not is_real(value):
-        raise ParameterError(f"{owner}.{name} must be a real number (got {value!r}); pass a float")
+        raise ParameterError(f"{_label(owner, name)} must be a real number (got {value!r}); pass a float")
     try:
         x = float(value)
     except OverflowError:                    # an int beyond a double
         x = math.inf
     if not math.isfinite(x):
-        raise ParameterError(f"{owner}.{name} must be finite (got {x}); pass a finite float")
+        raise ParameterError(f"{_label(owner, name)} must be finite (got {x}); pass a finite float")
     return x
 
 
@@ -48,13 +53,13 @@ def positive(owner: str, name: str, value: Any, why: str = "pass a positive numb
     """A finite float > 0."""
     x = finite(owner, name, value)
     if x <= 0:
-        raise ParameterError(f"{owner}.{name} must be > 0 (got {x}); {why}")
+        raise ParameterError(f"{_label(owner, name)} must be > 0 (got {x}); {why}")
     return x
 
 
 def integer(owner: str, name: str, value: Any, minimum: int = 1, maximum: int | None = None) -> int:
     """An integer (not a bool, not a float) ``>= minimum`` (and ``<= maximum``), or an error naming ``owner.name``."""
-    return integer_in(f"{owner}.{name}", value, minimum, maximum)
+    return integer_in(_label(owner, name), value, minimum, maximum)
 
 
 def integer_in(label: str, value: Any, minimum: int, maximum: int | None = None) -> int:
@@ -83,3 +88,15 @@ def parse_floats(text: str, n: int, name: str) -> tuple[float, ...]:
             raise ParameterError(f"{name}: {s!r} is not finite")
         out.append(x)
     return tuple(out)
+
+
+def vector(value: Any, what: str) -> np.ndarray:
+    """``value`` as a flat array of floats (a list or a 1-D array), or a one-line error naming ``what``: a
+    nested list, a 2-D array or a scalar is refused, not flattened."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what}: not numeric (got {value!r})") from None
+    if a.ndim != 1:
+        raise ParameterError(f"{what}: must be a flat list of numbers (got {a.ndim}-D, shape {a.shape})")
+    return a

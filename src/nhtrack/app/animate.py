@@ -51,6 +51,7 @@ array([0.  , 0.25, 0.5 , 0.75, 1.  , 1.1 ])
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -70,9 +71,9 @@ from matplotlib.patches import Patch, Polygon
 from PIL import Image
 
 from ..errors import ParameterError
-from ..fileio import atomic_path, check_output_path
+from ..fileio import MAX_CSV_BYTES, atomic_path, check_output_path, read_limited
 from ..results import SimResult
-from ..validate import integer_in, positive
+from ..validate import integer, positive
 
 __all__ = ["RunTrack", "read_run_csv", "track_of", "frame_times", "animate", "check_animation_path", "FORMATS", "MAX_FRAMES",
            "GIF_MAX_BYTES", "FIGSIZE", "DEFAULT_DPI", "REQUIRED_COLUMNS", "HULL_SHARE", "HULL_MIN",
@@ -249,16 +250,11 @@ def read_run_csv(path: str | os.PathLike[str]) -> RunTrack:
 
 
 def _csv_rows(path: Path, name: str) -> list[list[str]]:
-    """The rows of a text CSV, or a one-line error."""
+    """The rows of a text CSV (a regular file of at most :data:`~nhtrack.fileio.MAX_CSV_BYTES`), or a
+    one-line error."""
+    raw = read_limited(path, "run CSV", MAX_CSV_BYTES, ParameterError, _HINT)
     try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            return list(csv.reader(fh))
-    except FileNotFoundError:
-        raise ParameterError(f"{name} does not exist; {_HINT}") from None
-    except IsADirectoryError:
-        raise ParameterError(f"{name} is a directory; {_HINT}") from None
-    except OSError as exc:
-        raise ParameterError(f"cannot read {name} ({exc.strerror or type(exc).__name__}); {_HINT}") from None
+        return list(csv.reader(io.StringIO(raw.decode("utf-8-sig"), newline="")))
     except (UnicodeDecodeError, csv.Error):
         raise ParameterError(f"{name} is not a text CSV; {_HINT}") from None
 
@@ -320,11 +316,18 @@ def frame_times(t0: float, t_end: float, fps: float = 20.0, speed: float = 1.0, 
     return kept if kept[-1] == t_end else np.append(kept, t_end)
 
 
-def _timing(fps: Any, speed: Any, every: Any) -> tuple[float, float, int]:
-    """``fps``, ``speed`` finite and > 0 and ``every`` an integer >= 1, or a one-line error."""
-    return (positive("animate", "fps", fps, "pass frames per second of the movie, e.g. 20"),
-            positive("animate", "speed", speed, "pass the playback factor, e.g. 1 for real time"),
-            integer_in("animate every", every, 1))
+def _option(name: str, cli: bool) -> tuple[str, str]:
+    """The owner and name an option's errors give: ``("", "--fps")`` on the command line, else
+    ``("animate", "fps")``."""
+    return ("", f"--{name}") if cli else ("animate", name)
+
+
+def _timing(fps: Any, speed: Any, every: Any, cli: bool = False) -> tuple[float, float, int]:
+    """``fps``, ``speed`` finite and > 0 and ``every`` an integer >= 1, or a one-line error naming the option
+    (as the command line spells it when ``cli``)."""
+    return (positive(*_option("fps", cli), fps, "pass frames per second of the movie, e.g. 20"),
+            positive(*_option("speed", cli), speed, "pass the playback factor, e.g. 1 for real time"),
+            integer(*_option("every", cli), every, 1))
 
 
 @dataclass(frozen=True)
@@ -599,14 +602,16 @@ class _RawFFMpegWriter(FFMpegWriter):
         self._proc.stdin.write(self.fig.canvas.buffer_rgba())
 
 
-def _gif_centiseconds(fps: float, every: int) -> int:
-    """A GIF frame's duration in 1/100 s, or an error if viewers would not honour it."""
+def _gif_centiseconds(fps: float, every: int, cli: bool = False) -> int:
+    """A GIF frame's duration in 1/100 s, or an error if viewers would not honour it (naming ``--fps`` first
+    when ``cli``)."""
+    lead = "--fps: " if cli else ""
     if 100.0 * every / fps < _GIF_MIN_CS - 1e-9:
-        raise ParameterError(f"GIF frames of {1000.0 * every / fps:.3g} ms (fps {fps:g}, every {every}) are "
+        raise ParameterError(f"{lead}GIF frames of {1000.0 * every / fps:.3g} ms (fps {fps:g}, every {every}) are "
                              "too short: GIF counts 10 ms steps and most viewers show frames under 20 ms for 100 ms; "
                              "use --fps 50 or less, raise --every, or write .mp4")
     if 100.0 * every / fps > _GIF_MAX_CS:
-        raise ParameterError(f"GIF frames of {every / fps:.3g} s (fps {fps:g}, every {every}) are too long: a GIF "
+        raise ParameterError(f"{lead}GIF frames of {every / fps:.3g} s (fps {fps:g}, every {every}) are too long: a GIF "
                              f"frame lasts at most {_GIF_MAX_CS / 100:g} s; raise --fps or lower --every")
     return round(100.0 * every / fps)
 
@@ -653,23 +658,23 @@ class _Plan:
 
 def _plan(out: str | os.PathLike[str], option: str | None, fps: Any, speed: Any, every: Any, dpi: Any,
           duration: float | None = None) -> _Plan:
-    """The output path and every option checked (and, given the run's ``duration``, its frames); errors
-    name ``option`` (the command line's) when given."""
+    """The output path and every option checked (and, given the run's ``duration``, its frames). Errors about
+    the file name ``option`` (the command line's output option) when given; errors about an option name that
+    option (``--dpi`` on the command line, whenever ``option`` is given; ``animate dpi`` otherwise)."""
     out = check_output_path(out, option or "animate output")
     try:
         suffix = _suffix_of(out)
-        fps, speed, every = _timing(fps, speed, every)
-        dpi = integer_in("animate dpi", dpi, 20, 400)
-        centiseconds = _gif_centiseconds(fps, every) if suffix == ".gif" else 0
-        ffmpeg = _ffmpeg_exe() if suffix == ".mp4" else ""
-        if duration is not None:
-            n_frames = frame_times(0.0, duration, fps, speed, every).size
-            if suffix == ".gif":
-                _check_gif_memory(n_frames, dpi)
     except ParameterError as exc:
-        if option is None:
-            raise
-        raise ParameterError(f"{option}: {exc}") from None
+        raise ParameterError(f"{option}: {exc}" if option else str(exc)) from None
+    cli = option is not None
+    fps, speed, every = _timing(fps, speed, every, cli)
+    dpi = integer(*_option("dpi", cli), dpi, 20, 400)
+    centiseconds = _gif_centiseconds(fps, every, cli) if suffix == ".gif" else 0
+    ffmpeg = _ffmpeg_exe() if suffix == ".mp4" else ""
+    if duration is not None:
+        n_frames = frame_times(0.0, duration, fps, speed, every).size
+        if suffix == ".gif":
+            _check_gif_memory(n_frames, dpi)
     return _Plan(out, suffix, fps, speed, every, dpi, centiseconds, ffmpeg)
 
 

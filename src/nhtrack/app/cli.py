@@ -524,7 +524,7 @@ def _read_params(value: Path | dict | None, option: str, config: Path | None):
             raise
         except ValueError as exc:
             raise ConfigError(f"{where}: {exc}") from None
-    return read_params_file(value)
+    return read_params_file(value, f"{option} file")
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..backend import bind
 from ..errors import InvalidReferenceError, ParameterError
+from ..protocols import Reference as ReferenceProtocol, check
 from ..structs import struct
 from ..validate import finite
 from .families import Reference
@@ -144,7 +145,9 @@ class CallableReference(Reference):
 
 
 def as_reference(obj: Any) -> Reference:
-    """Accept a :class:`Reference` or a callable (wrapped as :class:`CallableReference`)."""
-    if isinstance(obj, Reference):
+    """Accept a :class:`Reference` or a callable (wrapped as :class:`CallableReference`); anything else is
+    refused in one line naming the members of :class:`~nhtrack.protocols.Reference` it lacks."""
+    if isinstance(obj, type) or not callable(obj) or any(hasattr(obj, n) for n in ("hot_eval", "hot_params")):
+        check(obj, ReferenceProtocol, "reference")
         return obj
     return CallableReference(obj)

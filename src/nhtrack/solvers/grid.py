@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
-from ..validate import is_real
+from ..validate import is_real, vector
 
 __all__ = ["output_grid", "check_grid", "real_number", "MAX_SAMPLES"]
 
@@ -58,10 +58,7 @@ def output_grid(t_final: float, dt_out: float, t0: float = 0.0, *, max_samples: 
 
 def check_grid(t_eval) -> np.ndarray:
     """``t_eval`` as an output grid: finite, strictly increasing, from 0 (it replaces t_final and dt_out)."""
-    try:
-        g = np.asarray(t_eval, dtype=float).ravel()
-    except (TypeError, ValueError):
-        raise ParameterError(f"t_eval must be numbers (got {type(t_eval).__name__})") from None
+    g = vector(t_eval, "t_eval")
     if g.size < 2 or not np.all(np.isfinite(g)) or np.any(np.diff(g) <= 0) or g[0] != 0.0:
         raise ParameterError("t_eval must be finite, strictly increasing, start at 0 and have >= 2 points")
     return g

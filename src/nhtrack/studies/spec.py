@@ -112,6 +112,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, NhtrackError
+from ..fileio import MAX_TOML_BYTES, read_limited
 from ..loop.options import PlantOptions
 from ..structs import records
 from ..references.expression import ExpressionReference
@@ -388,20 +389,15 @@ class StudySpec:
     # -- construction ---------------------------------------------------------------
     @classmethod
     def from_toml(cls, path: str | Path) -> StudySpec:
+        """Read a study file (a regular file of at most :data:`~nhtrack.fileio.MAX_TOML_BYTES`)."""
         path = Path(path)
+        raw = read_limited(path, "study file", MAX_TOML_BYTES)
         try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: no such study file") from None
-        except IsADirectoryError:
-            raise ConfigError(f"{path}: is a directory; give the path of a study TOML file") from None
+            data = tomllib.loads(raw.decode("utf-8"))
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"{path}: not valid TOML ({e})") from None
         except UnicodeDecodeError:
             raise ConfigError(f"{path}: not valid TOML (not UTF-8 text); give a study TOML file") from None
-        except OSError as e:
-            raise ConfigError(f"{path}: cannot read the study file ({e.strerror or type(e).__name__})") from None
         return cls.from_mapping(data, source=str(path))
 
     @classmethod

@@ -240,13 +240,14 @@ def load_params_toml(path: str | Path) -> AUVParams:
     return read_params_file(path)[0]
 
 
-def read_params_file(path: str | Path) -> tuple[AUVParams, dict[str, Any]]:
+def read_params_file(path: str | Path, what: str = "params file") -> tuple[AUVParams, dict[str, Any]]:
     """Read a parameter file: the :class:`AUVParams` (top level or ``[auv]``) and the ``[controller]`` table.
 
     The ``[controller]`` table holds the controller's own options (its gains,
     ``[controller.observer]``, ``[controller.adaptation]``); it is ``{}``
-    when absent. The registry checks its keys against the controller chosen.
+    when absent. The registry checks its keys against the controller chosen. ``what`` names the file in
+    errors (the CLI's option: ``--plant-params``).
     """
     p = Path(path)
-    data = read_toml(p, "params file")
+    data = read_toml(p, what)
     return params_from_table(data, str(p))

@@ -33,7 +33,7 @@ from ...backend import rebind
 from ...errors import ParameterError
 from ...protocols import Plant, VehicleModel
 from ...structs import struct
-from ...validate import finite
+from ...validate import finite, vector
 from . import model
 from .params import AUVHot, AUVParams
 
@@ -47,10 +47,7 @@ MEASUREMENT = ("q1", "q2", "q3", "v1", "v2", "eta2")
 
 def as_state(x0, n: int, what: str) -> np.ndarray:
     """``x0`` as ``n`` finite floats, or a one-line error naming ``what``."""
-    try:
-        a = np.asarray(x0, dtype=float).ravel()
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what}: not numeric (got {x0!r})") from None
+    a = vector(x0, what)
     if a.size != n:
         raise ParameterError(f"{what}: needs {n} numbers (got {a.size})")
     if not np.all(np.isfinite(a)):
@@ -130,10 +127,7 @@ class _BodyPlant(_AUVPlant):
     hot_measure = staticmethod(model.body_measure)
 
     def initial_state(self, x0) -> np.ndarray:
-        try:
-            a = np.asarray(x0, dtype=float).ravel()
-        except (TypeError, ValueError):
-            a = np.asarray([np.nan])
+        a = vector(x0, f"x0 for the {self.name} plant (q1,q2,q3,v1,v2[,...])")
         if a.size == 5:
             a = np.array([a[0], a[1], a[2], a[3], 0.0, a[4]])
         return as_state(a if a.size == 6 else x0, 6, f"x0 for the {self.name} plant (q1,q2,q3,v1,v2[,...])")

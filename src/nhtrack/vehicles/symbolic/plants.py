@@ -21,7 +21,7 @@ from ...backend import rebind
 from ...errors import ParameterError
 from ...protocols import Plant
 from ...structs import struct
-from ...validate import finite
+from ...validate import finite, vector
 from ..auv.plants import as_state
 
 __all__ = ["SymbolicPlant", "SymbolicConstrainedPlant", "SymbolicDAEPlant"]
@@ -153,10 +153,7 @@ class SymbolicConstrainedPlant(SymbolicPlant):
 
     def initial_state(self, x0) -> np.ndarray:
         n, k = self.model.n, self.model.k
-        try:
-            a = np.asarray(x0, dtype=float).ravel()
-        except (TypeError, ValueError):
-            a = np.asarray([np.nan])
+        a = vector(x0, f"x0 for the {self.model.name} plant (q, v or q, q')")
         if a.size == n + k:
             qd = np.asarray(self.model.kinematics(a[:n], a[n:], self.p), dtype=float)
             a = np.concatenate([a[:n], qd])
