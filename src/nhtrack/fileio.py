@@ -84,24 +84,31 @@ MAX_CSV_BYTES = 256 << 20
 STALE_SECONDS = 3600.0
 
 _RAND = r"[a-z0-9_]{8}"                           # the random part of a tempfile.mkstemp name
+_FIRED: set[str] = set()
 _JOURNAL_RE = re.compile(rf"{re.escape(JOURNAL_PREFIX)}[0-9a-f]{{16}}\.json")
 
 
 def fault_point(name: str) -> None:
-    """A test seam: where ``NHTRACK_FAULT`` is ``NAME:kill`` (``:interrupt``, ``:enospc``), act as that fault
-    at the point ``NAME`` (tests/test_faults.py kills a writer at each of its steps). A no-op otherwise."""
+    """A test seam: where ``NHTRACK_FAULT`` is ``NAME:kill`` (``:interrupt``, ``:enospc``, ``:pause``), act as
+    that fault at the point ``NAME``: SIGKILL, Ctrl-C, a full disk, or a line ``nhtrack-fault: paused at NAME``
+    on stderr and a minute's sleep (for a signal from outside). tests/test_faults.py stops writers at each of
+    their steps this way. A no-op otherwise."""
     spec = os.environ.get("NHTRACK_FAULT")
     if not spec:
         return
     point, _, action = spec.partition(":")
-    if point != name:
+    if point != name or name in _FIRED:
         return
+    _FIRED.add(name)                               # once per process: a retry runs on
     if action == "kill":
         os.kill(os.getpid(), signal.SIGKILL)
     elif action == "interrupt":
         raise KeyboardInterrupt
     elif action == "enospc":
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    elif action == "pause":
+        os.write(2, f"nhtrack-fault: paused at {name}\n".encode())
+        time.sleep(60)
 
 
 def fsync_dir(directory: Path) -> None:
@@ -384,9 +391,13 @@ class OutputSet:
                 with contextlib.suppress(OSError):
                     os.unlink(j)
             raise
-        fault_point("journal")
         self.committed = True                      # from here on the new set stands: recover() completes it
-        _apply(plan)
+        try:
+            fault_point("journal")
+            _apply(plan)
+        except KeyboardInterrupt:                  # Ctrl-C past the commit point: finish the set, then stop
+            _apply(plan)
+            raise
 
     def discard(self) -> None:
         """Remove the temporaries; the old files stay as they were."""

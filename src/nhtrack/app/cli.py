@@ -34,7 +34,7 @@ from .. import __version__
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
 from ..errors import ConfigError, InvalidReferenceError, NhtrackError
-from ..fileio import check_output_dir, check_output_path, output_dir
+from ..fileio import OutputSet, check_output_dir, check_output_path, output_dir
 from ..loop.options import PlantOptions
 from ..references.expression import ExpressionReference, differentiate
 from ..references.user import CallableReference
@@ -47,8 +47,8 @@ from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationIn
 from ..solvers.simulate import simulate
 from ..validate import parse_floats
 from ..vehicles.auv.params import AUVParams, params_from_table, params_table, read_params_file
-from .runconfig import (ANIMATION, apply_config, effective_config, given_options, provenance, sidecar_path,
-                        write_config)
+from .runconfig import (ANIMATION, apply_config, config_text, effective_config, given_options, provenance,
+                        sidecar_path)
 from .scenarios import SCENARIOS, get_scenario
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
@@ -597,18 +597,17 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
                        progress=not a.no_progress and sys.stderr.isatty())
     except SimulationInterrupted as stop:
         rows = stop.result.t.size
-        _write_rows(stop.result, outs, a, resolved, "INTERRUPTED")
+        if rows:
+            _write_run(stop.result, outs, a, resolved, "INTERRUPTED", draw=False)
         wrote = f"wrote {rows} rows to {outs.csv}" if rows else f"no rows to write; {outs.csv} untouched"
         print(f"nhtrack: interrupted at t={stop.result.t_stop:.6g}; {wrote}", file=sys.stderr)
         return EXIT_INTERRUPTED
     if res.t.size == 0:
         raise NhtrackError(f"the run stopped before its first sample ({res.status.name}): {res.message}; "
                            f"nothing written")
-    _write_rows(res, outs, a, resolved, res.status.name)
+    _write_run(res, outs, a, resolved, res.status.name, draw=res.t.size > 1)
     if res.ok:
         print(f"wrote {outs.csv} ({res.t.size} rows): {res.summary()}")
-    if outs.animation is not None and res.t.size > 1:
-        _animate_run(res, outs.animation, a, progress=not a.no_progress and sys.stderr.isatty())
     if not res.ok:
         print(f"nhtrack: simulation stopped: {res.status.name}: {res.message}; wrote {res.t.size} rows "
               f"to {outs.csv}", file=sys.stderr)
@@ -617,48 +616,63 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _write_rows(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: dict, status: str) -> None:
-    """The CSV and its sidecar (the configuration that made it, with the versions, the status and t_stop),
-    then --save-config. An old sidecar goes first: a CSV never sits beside another run's sidecar."""
-    if not res.t.size:
-        return
+def _write_run(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: dict, status: str,
+               draw: bool) -> None:
+    """The run's files as one set (:class:`~nhtrack.fileio.OutputSet`): the CSV, its sidecar (the
+    configuration that made it, with the versions, the status and t_stop), --save-config and, when ``draw``,
+    the --animate movie (else an old movie of that name goes: it showed another run). A failure, Ctrl-C or
+    kill at any point leaves every file as it was, or every file new."""
     prov = provenance(status=status, rows=res.t.size, t_stop=res.t_stop, argv=a.argv)
-    outs.sidecar.unlink(missing_ok=True)
-    res.to_csv(outs.csv)
-    write_config(outs.sidecar, effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent, ANIMATION),
-                 prov)
-    if outs.config is not None:
-        write_config(outs.config, effective_config(a.simulate_parser, a, resolved, outs.config.parent), prov)
+    with OutputSet() as files:
+        with files.open(outs.csv, "w", "--out", newline="") as fh:
+            res.write_csv(fh)
+        files.write(outs.sidecar, config_text(effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent,
+                                                               ANIMATION), prov, outs.sidecar.name),
+                    "the CSV's sidecar")
+        if outs.config is not None:
+            files.write(outs.config, config_text(effective_config(a.simulate_parser, a, resolved, outs.config.parent),
+                                                 prov, outs.config.name), "--save-config")
+        if outs.animation is not None and draw:
+            seconds = _animate_run(res, files.stage(outs.animation, "--animate", keep_suffix=True), a,
+                                   progress=not a.no_progress and sys.stderr.isatty())
+        elif outs.animation is not None:
+            files.remove(outs.animation)
+        files.commit()
+    if outs.animation is not None and draw:
+        print(f"wrote {outs.animation} in {seconds:.1f} s")
 
 
-def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bool = False) -> None:
-    """``--animate``: the run drawn at ``a``'s --fps, --speed, --every (20 fps, real time, every frame)."""
+def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bool = False) -> float:
+    """``--animate``: the run drawn at ``a``'s --fps, --speed, --every (20 fps, real time, every frame) into
+    ``path``; the seconds it took."""
     from .animate import animate
     t0 = time.perf_counter()
     animate(res, path, progress=progress, **_animation_options(a))
-    print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
+    return time.perf_counter() - t0
 
 
 def _cmd_reproduce(a: argparse.Namespace) -> int:
+    from .animate import check_animation_path
     from .reproduce import reproduce
     gains = Gains.parse(a.gains)
     params = _params_without_table(a.params, "--params", _DEFAULT_OPTIONS.format(command="reproduce"))
     if not a.animate and any(v is not None for v in (a.fps, a.speed, a.every, a.dpi)):
         raise NhtrackError("--fps, --speed, --every and --dpi set the animations: give --animate too")
     t0 = time.perf_counter()
-    with output_dir(a.out, "--out"):
-        if a.animate:
-            from .animate import check_animation_path
-            for name in ("point", "circle"):
-                check_animation_path(a.out / f"{name}.gif", "--animate", duration=get_scenario(name).t_final,
-                                     **_animation_options(a))
-        rep = reproduce(a.out, gains=gains, params=params)
-        for f in rep.figures:
-            print(f"wrote {f}")
-        print(f"wrote {rep.summary} in {time.perf_counter() - t0:.1f} s")
-        if a.animate:
-            for name in ("point", "circle"):
-                _animate_run(rep.runs[name], a.out / f"{name}.gif", a)
+    names = ("point", "circle") if a.animate else ()
+    with output_dir(a.out, "--out"), OutputSet() as files:
+        for name in names:
+            check_animation_path(a.out / f"{name}.gif", "--animate", duration=get_scenario(name).t_final,
+                                 **_animation_options(a))
+        rep = reproduce(a.out, gains=gains, params=params, files=files)
+        seconds = {name: _animate_run(rep.runs[name], files.stage(a.out / f"{name}.gif", "--animate",
+                                                                  keep_suffix=True), a) for name in names}
+        files.commit()
+    for f in rep.figures:
+        print(f"wrote {f}")
+    print(f"wrote {rep.summary} in {time.perf_counter() - t0:.1f} s")
+    for name in names:
+        print(f"wrote {a.out / f'{name}.gif'} in {seconds[name]:.1f} s")
     return EXIT_OK
 
 

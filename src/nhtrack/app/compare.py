@@ -21,10 +21,9 @@ from __future__ import annotations
 import csv
 import io
 import math
-import multiprocessing
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,7 @@ import numpy as np
 from ..control.nmpc import NMPCController
 from ..control.terminal import NoTerminal, TerminalHold
 from ..errors import ParameterError
-from ..fileio import atomic_write, check_output_dir
+from ..fileio import OutputSet, check_output_dir
 from ..loop.compose import compose
 from ..loop.options import PlantOptions
 from ..registry import CONTROLLERS, PLANTS
@@ -43,6 +42,7 @@ from ..solvers.scipy_ivp import ScipyIntegrator
 from ..solvers.simulate import simulate
 from ..validate import integer_in
 from ..vehicles.auv.params import AUVParams
+from ..workers import quiet_spawn, worker_pool
 from .scenarios import SCENARIOS, get_scenario
 
 __all__ = ["CompareSettings", "compare", "CompareReport", "DEFAULT_CONTROLLERS", "DEFAULT_SCENARIOS",
@@ -230,12 +230,6 @@ def run_mc_batch(controller: str, scenario: str, settings: CompareSettings) -> d
             "seconds": time.perf_counter() - start}
 
 
-def _single_thread() -> None:
-    """A pool worker runs its batches on one thread: the pool itself fills the cores."""
-    import numba
-    numba.set_num_threads(1)
-
-
 @dataclass
 class CompareReport:
     """What :func:`compare` wrote and measured."""
@@ -280,12 +274,11 @@ def compare(out: str | Path, settings: CompareSettings | None = None, *, progres
     out = check_output_dir(out, "--out")
     results, mc = [], []
     workers = min(settings.workers, len(singles) + len(batches))
-    # spawned workers: a fork of a process whose numba threads (OpenMP) have run is unsafe
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, initializer=_single_thread, mp_context=context) as pool, \
+    with worker_pool(workers) as pool, \
             tqdm(total=len(singles) + len(batches), desc="compare", unit="run", disable=not progress) as bar:
-        futures = {pool.submit(run_mc_batch, c, s, settings): mc for c, s in batches}
-        futures.update({pool.submit(run_case, case): results for case in singles})
+        with quiet_spawn():                    # the workers start as tasks are submitted
+            futures = {pool.submit(run_mc_batch, c, s, settings): mc for c, s in batches}
+            futures.update({pool.submit(run_case, case): results for case in singles})
         for fut in as_completed(futures):
             futures[fut].append(fut.result())
             bar.update()
@@ -296,9 +289,10 @@ def compare(out: str | Path, settings: CompareSettings | None = None, *, progres
     files = {"compare.csv": _csv_text(rows).encode(), **_figures(settings, results)}
     seconds = time.perf_counter() - start
     files["compare.md"] = _markdown(settings, rows, seconds, task_seconds, workers).encode()
-    for name, data in files.items():
-        with atomic_write(out / name, "wb") as fh:
-            fh.write(data)
+    with OutputSet() as staged:                 # one set: all old or all new after any failure or kill
+        for name, data in files.items():
+            staged.write(out / name, data, "--out")
+        staged.commit()
     figures = [out / n for n in files if n.endswith(".png")]
     return CompareReport(out / "compare.md", out / "compare.csv", figures, rows, seconds, task_seconds)
 

@@ -6,6 +6,7 @@ No ``pyplot`` and no ``show()``: every function returns a
 """
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ from matplotlib.figure import Figure
 from ..fileio import atomic_write
 from ..results import SimResult
 
-__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "save_png",
+__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "save_png", "png_bytes",
            "U2_MASK_BELOW"]
 
 #: u2 = atan2(ubar2, ubar1) is not drawn where the thrust u1 is below this [N]. In the paper's point
@@ -27,8 +28,15 @@ def save_png(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
     """Write ``fig`` as a PNG through :func:`~nhtrack.fileio.atomic_write`; return the path."""
     path = Path(path)
     with atomic_write(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=dpi)
+        fh.write(png_bytes(fig, dpi))
     return path
+
+
+def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
+    """``fig`` rendered as PNG bytes (to stage in an :class:`~nhtrack.fileio.OutputSet`)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
 
 
 def _note(ax, lines: list[str]) -> None:

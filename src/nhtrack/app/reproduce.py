@@ -1,6 +1,7 @@
 """``nhtrack reproduce``: the paper's Figs. 1-6, a model-mismatch Fig. 5b and a summary with measured numbers."""
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -13,14 +14,14 @@ from ..control.gains import DEFAULT_GAINS, Gains
 from ..control.geometric import GeometricController
 from ..control.terminal import NoTerminal, TerminalHold
 from ..errors import SimulationError
-from ..fileio import atomic_write
+from ..fileio import OutputSet
 from ..results import SimResult
 from ..solvers.scipy_ivp import ScipyIntegrator
 from ..solvers.simulate import simulate
 from ..studies.metrics import fit_exponential_rate
 from ..vehicles.auv.params import AUVParams
 from ..vehicles.auv.plants import ReducedPlant
-from .plots import U2_MASK_BELOW, fig_configuration, fig_control, fig_output_error, save_png
+from .plots import U2_MASK_BELOW, fig_configuration, fig_control, fig_output_error, png_bytes
 from .scenarios import get_scenario
 
 __all__ = ["reproduce", "paper_figures", "ReproduceReport", "REPRO_INTEGRATOR", "MISMATCH",
@@ -98,10 +99,12 @@ def paper_figures(runs: dict[str, SimResult], hold_tol: float = 1e-3) -> list[tu
 
 
 def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
-              params: AUVParams | None = None, hold_tol: float = 1e-3) -> ReproduceReport:
+              params: AUVParams | None = None, hold_tol: float = 1e-3, files: OutputSet | None = None) -> ReproduceReport:
     """Run both scenarios of Section 6 and write Figs. 1-6, Fig. 5b (model mismatch) and ``summary.md``.
 
-    Every file goes through :func:`~nhtrack.fileio.atomic_write`.
+    The files are one :class:`~nhtrack.fileio.OutputSet`: all old or all new after any failure or kill.
+    Given ``files``, they are staged there and the caller commits (with its own files, the animations);
+    else they are committed here.
     """
     out = Path(out_dir)
     params = params or AUVParams()
@@ -127,11 +130,16 @@ def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
             raise SimulationError(f"the paper's run {name!r} cannot be simulated with these parameters and gains "
                                   f"({r.status.name}: {r.message}); check their magnitudes")
     out.mkdir(parents=True, exist_ok=True)
-    paths = [save_png(fig, out / fname, dpi=110) for fig, fname in paper_figures(runs, hold_tol)]
+    rendered = [(out / fname, png_bytes(fig, dpi=110)) for fig, fname in paper_figures(runs, hold_tol)]
     summary = out / "summary.md"
-    with atomic_write(summary, "w", encoding="utf-8") as fh:
-        fh.write(_summary_text(runs, wall, gains, params, hold_tol))
-    return ReproduceReport(out, paths, summary, runs, wall)
+    with contextlib.ExitStack() as stack:
+        staged = files if files is not None else stack.enter_context(OutputSet())
+        for path, data in rendered:
+            staged.write(path, data, "a figure")
+        staged.write(summary, _summary_text(runs, wall, gains, params, hold_tol), "summary.md")
+        if files is None:
+            staged.commit()
+    return ReproduceReport(out, [path for path, _ in rendered], summary, runs, wall)
 
 
 def steady_error(r: SimResult, window: float = STEADY_WINDOW) -> tuple[float, float]:

@@ -49,7 +49,7 @@ from ..fileio import atomic_write, read_toml
 from ..validate import parse_floats
 
 __all__ = ["CONFIG_FREE", "SOURCES", "ANIMATION", "given_options", "apply_config", "effective_config", "write_config",
-           "sidecar_path", "provenance"]
+           "config_text", "sidecar_path", "provenance"]
 
 #: options of ``simulate`` that are not keys of a config file
 CONFIG_FREE = ("help", "config", "save_config", "no_progress")
@@ -229,16 +229,21 @@ def provenance(status: str | None = None, rows: int | None = None, t_stop: float
     return out
 
 
-def write_config(path: Path, config: Mapping[str, Any], prov: Mapping[str, Any] | None = None) -> Path:
-    """Write ``config`` (and a ``[provenance]`` table) as TOML, atomically."""
+def config_text(config: Mapping[str, Any], prov: Mapping[str, Any] | None = None, name: str = "FILE.toml") -> str:
+    """``config`` (and a ``[provenance]`` table) as the TOML text of the file ``name`` (:func:`write_config`)."""
     import tomli_w
     head = (f"# nhtrack simulate configuration, written by nhtrack {__version__}\n"
-            f"# run it again: nhtrack simulate --config {Path(path).name}\n")
+            f"# run it again: nhtrack simulate --config {name}\n")
     body = dict(config)
     if prov:
         body["provenance"] = dict(prov)
+    return head + tomli_w.dumps(body)
+
+
+def write_config(path: Path, config: Mapping[str, Any], prov: Mapping[str, Any] | None = None) -> Path:
+    """Write ``config`` (and a ``[provenance]`` table) as TOML, atomically."""
     with atomic_write(Path(path), "w") as fh:
-        fh.write(head + tomli_w.dumps(body))
+        fh.write(config_text(config, prov, Path(path).name))
     return Path(path)
 
 
