@@ -2,9 +2,10 @@
 
 :func:`worker_pool` is the process pool of ``nhtrack compare``. Its workers
 
-1. are spawned with SIGINT ignored (they inherit the disposition through
-   ``exec``), so a Ctrl-C at the terminal, which reaches the whole process
-   group, interrupts the parent alone: one line, not a traceback per worker;
+1. are spawned with SIGINT ignored (:func:`quiet_spawn`: they inherit the
+   disposition through ``exec``), so a Ctrl-C at
+   the terminal, which reaches the whole process group, interrupts the parent
+   alone: one line, not a traceback per worker;
 2. ask the kernel to kill them when their parent dies (Linux
    ``PR_SET_PDEATHSIG``), and watch their parent's pid besides (any POSIX
    system), so a parent killed by SIGKILL leaves no idle worker holding its
@@ -61,7 +62,9 @@ def _init_worker(parent: int) -> None:
 
 @contextlib.contextmanager
 def quiet_spawn() -> Iterator[None]:
-    """SIGINT ignored while worker processes are started (they keep it ignored); restored after."""
+    """Worker processes created in this block ignore Ctrl-C: SIGINT is ignored here, a disposition they
+    inherit through ``exec`` (a signal mask would not do: Python's process spawning resets it). A Ctrl-C
+    pressed in the block itself is ignored too; keep it short (starting the workers, not running them)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -104,3 +107,10 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
         _stop(pool)
         raise
     pool.shutdown(wait=True)
+
+
+def dask_setup(worker: object) -> None:
+    """Dask's preload hook (``LocalCluster(preload=["nhtrack.workers"])``): a worker of a local cluster that
+    nhtrack starts ignores Ctrl-C (the client stops it) and ends with its parent, as a pool worker does."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -23,7 +23,9 @@ import importlib
 import os
 import math
 import re
+import signal
 import sys
+import threading
 import textwrap
 import time
 from collections.abc import Sequence
@@ -704,20 +706,20 @@ def _cmd_compare(a: argparse.Namespace) -> int:
 
 
 def _cmd_study(a: argparse.Namespace) -> int:
-    from ..studies.runner import run_study, save_study_figures
+    from ..studies.runner import run_study
     from ..studies.spec import StudySpec
     spec = StudySpec.from_toml(a.file)
     out = a.out or Path(a.file.stem + ".parquet")
-    if a.plot:
-        check_output_dir(a.plot_dir if a.plot_dir is not None else (out.parent if str(out.parent) else Path(".")),
-                         "--plot-dir")
+    if a.plot_dir is not None and not a.plot:
+        raise NhtrackError("--plot-dir is where --plot draws the figures: give --plot too")
+    plot_dir = (a.plot_dir if a.plot_dir is not None else (out.parent if str(out.parent) else Path("."))) \
+        if a.plot else None
     scheduler = "local" if a.local_cluster else a.scheduler
     res = run_study(spec, out, restart=a.restart, progress=not a.no_progress, scheduler=scheduler,
-                    n_workers=a.local_cluster)
+                    n_workers=a.local_cluster, plot_dir=plot_dir)
     print(res.summary())
-    if a.plot:
-        for f in save_study_figures(res, a.plot_dir):
-            print(f"wrote {f}")
+    for f in res.figures:
+        print(f"wrote {f}")
     return EXIT_OK
 
 
@@ -745,9 +747,33 @@ _COMMANDS = {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "compare": 
 _INTERRUPTED = {"study": "interrupted; finished study chunks are kept, run the same command to resume"}
 
 
+def _quiet_teardown() -> None:
+    """The outcome is decided: a Ctrl-C while Python shuts down (Dask's clusters, threads) changes nothing."""
+    if _PROGRAM["ours"] and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _on_sigint(signum, frame) -> None:
+    """Ctrl-C: ``KeyboardInterrupt``, and a note that it came, for when a library swallows the exception
+    (one raised in a garbage-collector callback or a ``__del__`` is only printed)."""
+    _PROGRAM["interrupted"] = True
+    raise KeyboardInterrupt
+
+
+def _watch_interrupts() -> None:
+    if _PROGRAM["ours"] and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+#: whether :func:`main` runs as the program (the console script, not a call from Python code), and whether a
+#: Ctrl-C came
+_PROGRAM = {"ours": False, "interrupted": False}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     command = None
+    _PROGRAM.update(ours=argv is None, interrupted=False)
     try:
         args = list(sys.argv[1:] if argv is None else argv)
         a = parser.parse_args(args)
@@ -757,10 +783,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if command is None:                      # a bare `nhtrack`: the usage, with the commands
             parser.print_help()
             return EXIT_OK
-        return _COMMANDS[command](a)
+        _watch_interrupts()
+        code = _COMMANDS[command](a)
+        _quiet_teardown()
+        if _PROGRAM["interrupted"]:                # a Ctrl-C that a library swallowed still ends the command
+            raise KeyboardInterrupt
+        return code
     except _UsageError as exc:
         print(f"nhtrack: error: {exc}", file=sys.stderr)
     except KeyboardInterrupt:
+        _quiet_teardown()
         print(f"nhtrack: {_INTERRUPTED.get(command, 'interrupted')}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:                      # the reader went away (`nhtrack derive auv | head`)

@@ -41,8 +41,10 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import logging
 import os
 import re
+import signal
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -52,8 +54,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, NhtrackError
-from ..fileio import TEMP_PREFIX, atomic_write, check_output_path
+from ..fileio import TEMP_PREFIX, OutputSet, atomic_write, check_output_dir, check_output_path
 from ..solvers.status import Status
+from ..workers import quiet_spawn
 from .spec import StudySpec, design, load_spec, run_inputs
 
 __all__ = ["run_study", "run_chunk", "load_study", "save_study_figures", "StudyResult", "StudyConflictError"]
@@ -64,6 +67,8 @@ _META_SPEC, _META_HASH, _META_CHUNK, _META_DONE = (b"nhtrack.spec", b"nhtrack.di
 
 #: seconds to wait for a Dask scheduler given by address
 CONNECT_TIMEOUT = 30
+#: seconds a local cluster's workers get to stop (a worker deep in a chunk is then killed)
+CLOSE_TIMEOUT = 3
 #: chunks submitted to Dask at a time (at least two per worker thread): results wait in memory only that long
 DASK_WINDOW = 64
 #: rows per row group of the merged file; the merge holds about this many rows in memory
@@ -124,6 +129,8 @@ class StudyResult:
     wall: float = 0.0
     complete: bool = True
     meta: dict[str, Any] = field(default_factory=dict)
+    #: the figures drawn with the results (``run_study(..., plot_dir=...)``)
+    figures: list[Path] = field(default_factory=list)
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.table[key]
@@ -280,11 +287,13 @@ def _done_chunks(parts: Path, spec: StudySpec) -> set[int]:
     return done
 
 
-def _merge(parts: Path, out: Path, spec: StudySpec, meta: dict[bytes, bytes]) -> None:
-    """Stream the parts, in run order, into ``out`` (atomically); then remove them. Memory: one row group."""
+def _merge(parts: Path, out: Path, spec: StudySpec, meta: dict[bytes, bytes], files: OutputSet) -> Path:
+    """Stream the parts, in run order, into ``out``'s temporary in ``files`` (the caller commits it, then
+    :func:`_remove_parts`); return the temporary. Memory: one row group."""
     pa, pq = _pa()
     schema, buf, n_buf = None, [], 0
-    with atomic_write(out, "wb") as fh:
+    staged = files.stage(out, "--out")
+    with open(staged, "wb") as fh:
         writer = None
         try:
             for i in range(spec.n_chunks):
@@ -306,8 +315,13 @@ def _merge(parts: Path, out: Path, spec: StudySpec, meta: dict[bytes, bytes]) ->
         finally:
             if writer is not None:
                 writer.close()
+    return staged
+
+
+def _remove_parts(parts: Path, out: Path, spec: StudySpec) -> None:
+    """The chunks, once the merged file is in place."""
     for i in range(spec.n_chunks):
-        _part_path(parts, i).unlink()
+        _part_path(parts, i).unlink(missing_ok=True)
     _remove_temporaries(out, parts)
     _remove_if_empty(parts)
 
@@ -343,13 +357,51 @@ def _client(scheduler: Any, n_workers: int | None, stack: contextlib.ExitStack):
     if isinstance(scheduler, Client):
         return scheduler
     if scheduler == "local":
-        cluster = stack.enter_context(LocalCluster(n_workers=n_workers or 2, threads_per_worker=1, processes=True,
-                                                   dashboard_address=None))
+        # the workers ignore Ctrl-C (the client stops them) and log errors only (nhtrack.workers)
+        with quiet_spawn(), _environ(DASK_LOGGING__DISTRIBUTED="error"):
+            cluster = LocalCluster(n_workers=n_workers or 2, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, preload=["nhtrack.workers"])
+        stack.push(lambda kind, exc, tb: _stop_cluster(cluster, failed=kind is not None))
         return stack.enter_context(Client(cluster))
     try:
         return stack.enter_context(Client(scheduler, timeout=CONNECT_TIMEOUT))
     except (OSError, TimeoutError, ValueError) as e:
         raise ConfigError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({e})") from None
+
+
+@contextlib.contextmanager
+def _environ(**values: str) -> Iterator[None]:
+    """Environment variables set for the processes started in the block (then as they were)."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _stop_cluster(cluster, failed: bool) -> None:
+    """Close a local cluster; after a failure or Ctrl-C its workers are killed first (what they were running
+    is discarded anyway), so the study stops at once instead of waiting for their chunks."""
+    loggers = [logging.getLogger(n) for n in ("distributed", "asyncio", "tornado")] if failed else []
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:                    # the broken connections of killed workers are expected: not logged
+        lg.setLevel(logging.CRITICAL)
+    try:
+        for nanny in list(cluster.workers.values()) if failed else ():
+            pid = getattr(nanny, "pid", None)
+            if pid:
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=CLOSE_TIMEOUT)
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
 
 
 def _chunks_local(spec: StudySpec, pending: Iterator[int]):
@@ -381,13 +433,13 @@ def _chunks_dask(spec: StudySpec, spec_json: str, pending: Iterator[int], client
             del fut
             submit()
             yield i, cols
-    finally:
-        for _, fut in flying.values():               # a failed study: stop what is still queued
-            fut.cancel()
+    finally:                                         # a failed study: stop what is still queued, in one call
+        if flying:
+            client.cancel([fut for _, fut in flying.values()])
 
 
 def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bool = False,
-              scheduler: Any = None, n_workers: int | None = None) -> StudyResult:
+              scheduler: Any = None, n_workers: int | None = None, plot_dir: str | Path | None = None) -> StudyResult:
     """Run (or resume, or just load) a study and return its table.
 
     Parameters
@@ -408,6 +460,9 @@ def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bo
         starts a ``LocalCluster`` of ``n_workers`` processes; an address such as
         ``tcp://host:8786`` uses a running scheduler whose workers have nhtrack
         installed. One task per chunk; results are bitwise those of a local run.
+    plot_dir : path, optional
+        Draw the study's ``[[plot]]`` figures into this folder (created if missing), as one set with the
+        results file: after any failure or kill, the results and the figures are all old or all new.
 
     Every check that can fail (the spec, the output path, results already at
     ``out``, the first chunk's inputs) is made before any run. A rejected study
@@ -419,8 +474,9 @@ def run_study(spec: Any, out: str | Path, *, restart: bool = False, progress: bo
     if not isinstance(out, (str, os.PathLike)):
         raise ConfigError(f"--out: the results file must be a path (got {type(out).__name__})")
     out = check_output_path(out, "--out")
+    figures = None if plot_dir is None else check_output_dir(plot_dir, "--plot-dir")
     with _lock(out):
-        return _run_locked(spec, out, restart, progress, scheduler, n_workers)
+        return _run_locked(spec, out, restart, progress, scheduler, n_workers, figures)
 
 
 @contextlib.contextmanager
@@ -457,7 +513,7 @@ def _lock(out: Path):
 
 
 def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, scheduler: Any,
-                n_workers: int | None) -> StudyResult:
+                n_workers: int | None, figures: Path | None) -> StudyResult:
     t0 = time.perf_counter()
     parts = _parts_dir(out)
     if parts.exists() and (parts.is_symlink() or not parts.is_dir()):
@@ -474,7 +530,10 @@ def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, sched
                     f.unlink()
         _remove_temporaries(out, parts)
         _remove_if_empty(parts)
-        return StudyResult(spec, out, _Columns(out), 0, time.perf_counter() - t0)
+        res = StudyResult(spec, out, _Columns(out), 0, time.perf_counter() - t0)
+        if figures is not None:
+            res.figures = save_study_figures(res, figures)
+        return res
     _remove_temporaries(out, parts)
     done = _done_chunks(parts, spec)
     spec_json = spec.to_json()
@@ -495,6 +554,7 @@ def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, sched
                     run_inputs(spec, *spec.chunk_range(first))     # check here what workers will build
                     pending = _prepend(first, pending)
                 stream = _chunks_dask(spec, spec_json, pending, _client(scheduler, n_workers, stack))
+            stack.enter_context(contextlib.closing(stream))   # closed (its tasks cancelled) before the client
             for i, cols in stream:
                 parts.mkdir(exist_ok=True)
                 _write_part(_to_table(cols, {**meta, _META_CHUNK: str(i).encode()}), _part_path(parts, i))
@@ -510,8 +570,14 @@ def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, sched
     except BaseException:
         _remove_if_empty(parts)
         raise
-    _merge(parts, out, spec, meta)
-    return StudyResult(spec, out, _Columns(out), n_ran, time.perf_counter() - t0)
+    with OutputSet() as files:
+        merged = StudyResult(spec, out, _Columns(_merge(parts, out, spec, meta, files)), n_ran)
+        if figures is not None:
+            merged.figures = _stage_figures(merged, figures, files)
+        files.commit()
+    _remove_parts(parts, out, spec)
+    merged.wall = time.perf_counter() - t0
+    return merged
 
 
 def _prepend(first: int, rest: Iterator[int]) -> Iterator[int]:
@@ -540,15 +606,23 @@ def load_study(path: str | Path) -> StudyResult:
 
 
 def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi: int = 120) -> list[Path]:
-    """Draw the study's ``[[plot]]`` figures as PNGs (default: beside the results file); each written atomically."""
+    """Draw the study's ``[[plot]]`` figures as PNGs (default: beside the results file), as one set
+    (:class:`~nhtrack.fileio.OutputSet`)."""
+    out = check_output_dir(Path(out_dir) if out_dir is not None else res.path.parent, "--plot-dir")
+    with OutputSet() as files:
+        paths = _stage_figures(res, out, files, dpi)
+        files.commit()
+    return paths
+
+
+def _stage_figures(res: StudyResult, out_dir: Path, files: OutputSet, dpi: int = 120) -> list[Path]:
+    """Render the study's figures and stage them in ``files``; their paths."""
     from ..app.plots import fig_study
-    out_dir = Path(out_dir) if out_dir is not None else res.path.parent
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = []
+    paths = []
     for i, p in enumerate(res.spec.plots):
         name = p.get("file") or f"{res.spec.name}_{i + 1}_{p['type']}.png"
         fig = fig_study(res.table, p, title=f"{res.spec.name} ({res.n} runs)")
-        with atomic_write(out_dir / name, "wb") as fh:
+        with files.open(out_dir / name, "wb", "a figure") as fh:
             fig.savefig(fh, dpi=dpi, format=Path(name).suffix.lstrip(".") or "png")
-        files.append(out_dir / name)
-    return files
+        paths.append(out_dir / name)
+    return paths
