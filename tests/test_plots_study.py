@@ -35,19 +35,34 @@ def test_save_png_is_atomic(tmp_path, monkeypatch):
 
 
 
-def test_study_figures_are_written_atomically(tmp_path, monkeypatch):
-    import nhtrack.app.plots
+def test_study_figures_are_written_as_one_set(tmp_path, monkeypatch):
+    """A failure while the second figure renders leaves the old figures as they were and no temporary."""
+    import nhtrack.app.plots as plots
     import nhtrack.studies.runner as study
-    seen = recording_atomic_write(monkeypatch, nhtrack.app.plots, study, raising=False)  # wherever the writing is done
     n = 12
     res = types.SimpleNamespace(
-        spec=types.SimpleNamespace(name="s", plots=({"type": "histogram", "metric": "rms_e1"},
-                                                    {"type": "line", "x": "a", "metric": "rms_e1"})),
+        spec=types.SimpleNamespace(name="s", plots=({"type": "histogram", "metric": "rms_e1", "file": "h.png"},
+                                                    {"type": "line", "x": "a", "metric": "rms_e1", "file": "l.png"})),
         table={"run": np.arange(n), "status": np.array(["OK"] * n), "a": np.repeat([1.0, 2.0], n // 2),
                "rms_e1": np.linspace(0.1, 1, n)}, n=n, path=tmp_path / "s.parquet")
+    for name in ("h.png", "l.png"):
+        (tmp_path / name).write_bytes(b"old")
+    real, calls = plots.fig_study, []
+
+    def second_fails(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise OSError("disk full")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(plots, "fig_study", second_fails)
+    with pytest.raises(OSError):
+        study.save_study_figures(res, dpi=40)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["h.png", "l.png"]
+    assert all((tmp_path / n).read_bytes() == b"old" for n in ("h.png", "l.png"))
+    monkeypatch.undo()
     files = study.save_study_figures(res, dpi=40)
-    assert len(files) == 2 and sorted(p for p, _ in seen) == sorted(str(f) for f in files)
-    assert all(f.read_bytes()[:4] == b"\x89PNG" for f in files)
+    assert [f.name for f in files] == ["h.png", "l.png"] and all(f.read_bytes()[:4] == b"\x89PNG" for f in files)
 
 
 # -- study figures: what is not shown is said, and no warning ------------------------------------------
