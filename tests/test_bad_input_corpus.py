@@ -17,6 +17,7 @@ from nhtrack import (AUVParams, CallableReference, CircleReference, ConstrainedP
                      register_controller, simulate, simulate_batch, simulate_fast)
 from nhtrack.app.cli import main
 from nhtrack.registry import CONTROLLERS
+from tests.support import Raised, capped, main_capped
 
 SENTINEL = "precious user data\n"
 
@@ -228,11 +229,11 @@ def _one_line_error(rc, err, code, needle):
 
 
 @pytest.mark.parametrize("argv, code, needle", [c[1:] for c in SIMULATE], ids=[c[0] for c in SIMULATE])
-def test_simulate_rejects_and_keeps_the_output_file(workdir, capsys, argv, code, needle):
+def test_simulate_rejects_and_keeps_the_output_file(workdir, argv, code, needle):
     out = workdir / "out.csv"
     out.write_text(SENTINEL)
-    rc = main([*argv, "--out", str(out)])
-    _one_line_error(rc, capsys.readouterr().err, code, needle)
+    rc, _, err = main_capped([*argv, "--out", str(out)])
+    _one_line_error(rc, err, code, needle)
     assert out.read_text() == SENTINEL                   # nothing is lost
     assert sorted(p.name for p in workdir.iterdir()) == sorted([*FILES, "out.csv", "__pycache__"]
                                                                if (workdir / "__pycache__").exists()
@@ -240,9 +241,9 @@ def test_simulate_rejects_and_keeps_the_output_file(workdir, capsys, argv, code,
 
 
 @pytest.mark.parametrize("argv, code, needle", [c[1:] for c in PATHS], ids=[c[0] for c in PATHS])
-def test_paths_and_commands_rejected(workdir, capsys, argv, code, needle):
-    rc = main(argv)
-    _one_line_error(rc, capsys.readouterr().err, code, needle)
+def test_paths_and_commands_rejected(workdir, argv, code, needle):
+    rc, _, err = main_capped(argv)
+    _one_line_error(rc, err, code, needle)
     assert not (workdir / "cmpx").exists()               # a refused compare leaves no folder
 
 
@@ -409,11 +410,11 @@ API = [
 
 @pytest.mark.parametrize("call, needle", [c[1:] for c in API], ids=[c[0] for c in API])
 def test_api_rejects_in_one_line(call, needle):
-    with pytest.raises(NhtrackError) as info:
-        call()
-    assert isinstance(info.value, (ValueError, RuntimeError))
-    msg = str(info.value)
-    assert needle in msg and "\n" not in msg, msg
+    with pytest.raises(Raised) as info:
+        capped(call)
+    e = info.value
+    assert "NhtrackError" in e.mro and (e.value_error or e.runtime_error), e
+    assert needle in e.message and "\n" not in e.message, e.message
 
 
 def test_corpus_size():

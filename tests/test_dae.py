@@ -69,7 +69,10 @@ def test_dae_terminal_event_matches_ode():
 
 
 def test_dae_failure_has_status_and_time():
-    d = simulate(DAEPlant(), GeometricController(), PointReference(), [0] * 5, 20.0,
+    """A fast arrival that passes 1 mm beside the point under the law as printed: angle(w) turns at
+    unbounded speed there and IDAS gives up, with its own flag, the time, and finite rows up to it."""
+    x0 = (5 - 0.1 / math.sqrt(2), -5 + 0.1 / math.sqrt(2) + 0.001, -math.pi / 4, 1.0, 0.0)
+    d = simulate(DAEPlant(), GeometricController(), PointReference(), x0, 5.0,
                  integrator=IdasIntegrator(max_num_steps=2000))
     assert d.status == Status.MAX_STEPS and "IDA_TOO_MUCH_WORK" in d.message
     assert 0 < d.t_stop < 20 and np.all(np.isfinite(d.q)) and d.t[-1] <= d.t_stop

@@ -51,7 +51,9 @@ def test_scipy_path_equals_the_hand_written_reference(pair):
     a = simulate(ReducedPlant(), GeometricController(), expr, X0, 20.0, dt_out=0.05)
     b = simulate(ReducedPlant(), GeometricController(), hand, X0, 20.0, dt_out=0.05)
     assert a.ok and b.ok and a.e1_norm[-1] < 1e-6
-    assert np.max(np.abs(a.x - b.x)) <= 1e-12
+    # the references agree to 1e-12 (above); 20 s of closed loop amplify the rounding of the two forms of the
+    # derivatives: 3e-13 with SymPy 1.13, 1.4e-11 with SymPy 1.14 and NumPy 2.4 (states of size 5)
+    assert np.max(np.abs(a.x - b.x)) <= 1e-10
 
 
 def test_engine_single_and_batch_equal_the_hand_written_reference(pair):

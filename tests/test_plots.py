@@ -5,7 +5,6 @@ import pytest
 from nhtrack import DEFAULT_GAINS, AUVParams, GeometricController, NoTerminal, TerminalHold
 from nhtrack.app.plots import U2_MASK_BELOW
 from nhtrack.app.reproduce import MISMATCH, _run, paper_figures
-from tests.support import recording_atomic_write
 
 
 @pytest.fixture(scope="module")
@@ -112,19 +111,24 @@ def test_fig5b_shows_the_mismatch_steady_error_beside_the_exact_model(figs):
 
 
 
-def test_reproduce_writes_every_file_atomically(tmp_path, monkeypatch, runs):
-    """Every file in the output directory came through atomic_write (simulations stubbed: no second run)."""
-    import nhtrack.app.plots
+def test_reproduce_writes_its_files_as_one_set(tmp_path, monkeypatch, runs):
+    """reproduce's figures and summary are one output set: a failure while the last file is staged leaves
+    the old files as they were (simulations stubbed: no second run); then all eight are written."""
     import nhtrack.app.reproduce as rp
-    seen = recording_atomic_write(monkeypatch, nhtrack.app.plots, rp)
     stub = {"point": runs["point"], "point_hold": runs["point"], "point_hold_60": runs["point_hold_60"],
             "circle": runs["circle"], "circle_mismatch": runs["circle_mismatch"],
             "point_fast": runs["point"], "point_fast_hold": runs["point"]}
-    calls = iter(["point", "point_hold", "point_hold_60", "circle", "circle_mismatch", "point_fast",
-                  "point_fast_hold"])
+    names = ["point", "point_hold", "point_hold_60", "circle", "circle_mismatch", "point_fast", "point_fast_hold"]
+    calls = iter(names * 2)
+    monkeypatch.setattr(rp, "_run", lambda *a, **k: (stub[next(calls)], 0.0))
+    (tmp_path / "summary.md").write_text("old")
+    monkeypatch.setattr(rp, "_summary_text", lambda *a: (_ for _ in ()).throw(OSError("disk full")))
+    with pytest.raises(OSError):
+        rp.reproduce(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.md"] and (tmp_path / "summary.md").read_text() == "old"
+    monkeypatch.undo()
     monkeypatch.setattr(rp, "_run", lambda *a, **k: (stub[next(calls)], 0.0))
     rep = rp.reproduce(tmp_path)
     written = sorted(str(p) for p in tmp_path.iterdir())
-    assert len(written) == 8 and sorted(p for p, _ in seen) == written
-    assert {p: m for p, m in seen}[str(rep.summary)] == "w"
-    assert all(m == "wb" for p, m in seen if p.endswith(".png"))
+    assert len(written) == 8 and sorted(map(str, [*rep.figures, rep.summary])) == written
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in rep.figures)

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from nhtrack.app.plots import fig_study, save_png
-from tests.support import recording_atomic_write
 
 
 def test_save_png_is_atomic(tmp_path, monkeypatch):
@@ -126,7 +125,7 @@ def test_xlog_with_nothing_positive_and_nan_metrics_say_so():
     assert f"{N} of {N} runs with b <= 0 not shown (log x axis)" in _texts(fig)[0]
     fig = _draw_strict(_table(settling_time=np.full(N, np.nan)),
                        {"type": "line", "x": "b", "metric": "settling_time", "log": True})
-    assert _texts(fig) == [f"no finite values of median(settling_time) ({N} runs)"]
+    assert _texts(fig) == [f"no finite values of median of settling time [s] ({N} runs)"]
 
 
 def test_study_figures_without_gaps_carry_no_note():

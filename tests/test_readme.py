@@ -90,3 +90,29 @@ def test_cli_line_runs(argv, folder, monkeypatch, capsys):
             assert main(earlier) == 0, capsys.readouterr().err
     rc = main(argv)
     assert rc == 0, capsys.readouterr().err
+
+
+def _outputs_of_readme() -> set[str]:
+    """Every file or folder the README's commands and code write in the project folder."""
+    names: set[str] = set()
+    for argv in COMMANDS:
+        for opt in ("--out", "--animate", "--save-config"):
+            if opt in argv and "FILE" not in argv[argv.index(opt) + 1]:
+                folder = opt == "--out" and argv[0] in ("compare", "reproduce")
+                names.add(argv[argv.index(opt) + 1] + ("/" if folder else ""))
+        if argv[0] == "simulate" and "--out" in argv:
+            names.add(argv[argv.index("--out") + 1] + ".toml")        # the CSV's sidecar
+    names.update(re.findall(r"""to_csv\("([^"]+)"\)""", README))
+    names.update(re.findall(r"""run_study\([^,]+, "([^"]+)\"""", README))
+    return names
+
+
+def test_gitignore_covers_what_the_readme_writes():
+    """After the README's commands, git status shows nothing new: .gitignore covers each output."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("needs git and the project's checkout")
+    names = sorted(_outputs_of_readme())
+    assert {"circle.csv", "circle.csv.toml", "mine.csv.toml", "circle.gif", "run2.toml"} <= set(names)
+    ignored = subprocess.run(["git", "check-ignore", "--no-index", *names], cwd=ROOT, capture_output=True,
+                             text=True).stdout.split()
+    assert sorted(ignored) == names, f"not ignored: {sorted(set(names) - set(ignored))}"

@@ -335,8 +335,8 @@ class OutputSet:
         real = _check_target(target, what)
         if real in self._staged:
             raise ParameterError(f"{what}: {str(user)!r} is already in this set of outputs; give each its own file")
-        fault_point(f"stage-{len(self._staged) + 1}")
         try:
+            fault_point(f"stage-{len(self._staged) + 1}")
             tmp = _temporary(real, keep_suffix)
         except OSError as exc:
             raise _named(exc, user, "create a file beside it") from None

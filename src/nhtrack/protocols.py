@@ -97,6 +97,8 @@ class TerminalPolicy(Protocol):
     hot_guard: Callable[..., float]
     hot_jump: Callable[..., tuple]
     requires_constant_reference: ClassVar[bool] = False
+    #: it holds the target of a point (a law singular there then runs on: no resolution stop)
+    holds_target: ClassVar[bool] = False
 
     def hot_params(self) -> Any: ...
 
@@ -160,6 +162,9 @@ class Controller(Protocol):
     requires_unicycle: ClassVar[bool] = False
     compilable: ClassVar[bool] = True
     preview: ClassVar[Any] = None
+    #: the law has no value at the target of a constant reference (the geometric law's angle(w)): a run there,
+    #: under a terminal policy that does not hold the target, ends ``REACHED`` at the solver's resolution
+    singular_at_target: ClassVar[bool] = False
 
     def hot_params(self) -> Any: ...
 
@@ -214,6 +219,8 @@ def _members(proto: type) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+#: members whose default the loop reads itself (``getattr``): a class need not have them
+_OPTIONAL = frozenset({"singular_at_target", "holds_target"})
 _MEMBERS = {proto: _members(proto) for proto in (Plant, TerminalPolicy, VehicleModel, Controller, Reference,
                                                   Integrator)}
 
@@ -223,7 +230,7 @@ def check(obj: Any, proto: type, what: str) -> None:
     member is looked up, also on a class that subclasses the protocol and so passes ``isinstance``)."""
     if isinstance(obj, type):
         raise ParameterError(f"the {what} {obj.__name__} is a class; pass an instance, {obj.__name__}(...)")
-    missing = [n for n in _MEMBERS[proto] if not hasattr(obj, n)]
-    if missing or not isinstance(obj, proto):
+    missing = [n for n in _MEMBERS[proto] if n not in _OPTIONAL and not hasattr(obj, n)]
+    if missing:
         raise ParameterError(f"the {what} {type(obj).__name__} does not implement the {what} protocol "
                              f"(missing {', '.join(missing) or 'a member'}); see nhtrack.protocols.{proto.__name__}")

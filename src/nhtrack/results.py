@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .fileio import atomic_path
-from .solvers.status import STATUS_TEXT, Status
+from .solvers.status import STATUS_TEXT, SUCCESS, Status
 from .validate import finite, is_real, positive
 
 __all__ = ["Status", "SimResult", "BatchResult", "Series", "CSV_COLUMNS", "TrackingVerdict", "DEFAULT_TRACKING_TOL"]
@@ -32,8 +32,8 @@ DEFAULT_TRACKING_TOL = 1e-2
 class TrackingVerdict(NamedTuple):
     """Did the vehicle track? Separate from :class:`Status`, which is about the integration.
 
-    ``converged``: the run reached its horizon (status OK) and ended with
-    ``|e1| < tol``; ``settling_time``: first time after which ``|e1|`` stays
+    ``converged``: the run ended as it should (its horizon, or a point's target reached to the solver's
+    resolution: :attr:`SimResult.ok`) with ``|e1| < tol``; ``settling_time``: first time after which ``|e1|`` stays
     below ``tol`` (nan if it never does).
     """
 
@@ -232,7 +232,9 @@ class SimResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == Status.OK
+        """The run ended as it should: it reached its horizon (``OK``), or the target of a point to within
+        the solver's resolution, where its law has no value (``REACHED``)."""
+        return self.status in SUCCESS
 
     def tracking(self, tol: float = DEFAULT_TRACKING_TOL) -> TrackingVerdict:
         """The tracking verdict at tolerance ``tol`` [m] (see :class:`TrackingVerdict`).
@@ -270,7 +272,8 @@ class SimResult:
         * ``visited_pi``: 1.0 if the heading error came within 0.1 rad of pi (``cos_th`` below
           :data:`~nhtrack.solvers.engine.COS_NEAR_PI`, for controllers that report ``cos_th``), else 0.0;
         * ``settling_time`` [s]: first sample time after which ``e < tol`` holds (nan if the last does not);
-        * ``converged``: 1.0 if the status is OK (the horizon reached) and the run settled, else 0.0;
+        * ``converged``: 1.0 if the run ended as it should (:attr:`ok`: the horizon reached, or the target
+          reached to the solver's resolution) and settled, else 0.0;
         * ``iae`` = int e dt [m s], ``ise`` = int e^2 dt [m^2 s], ``itae`` = int t e dt [m s^2],
           ``control_energy`` = int |ubar|^2 dt [N^2 s]: trapezoid rule over the samples;
         * ``tv_u`` [N]: total variation of the command, ``sum_k |ubar(t_k+1) - ubar(t_k)|``.
@@ -398,9 +401,18 @@ class SimResult:
         return f"{self.status.name} t_end={self.t[-1] if self.t.size else 0:.3f} |e1|_final={fin} {self.message}".strip()
 
 
+#: what a REACHED run's message adds: why it stopped there, and the ways on
+REACHED_ADVICE = ("the law has no value at the target: its heading reference angle(w) is rounding noise "
+                  "beyond, where the steps collapse; a terminal policy holds the point (TerminalHold, CLI "
+                  "--terminal hold), a looser atol goes closer")
+
+
 def status_message(status: Status, t_stop: float) -> str:
-    """The message of a compiled run's status."""
-    return "" if status == Status.OK else f"{STATUS_TEXT[status]} at t={t_stop:.6g}"
+    """The message of a run's status (the compiled paths'; the SciPy and IDAS paths say the same)."""
+    if status == Status.OK:
+        return ""
+    text = f"{STATUS_TEXT[status]} at t={t_stop:.6g}"
+    return f"{text}: {REACHED_ADVICE}" if status == Status.REACHED else text
 
 
 @dataclass

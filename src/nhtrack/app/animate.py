@@ -94,6 +94,8 @@ DEFAULT_DPI = 80
 HULL_SHARE, HULL_MIN = 0.08, 0.05
 #: default thrust drawn one hull length long: this percentile of |ubar| over the run
 THRUST_PERCENTILE = 95.0
+#: the longest thrust arrow, in hull lengths (the start from rest commands ~17x the steady thrust)
+ARROW_MAX_HULLS = 2.0
 #: colours of a GIF's palette (one for all frames): 64 draws these figures as well as 256, in 60 % of the bytes
 GIF_COLOURS = 64
 
@@ -345,8 +347,10 @@ class _Poses:
     rows: np.ndarray               # rows of the run at or before each frame time
 
 
-def _poses(track: RunTrack, times: np.ndarray, thrust_scale: float | None) -> _Poses:
-    """Interpolate the track at ``times`` (heading unwrapped) and turn the thrust into the world frame."""
+def _poses(track: RunTrack, times: np.ndarray, thrust_scale: float | None, longest: float = np.inf) -> _Poses:
+    """Interpolate the track at ``times`` (heading unwrapped) and turn the thrust into the world frame, each
+    arrow at most ``longest`` [m] long (:data:`ARROW_MAX_HULLS` hull lengths: the start's peak would cross
+    the axes)."""
     def at(a: np.ndarray) -> np.ndarray:
         return np.interp(times, track.t, a)
 
@@ -356,6 +360,9 @@ def _poses(track: RunTrack, times: np.ndarray, thrust_scale: float | None) -> _P
         b1, b2 = at(track.ubar1) * thrust_scale, at(track.ubar2) * thrust_scale
         c, s = np.cos(heading), np.sin(heading)
         fx, fy = c * b1 - s * b2, s * b1 + c * b2
+        norm = np.hypot(fx, fy)
+        shrink = np.where(norm > longest, longest / np.where(norm > 0, norm, 1.0), 1.0)
+        fx, fy = fx * shrink, fy * shrink
     rows = np.searchsorted(track.t, times, side="right")
     return _Poses(times, at(track.x), at(track.y), heading, at(track.ref_x), at(track.ref_y), fx, fy, rows)
 
@@ -412,7 +419,7 @@ class _Scene:
         self.hull_length = hull_length
         self.thrust_per_hull = thrust_per_hull if track.ubar1 is not None else None
         self.thrust_scale = hull_length / self.thrust_per_hull if self.thrust_per_hull else None
-        self.poses = _poses(track, times, self.thrust_scale)
+        self.poses = _poses(track, times, self.thrust_scale, ARROW_MAX_HULLS * hull_length)
         self.track = track
         self.fig = Figure(figsize=FIGSIZE, dpi=dpi, layout="constrained")
         self.canvas = _FrameCanvas(self.fig)
@@ -440,10 +447,10 @@ class _Scene:
         handles = [Line2D([], [], color="tab:blue", lw=1.5, label="vehicle"),
                    Line2D([], [], color="k", ls="--", lw=1, marker="*", mfc="tab:red", mec="tab:red", ms=9,
                           label="reference $y_r$"),
-                   Patch(fc="#c6dbef", ec="#08519c", label=f"hull ({self.hull_length:.3g} m)")]
+                   Patch(fc="#c6dbef", ec="#08519c", label=f"hull, not to scale ({self.hull_length:.2g} m drawn)")]
         if self.thrust_per_hull is not None:
             handles.append(Line2D([], [], color="tab:orange", lw=2, marker=">", ms=5,
-                                  label=f"thrust (1 hull length = {self.thrust_per_hull:.3g} N)"))
+                                  label=f"thrust: 1 hull = {self.thrust_per_hull:.3g} N, cut at {ARROW_MAX_HULLS:g}"))
         ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, fontsize=8,
                   frameon=False, borderaxespad=0.2)
 

@@ -47,6 +47,7 @@ from ..solvers.dae import IdasIntegrator
 from ..solvers.grid import MAX_SAMPLES
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
 from ..solvers.simulate import simulate
+from ..solvers.status import Status
 from ..validate import parse_floats
 from ..vehicles.auv.params import AUVParams, params_from_table, params_table, read_params_file
 from .runconfig import (ANIMATION, apply_config, config_text, effective_config, given_options, provenance,
@@ -61,7 +62,8 @@ EXIT_SIM_FAILED = 3
 EXIT_INTERRUPTED = 130
 
 EXIT_CODES = f"""exit codes:
-  {EXIT_OK}    done (simulate: integration reached the horizon; the tracking verdict is on stderr)
+  {EXIT_OK}    done (simulate: integration reached the horizon, or a point's target to the solver's
+       resolution, status REACHED; the tracking verdict is on stderr)
   {EXIT_USAGE}    bad input: one line on stderr, nothing written
   {EXIT_SIM_FAILED}    simulation stopped early: its rows are written, stderr says why
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C): simulate writes its rows so far; a study keeps its chunks"""
@@ -610,6 +612,8 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     _write_run(res, outs, a, resolved, res.status.name, draw=res.t.size > 1)
     if res.ok:
         print(f"wrote {outs.csv} ({res.t.size} rows): {res.summary()}")
+    if res.status == Status.REACHED:               # a success that ends before the horizon: say why, and where
+        print(f"nhtrack: the run ends at t={res.t_stop:.6g} ({res.status.name}): {res.message}", file=sys.stderr)
     if not res.ok:
         print(f"nhtrack: simulation stopped: {res.status.name}: {res.message}; wrote {res.t.size} rows "
               f"to {outs.csv}", file=sys.stderr)

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..control.nmpc import NMPCController
 from ..control.terminal import NoTerminal, TerminalHold
+from .. import markdown
 from ..errors import ParameterError
 from ..fileio import OutputSet, check_output_dir
 from ..loop.compose import compose
@@ -43,6 +44,7 @@ from ..solvers.simulate import simulate
 from ..validate import integer_in
 from ..vehicles.auv.params import AUVParams
 from ..workers import quiet_spawn, worker_pool
+from .plots import legend_outside
 from .scenarios import SCENARIOS, get_scenario
 
 __all__ = ["CompareSettings", "compare", "CompareReport", "DEFAULT_CONTROLLERS", "DEFAULT_SCENARIOS",
@@ -402,15 +404,14 @@ def _markdown(settings: CompareSettings, rows: list[dict[str, Any]], seconds: fl
              f"along y. Wall time {seconds:.1f} s on {workers} worker(s); task seconds by controller: "
              + ", ".join(f"{k} {v:.1f}" for k, v in sorted(task_seconds.items(), key=lambda kv: -kv[1])) + ".", ""]
     for sc in s.scenarios:
-        lines += [f"## {sc}", "", "| " + " | ".join(h for _, h in _MD_COLUMNS) + " |",
-                  "|" + "---|" * len(_MD_COLUMNS)]
+        body = []
         for row in (r for r in rows if r["scenario"] == sc):
             cells = [_fmt(row[k]) for k, _ in _MD_COLUMNS]
             cells[[k for k, _ in _MD_COLUMNS].index("mc_failed")] = f"{row['mc_failed']} of {row['mc_runs']}"
             if row["scenario"] not in s.mc_scenarios:
                 cells = [("not run" if k in _MC_COLUMNS else c) for (k, _), c in zip(_MD_COLUMNS, cells)]
-            lines.append("| " + " | ".join(cells) + " |")
-        lines.append("")
+            body.append(cells)
+        lines += [f"## {sc}", "", *markdown.table([h for _, h in _MD_COLUMNS], body), ""]
     sampled = [r for r in rows if math.isfinite(r["solve_ms_mean"])]
     if sampled:
         lines += ["Solve time per sample (mean), real-time factor and unfinished solves: "
@@ -439,7 +440,7 @@ def _figures(settings: CompareSettings, results: list[dict]) -> dict[str, bytes]
             if name == "compare_thrust.png":
                 _clip_thrust(ax, series)
             ax.set_title(sc)
-            ax.legend(fontsize=6)
+            legend_outside(ax, "below", fontsize=6)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=110)
         out[name] = buf.getvalue()
@@ -474,7 +475,8 @@ def _draw_path(ax, s, label):
 
 
 def _draw_error(ax, s, label):
-    ax.semilogy(s["t"], np.maximum(s["e1"], 1e-12), lw=1, label=label)
+    e = np.asarray(s["e1"], dtype=float)
+    ax.semilogy(s["t"], np.where(e > 0, e, np.nan), lw=1, label=label)     # |e1| = 0 has no place on a log axis
     ax.set_xlabel("t [s]")
     ax.set_ylabel("|e1| [m]")
 

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from ..fileio import atomic_write
 from ..results import SimResult
 
-__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "save_png", "png_bytes",
+__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "study_label", "save_png", "png_bytes", "legend_outside",
            "U2_MASK_BELOW"]
 
 #: u2 = atan2(ubar2, ubar1) is not drawn where the thrust u1 is below this [N]. In the paper's point
@@ -39,6 +39,15 @@ def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     return buf.getvalue()
 
 
+def legend_outside(ax, where: str = "right", **kw):
+    """The legend beside the axes (``"right"``) or under them (``"below"``), never over a curve; the
+    constrained layout makes room for it."""
+    if where == "below":
+        kw.setdefault("ncol", 3)
+        return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), borderaxespad=0.0, **kw)
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
+
+
 def _note(ax, lines: list[str]) -> None:
     """A boxed text note in the upper-left corner of ``ax`` (what the figure does not show, and why)."""
     if lines:
@@ -58,7 +67,7 @@ def fig_configuration(res: SimResult, title: str, reference_xy: np.ndarray | Non
         ax.plot(res.t, res.q[:, i], label=lab)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("q(t)")
-    ax.legend()
+    legend_outside(ax, "below")
     ax.grid(alpha=0.3)
     ax.set_title(title)
     axp.plot(res.q[:, 0], res.q[:, 1], label="vehicle")
@@ -73,7 +82,7 @@ def fig_configuration(res: SimResult, title: str, reference_xy: np.ndarray | Non
     axp.set_aspect("equal", adjustable="datalim")
     axp.set_xlabel("$q_1$ [m]")
     axp.set_ylabel("$q_2$ [m]")
-    axp.legend(fontsize=8)
+    legend_outside(axp, "below", fontsize=8, ncol=2)
     axp.grid(alpha=0.3)
     axp.set_title("path")
     return fig
@@ -99,7 +108,7 @@ def fig_output_error(res: SimResult, title: str, extra: dict[str, SimResult] | N
     ax.plot(res.t, res.e1[:, 1], label="$y_2 - y_{2r}$")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("output error [m]")
-    ax.legend()
+    legend_outside(ax, "below", ncol=2)
     ax.grid(alpha=0.3)
     ax.set_title("output error " + res.meta.get("label", ""))
     _log_error(axl, res, "$|e_1|$ " + res.meta.get("label", ""))
@@ -107,7 +116,7 @@ def fig_output_error(res: SimResult, title: str, extra: dict[str, SimResult] | N
         _log_error(axl, r, f"$|e_1|$ {lab}", "--")
     axl.set_xlabel("t [s]")
     axl.set_ylabel("$|e_1|$ [m]")
-    axl.legend(fontsize=8)
+    legend_outside(axl, "below", fontsize=8, ncol=2)
     axl.grid(alpha=0.3, which="both")
     axl.set_title("error norm, log scale")
     if hold is not None:
@@ -122,7 +131,7 @@ def fig_output_error(res: SimResult, title: str, extra: dict[str, SimResult] | N
         axh.set_xlim(hold.t[0], hold.t[-1])
         axh.set_xlabel("t [s]")
         axh.set_ylabel("$|e_1|$ [m]")
-        axh.legend(fontsize=8, loc="upper right")
+        legend_outside(axh, "below", fontsize=8, ncol=2)
         axh.grid(alpha=0.3, which="both")
         axh.set_title(f"terminal hold, {hold.t[-1]:g} s (equal to the law as printed before the switch)",
                       fontsize=9)
@@ -163,7 +172,7 @@ def fig_control(res: SimResult, title: str, u2_mask_below: float = U2_MASK_BELOW
                               "there $u_2$ is atan2 of rounding noise") if k == 0 else None)
     b2.set_ylabel("$u_2$ [rad]")
     b2.set_title("physical thrust (8): angle $u_2$", fontsize=10)
-    b2.legend(fontsize=8, loc="center right")
+    legend_outside(b2, "below", fontsize=8, ncol=1)
     for ax in (a1, a2, b1, b2):
         ax.grid(alpha=0.3)
     for ax in (b1, b2):
@@ -177,10 +186,48 @@ _AGG = {"median": np.nanmedian, "mean": np.nanmean, "max": np.nanmax, "min": np.
 
 
 def study_metric(table: dict, name: str) -> np.ndarray:
-    """A metric column of a study table; ``failed`` is derived from the status."""
+    """A metric column of a study table; ``failed`` is derived from the status (a run that ended as it should,
+    ``OK`` or ``REACHED``, did not fail)."""
     if name == "failed":
-        return (np.asarray(table["status"]) != "OK").astype(float)
+        return (~np.isin(np.asarray(table["status"]), ("OK", "REACHED"))).astype(float)
     return np.asarray(table[name], dtype=float)
+
+
+#: what a study's metric columns are, with their units
+METRIC_LABELS = {"final_e1": "final |e1| [m]", "rms_e1": "RMS |e1| after t_transient [m]",
+                 "max_e1": "max |e1| after t_transient [m]", "max_u1": "peak thrust |ubar| [N]",
+                 "max_u1_cmd": "peak commanded thrust |ubar| [N]", "sat_fraction": "share of samples saturated",
+                 "visited_pi": "came within 0.1 rad of theta = pi (0 or 1)", "settling_time": "settling time [s]",
+                 "converged": "converged (0 or 1)", "iae": "IAE = int |e1| dt [m s]", "ise": "ISE = int |e1|^2 dt [m^2 s]",
+                 "itae": "ITAE = int t |e1| dt [m s^2]", "control_energy": "int |ubar|^2 dt [N^2 s]",
+                 "tv_u": "total variation of ubar [N]", "failed": "failed (0 or 1)", "n_steps": "integrator steps",
+                 "t_stop": "t_stop [s]"}
+#: units of the initial state's components and of the loop options a study varies
+_X0_UNITS = {"q1": "m", "q2": "m", "q3": "rad", "theta0": "rad", "v1": "m/s", "v2": "rad/s"}
+_OPTION_UNITS = {"u_max": "N", "delta_max": "rad", "tau": "s", "current_x": "m/s", "current_y": "m/s",
+                 "noise_q": "m", "noise_theta": "rad", "noise_v": "m/s", "noise_r": "rad/s", "noise_dt": "s"}
+
+
+def study_label(name: str) -> str:
+    """An axis label for a study's column: the metric in words with its unit, or the varied key with what it
+    is (``plant.D_r`` is a relative error, ``x0.q1`` an initial position in m)."""
+    if name in METRIC_LABELS:
+        return METRIC_LABELS[name]
+    kind, _, field = name.partition(".")
+    if kind == "x0" and field in _X0_UNITS:
+        what = "initial heading error theta(0)" if field == "theta0" else f"initial {field}"
+        return f"{name}: {what} [{_X0_UNITS[field]}]"
+    if kind == "plant":
+        return f"{name}: relative error of {field} (plant / model - 1)"
+    if kind == "plant_value":
+        return f"{name}: the plant's {field}"
+    if kind == "plant_scale":
+        return f"{name}: the plant's {field} / the model's"
+    if kind == "options" and field in _OPTION_UNITS:
+        return f"{name} [{_OPTION_UNITS[field]}]"
+    if kind == "gains":
+        return f"{name}: gain {field}"
+    return name
 
 
 def _bins(v: np.ndarray, max_levels: int = 256) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +275,7 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
     fig = Figure(figsize=(7, 5), layout="constrained")
     ax = fig.subplots()
     m = study_metric(table, metric)
-    label = metric if kind == "histogram" else f"{agg}({metric})"
+    label = study_label(metric) if kind == "histogram" else f"{agg} of {study_label(metric)}"
     if kind == "heatmap":
         ix, xs = _bins(np.asarray(table[plot["x"]], float))
         iy, ys = _bins(np.asarray(table[plot["y"]], float))
@@ -246,9 +293,9 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
         if nan_cells.any():
             yy, xx = np.nonzero(nan_cells)
             ax.plot(xx, yy, "rx", ms=5, label="no value (never settled / failed)")
-            ax.legend(loc="upper right", fontsize=8)
-        ax.set_xlabel(plot["x"])
-        ax.set_ylabel(plot["y"])
+            legend_outside(ax, "below", fontsize=8)
+        ax.set_xlabel(study_label(plot["x"]))
+        ax.set_ylabel(study_label(plot["y"]))
     elif kind == "histogram":
         groups = [("all", np.ones(m.size, bool))]
         if "by" in plot:
@@ -279,15 +326,15 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
             _note(ax, notes)
             if log:
                 ax.set_xscale("log")
-            ax.legend(fontsize=8, loc="upper right")
-        ax.set_xlabel(metric)
+            legend_outside(ax, fontsize=8)
+        ax.set_xlabel(study_label(metric))
         ax.set_ylabel("runs")
     else:
         x = np.asarray(table[plot["x"]], float)
-        xlabel = plot["x"]
+        xlabel = study_label(plot["x"])
         if "x_offset" in plot:
             x = np.abs(x - float(plot["x_offset"]))
-            xlabel = f"|{plot['x']} - {float(plot['x_offset']):.6g}|"
+            xlabel = f"|{plot['x']} - {float(plot['x_offset']):.6g}| (of {study_label(plot['x'])})"
         notes = []
         if plot.get("xlog", False):
             keep = x > 0
@@ -305,8 +352,8 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
             c = np.asarray(table[plot["by"]], float) if "by" in plot else None
             sc = ax.scatter(x, y, c=c, s=4 if x.size > 1000 else 16, cmap="viridis" if c is not None else None)
             if c is not None:
-                fig.colorbar(sc, ax=ax, label=plot["by"])
-            ax.set_ylabel(plot.get("y", metric))
+                fig.colorbar(sc, ax=ax, label=study_label(plot["by"]))
+            ax.set_ylabel(study_label(plot.get("y", metric)))
         else:
             series = [("", np.ones(x.size, bool))]
             if "by" in plot:
@@ -323,7 +370,7 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
             if not drawn:
                 notes.append(f"no finite values of {label} ({m.size} runs)")
             if "by" in plot and ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize=8)
+                legend_outside(ax, fontsize=8)
             ax.set_ylabel(label)
         if log:
             ax.set_yscale("log")

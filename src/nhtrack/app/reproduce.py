@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from .. import markdown
 from ..control.gains import DEFAULT_GAINS, Gains
 from ..control.geometric import GeometricController
 from ..control.terminal import NoTerminal, TerminalHold
@@ -120,7 +121,7 @@ def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
                                                             plant_params=params.perturbed(MISMATCH))
     # fast arrival: start 0.1 m short of the target, heading at it, at 1 m/s
     fast_x0 = (5 - 0.1 / np.sqrt(2), -5 + 0.1 / np.sqrt(2), -np.pi / 4, 1.0, 0.0)
-    # the printed law meets |w| = 0 there; a step budget bounds the integrator's struggle
+    # the printed law meets |w| = 0 there: it ends REACHED as it passes the target (a step budget bounds the rest)
     budget = ScipyIntegrator("DOP853", rtol=1e-10, atol=1e-9, max_steps=5000)
     runs["point_fast"], wall["point_fast"] = _run("point", printed, x0=fast_x0, integrator=budget)
     runs["point_fast_hold"], wall["point_fast_hold"] = _run("point", hold, x0=fast_x0)
@@ -162,9 +163,9 @@ def _row(name: str, r: SimResult, wall: float) -> str:
     window = f"[{fit.t_start:.2f}, {fit.t_end:.2f}]" if math.isfinite(fit.t_start) else DASH
     rms, emax = steady_error(r)
     e = r.e1_norm
-    return (f"| {name} | {r.status.name} | {r.t_stop:.4g} | {e[-1]:.3e} | {e.min():.3e} | "
-            f"{_num(rms, '.4g')} | {_num(emax, '.4g')} | {rate} | {r2} | {window} | "
-            f"{np.abs(r.u[:, 0]).max():.4g} | {np.abs(r.theta).max():.3f} | {r.n_steps} | {wall:.2f} |")
+    return [name, r.status.name, f"{r.t_stop:.4g}", f"{e[-1]:.3e}", f"{e.min():.3e}", _num(rms, '.4g'),
+            _num(emax, '.4g'), rate, r2, window, f"{np.abs(r.u[:, 0]).max():.4g}", f"{np.abs(r.theta).max():.3f}",
+            str(r.n_steps), f"{wall:.2f}"]
 
 
 def _no_overshoot_text(point: SimResult, gains: Gains) -> str:
@@ -202,18 +203,18 @@ def _summary_text(runs, wall, gains: Gains, params: AUVParams, hold_tol: float) 
         f"rate and R^2 are {DASH} when that window is shorter than {MIN_FIT_SECONDS:g} s or "
         f"{MIN_FIT_SAMPLES} samples (or empty: the error never fell below 1e-1).",
         "",
-        f"| run | status | T [s] | final abs(e1) [m] | min abs(e1) [m] | RMS abs(e1), last {STEADY_WINDOW:g} s [m] | "
-        f"max abs(e1), last {STEADY_WINDOW:g} s [m] | fitted rate [1/s] | R^2 | fit window [s] | max u1 [N] | max abs(theta) [rad] "
-        "| steps | wall [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-        _row("point, law as printed (Figs. 1-3)", runs["point"], wall["point"]),
-        _row(f"point, terminal hold tol={hold_tol:g}", runs["point_hold"], wall["point_hold"]),
-        _row(f"point, terminal hold tol={hold_tol:g}, 60 s (Fig. 2, right)", runs["point_hold_60"],
-             wall["point_hold_60"]),
-        _row("circle (Figs. 4-6)", runs["circle"], wall["circle"]),
-        _row(f"circle, plant {mis} (Fig. 5b)", runs["circle_mismatch"], wall["circle_mismatch"]),
-        _row("fast arrival (0.1 m, 1 m/s), law as printed", runs["point_fast"], wall["point_fast"]),
-        _row("fast arrival, terminal hold", runs["point_fast_hold"], wall["point_fast_hold"]),
+        *markdown.table(
+            ["run", "status", "T [s]", "final |e1| [m]", "min |e1| [m]", f"RMS |e1|, last {STEADY_WINDOW:g} s [m]",
+             f"max |e1|, last {STEADY_WINDOW:g} s [m]", "fitted rate [1/s]", "R^2", "fit window [s]", "max u1 [N]",
+             "max |theta| [rad]", "steps", "wall [s]"],
+            [_row("point, law as printed (Figs. 1-3)", runs["point"], wall["point"]),
+             _row(f"point, terminal hold tol={hold_tol:g}", runs["point_hold"], wall["point_hold"]),
+             _row(f"point, terminal hold tol={hold_tol:g}, 60 s (Fig. 2, right)", runs["point_hold_60"],
+                  wall["point_hold_60"]),
+             _row("circle (Figs. 4-6)", runs["circle"], wall["circle"]),
+             _row(f"circle, plant {mis} (Fig. 5b)", runs["circle_mismatch"], wall["circle_mismatch"]),
+             _row("fast arrival (0.1 m, 1 m/s), law as printed", runs["point_fast"], wall["point_fast"]),
+             _row("fast arrival, terminal hold", runs["point_fast_hold"], wall["point_fast_hold"])]),
         "",
         "Steady error. The paper reports \"a slight steady state error, due to modelling inaccuracies\" in "
         "Figs. 4-6. With the exact model there is none to see: the feedback (22) with the exact model cancels "
@@ -232,8 +233,9 @@ def _summary_text(runs, wall, gains: Gains, params: AUVParams, hold_tol: float) 
         "",
         "Fast arrival: the vehicle starts 0.1 m short of the point, heading at it at 1 m/s. "
         "The law as printed must overshoot, and at the target |w| = 0, where q3r = angle(w) is undefined "
-        "and q3r' = (w x w')/|w|^2 blows up: the adaptive integrator cannot step across and the run "
-        "stops with a status (it never returns NaNs). The terminal hold reverses along the held axis instead.",
+        "and q3r' = (w x w')/|w|^2 blows up: the run stops with a status where it passes within the solver's "
+        "resolution of the target (REACHED; MAX_STEPS or SINGULAR where the integrator gives up first), and "
+        "never returns NaNs. The terminal hold reverses along the held axis instead.",
         "",
         _no_overshoot_text(runs["point"], gains),
         "",

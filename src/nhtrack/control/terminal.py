@@ -121,6 +121,7 @@ class TerminalHold(TerminalPolicy):
     tol: float = 1e-3
     release: float = 10.0
     requires_constant_reference: ClassVar[bool] = True
+    holds_target: ClassVar[bool] = True
     hot_guard = staticmethod(hold_terminal_guard)
     hot_jump = staticmethod(hold_terminal_jump)
 

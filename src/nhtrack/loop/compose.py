@@ -40,6 +40,7 @@ import numpy as np
 from ..backend import bind_used, digest, jit, rebind
 from ..errors import ParameterError
 from ..protocols import Controller, Plant, Reference, StartsFromMeasurement, TerminalPolicy, check
+from ..solvers.status import RESOLUTION
 from ..structs import compound, records
 from . import actuators, hot
 from .options import PlantOptions
@@ -49,7 +50,7 @@ __all__ = ["ClosedLoop", "compose", "Kernels"]
 _AUV_INPUTS = ("ubar1", "ubar2")
 #: the loop's hot functions (nhtrack.loop.hot), bound per composition
 _LOOP_FUNCTIONS = ("loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
-                   "loop_thrust_limit")
+                   "loop_thrust_limit", "loop_resolved")
 _UNICYCLE5 = 5
 
 
@@ -172,7 +173,9 @@ class ClosedLoop:
                      reference_eval=r.hot_eval, controller_law=c.hot_law, controller_initial=c.hot_initial,
                      controller_signals=c.hot_signals,
                      terminal_guard=terminal.hot_guard, terminal_jump=terminal.hot_jump,
-                     sense=_sense(p, noise), actuate=_actuate(p, lag, limits))
+                     sense=_sense(p, noise), actuate=_actuate(p, lag, limits),
+                     RESOLVES=bool(getattr(c, "singular_at_target", False) and r.is_constant
+                                   and not getattr(terminal, "holds_target", False)))
         object.__setattr__(self, "_names", names)
         for fn in _LOOP_FUNCTIONS:
             object.__setattr__(self, "_" + fn, bind_used(getattr(hot, fn), names))
@@ -183,12 +186,23 @@ class ClosedLoop:
     # -- sizes and names --------------------------------------------------------------------------
     @functools.cached_property
     def sizes(self) -> dict[str, int]:
-        return {k: v for k, v in self._names.items() if k.isupper()}
+        return {k: v for k, v in self._names.items() if k.isupper() and not isinstance(v, bool)}
 
     @functools.cached_property
     def n_state(self) -> int:
         s = self.sizes
         return s["NP"] + s["NC"] + s["NA"]
+
+    @property
+    def resolves(self) -> bool:
+        """Whether runs end, status ``REACHED``, at the target reached to the solver's resolution: the law
+        has no value at the target of this constant reference (:func:`nhtrack.loop.hot.loop_resolved`)."""
+        return self._names["RESOLVES"]
+
+    @property
+    def resolved(self):
+        """``resolved(t, y, a, resolution, atol) -> bool`` (:func:`nhtrack.loop.hot.loop_resolved`)."""
+        return self._loop_resolved
 
     @property
     def n_discrete(self) -> int:
@@ -329,7 +343,9 @@ class ClosedLoop:
                          NOUT=len(self.output_names), NU=s["NU"], COS_THETA=self._cos_theta(),
                          loop_unpack=self.Args.unpack, loop_rhs=self._loop_rhs, loop_guard=self._loop_guard, loop_jump=self._loop_jump,
                          loop_outputs=self._loop_outputs, loop_initial_cs=self._loop_initial_cs,
-                         loop_error_states=self._loop_error_states, loop_thrust_limit=self._loop_thrust_limit)
+                         loop_error_states=self._loop_error_states, loop_thrust_limit=self._loop_thrust_limit,
+                         loop_resolved=self._loop_resolved, RESOLVES=self.resolves,
+                         RESOLUTION=RESOLUTION["explicit"])
             cache[method] = Kernels(
                 jit(bind_used(engine.integrate, names)),
                 jit(bind_used(engine.integrate_batch, names), parallel=True),

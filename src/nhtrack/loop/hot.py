@@ -20,6 +20,10 @@ name                                        the component's hot function
 ``actuate(u, xa, p)``                       ``(applied u, xa')``: limits and lag
 =========================================  =============================================================
 
+and ``RESOLVES``, whether the loop's law has no value at its target (a constant reference, a law singular
+there, a terminal policy that does not hold it: :func:`loop_resolved`), with the integrator's
+``RESOLUTION`` (:data:`nhtrack.solvers.status.RESOLUTION`).
+
 and the sizes ``NP``, ``NC``, ``NA`` (plant, controller and actuator states;
 ``NM`` the measurement's;
 the loop state is ``y = (plant, controller, actuator)``), ``NU``, ``NPO``,
@@ -32,8 +36,13 @@ compiled, the engine's.
 """
 from __future__ import annotations
 
+from math import sqrt
+
 __all__ = ["loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
-           "loop_thrust_limit"]
+           "loop_thrust_limit", "loop_resolved", "EPS"]
+
+#: the spacing of doubles at 1.0
+EPS = 2.220446049250313e-16
 
 
 def loop_rhs(t, y, cs, a):
@@ -70,6 +79,24 @@ def loop_jump(t, y, cs, a):
     """The discrete state after a terminal event, from the measured state."""
     m = sense(t, plant_measure(y, a.plant), a.options)
     return terminal_jump(t, m, reference_eval(t, a.reference), cs, a.controller.terminal)
+
+
+def loop_resolved(t, y, a, resolution, atol):
+    """Whether the target is reached to within the solver's resolution (loops with ``RESOLVES`` only):
+    ``|e1| atol <= resolution EPS max(1, |y_r|)`` on the true position.
+
+    There the rounding of ``e1 = q - y_r`` (``EPS |y_r|``) is a share of ``|e1|`` that makes the
+    geometric law's heading reference angle(w) noise, and an adaptive solver that holds the yaw rate to
+    ``atol`` takes steps that shrink with ``|e1| atol``. ``resolution`` is the solver's constant (measured;
+    nhtrack.solvers.status.RESOLUTION)."""
+    if RESOLVES:
+        m = plant_measure(y, a.plant)
+        r = reference_eval(t, a.reference)
+        e1x = m[0] - r[0]
+        e1y = m[1] - r[1]
+        scale = max(1.0, max(abs(r[0]), abs(r[1])))
+        return sqrt(e1x * e1x + e1y * e1y) * atol <= resolution * EPS * scale
+    return False
 
 
 def loop_initial_cs(a):
@@ -118,5 +145,5 @@ def loop_outputs(t, y, cs, a, row):
 
 # These are compiled once and called by the stepper, not inlined at each of its call sites (the
 # stepper inlines loop_rhs at its one stage site, where the time goes).
-for _f in (loop_guard, loop_jump, loop_outputs):
+for _f in (loop_guard, loop_jump, loop_outputs, loop_resolved):
     _f.inline = False

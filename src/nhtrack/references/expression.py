@@ -289,17 +289,24 @@ class ExpressionReference(Reference):
             pass
         import sympy as sp
         symbols = [t, *(sp.Symbol(k, real=True) for k in self.params)]
-        for i, e in enumerate(e for order in self.derivatives for e in order):
+        def value(e, t_value: float) -> float:
             try:
-                v = float(sp.lambdify(symbols, e, modules="math")(0.0, *self.params.values()))
+                return float(sp.lambdify(symbols, e, modules="math")(t_value, *self.params.values()))
             except (ValueError, ZeroDivisionError, OverflowError, TypeError):
-                v = math.nan
-            if not math.isfinite(v):
+                return math.nan
+
+        for i, e in enumerate(e for order in self.derivatives for e in order):
+            if not math.isfinite(value(e, 0.0)):
                 axis, text = _AXES[i % 2], (self.x, self.y)[i % 2]
                 order = ("value", "first derivative", "second derivative", "third derivative")[i // 2]
-                raise ParameterError(f"reference expression {axis} = {_brief(text)}: its {order} is not finite at "
-                                     f"t = 0 ({_brief(str(e), 50)} there, in doubles); shift it (t -> t + 1), "
-                                     "scale it or change the formula")
+                where = f"{order} is not finite at t = 0 ({_brief(str(e), 50)} there, in doubles)"
+                if self.params and not any(math.isfinite(value(e, t1)) for t1 in (0.37, 1.0, 2.9)):
+                    values = ", ".join(f"{k} = {v:g}" for k, v in self.params.items())
+                    raise ParameterError(f"reference expression {axis} = {_brief(text)}: its {where}, nor at t = "
+                                         f"0.37, 1 or 2.9: with {values} it has no value; change the parameters "
+                                         "(--reference-param) or the formula")
+                raise ParameterError(f"reference expression {axis} = {_brief(text)}: its {where}; shift it "
+                                     "(t -> t + 1), scale it or change the formula")
         raise ParameterError(f"reference expression X(t) = {_brief(self.x)}, Y(t) = {_brief(self.y)} is not finite "
                              "at t = 0")
 

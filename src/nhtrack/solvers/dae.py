@@ -28,9 +28,9 @@ from scipy import optimize
 
 from ..errors import ParameterError, SimulationError
 from ..loop.options import PlantOptions
-from ..results import SimResult
+from ..results import SimResult, status_message
 from ..validate import is_real
-from .status import Status
+from .status import RESOLUTION, Status
 
 __all__ = ["IdasIntegrator", "run_dae", "require_casadi"]
 
@@ -71,6 +71,8 @@ class IdasIntegrator:
                 raise ParameterError(f"IdasIntegrator.{k} must be > 0 (got {v!r})")
 
     solves_dae: ClassVar[bool] = True
+    #: the constant of the resolution stop (:data:`nhtrack.solvers.status.RESOLUTION`)
+    resolution: ClassVar[float] = RESOLUTION["implicit"]
 
     def integrate(self, loop, x0, grid: np.ndarray, *, divergence_bound: float = 1e6, progress: bool = False,
                   meta: dict[str, Any] | None = None) -> SimResult:
@@ -184,6 +186,13 @@ def run_dae(loop, x0, grid: np.ndarray, integ: IdasIntegrator | None = None, *, 
             run.jump(te, xe)
             t, x, z = te, xe, ze
             continue
+        done = next((i for i in range(len(Xc)) if run.resolved(grid[k + i], Xc[i], integ)), None)
+        if done is not None:                           # a point's target reached to the solver's resolution
+            run.X[k:k + done + 1], Z[k:k + done + 1], run.CS[k:k + done + 1] = Xc[:done + 1], Zc[:done + 1], run.cs
+            k += done + 1
+            status, t_stop = Status.REACHED, float(grid[k - 1])
+            message = status_message(status, t_stop)
+            break
         run.X[k:j], Z[k:j], run.CS[k:j] = Xc, Zc, run.cs
         k, t, x, z = j, float(grid[j - 1]), Xc[-1], Zc[-1]
     run.k = k

@@ -9,7 +9,9 @@ the result, with every component inlined:
   parameters as a named tuple, :mod:`nhtrack.structs`), ``loop_rhs(t, y, cs, a)`` (a tuple),
   ``loop_guard(t, y, cs, a)``, ``loop_jump(t, y, cs, a)``,
   ``loop_initial_cs(a)``, ``loop_error_states(a)``, ``loop_outputs(t, y, cs, a, row)``,
-  and its sizes ``NY`` (states), ``NCS`` (discrete controller state), ``NOUT``;
+  ``loop_resolved(t, y, a, resolution, atol)`` with ``RESOLVES`` and ``RESOLUTION`` (a run of a law that
+  has no value at its target ends, ``REACHED``, at the first step where the target is reached to the
+  solver's resolution), and its sizes ``NY`` (states), ``NCS`` (discrete controller state), ``NOUT``;
 * the method (:meth:`nhtrack.solvers.tableaux.Tableau.constants`):
   ``TAB_A``, ``TAB_B``, ``TAB_C``, ``TAB_E`` ... as compile-time constants.
 
@@ -35,7 +37,7 @@ import numpy as np
 from numba import prange
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from .status import DIVERGED, FAILED, MAX_STEPS, OK, SINGULAR
+from .status import DIVERGED, FAILED, MAX_STEPS, OK, REACHED, SINGULAR
 
 __all__ = ["integrate", "integrate_batch", "outputs", "INFO_FIELDS", "METRIC_COLUMNS", "COS_NEAR_PI",
            "metrics_batch"]
@@ -350,6 +352,9 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
                     X[k, i] = y[i] + h * acc
             store_cs(CS, k, cs)
             k += 1
+        if RESOLVES and loop_resolved(t_new, yn, a, RESOLUTION, atol):    # a point reached to the resolution
+            status, t_stop = REACHED, t_new
+            break
         g_old = g_new
         t = t_new
         for i in range(NY):
@@ -457,7 +462,7 @@ def run_metrics(X, CS, n, status, grid, rec, t_transient, tol, out):
     out[6] = vis
     settled = n > 0 and last_above < n - 1
     out[7] = grid[last_above + 1] if settled else np.nan
-    out[8] = 1.0 if (settled and status == OK and n == grid.size) else 0.0
+    out[8] = 1.0 if (settled and ((status == OK and n == grid.size) or status == REACHED)) else 0.0
     out[9] = iae
     out[10] = ise
     out[11] = itae

@@ -24,9 +24,9 @@ import numpy as np
 from scipy import integrate, optimize
 
 from ..errors import InvalidReferenceError, ParameterError
-from ..results import SimResult
+from ..results import SimResult, status_message
 from ..validate import integer, is_real
-from .status import Status
+from .status import RESOLUTION, Status
 
 __all__ = ["ScipyIntegrator", "run_scipy", "SimulationInterrupted", "DEFAULT_MAX_STEPS", "PROGRESS_DELAY"]
 
@@ -36,6 +36,7 @@ DEFAULT_MAX_STEPS = 150_000
 #: seconds a run takes before its progress bar shows
 PROGRESS_DELAY = 2.0
 
+_IMPLICIT = ("Radau", "BDF", "LSODA")
 _SOLVERS = {"RK23": integrate.RK23, "RK45": integrate.RK45, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
 
@@ -80,6 +81,11 @@ class ScipyIntegrator:
         integer("ScipyIntegrator", "max_steps", self.max_steps)
 
     solves_dae: ClassVar[bool] = False
+
+    @property
+    def resolution(self) -> float:
+        """The constant of the resolution stop (:data:`nhtrack.solvers.status.RESOLUTION`) of this method."""
+        return RESOLUTION["implicit" if self.method in _IMPLICIT else "explicit"]
 
     def integrate(self, loop, x0, grid: np.ndarray, *, divergence_bound: float = 1e6, progress: bool = False,
                   meta: dict[str, Any] | None = None) -> SimResult:
@@ -130,6 +136,12 @@ class _Run:
         if not np.all(np.isfinite(d)):
             raise FloatingPointError(f"a non-finite derivative at t={t:.6g}")
         return d
+
+    def resolved(self, t, y, integrator) -> bool:
+        """The target of a point reached to this solver's resolution, where the law has no value
+        (:func:`nhtrack.loop.hot.loop_resolved`)."""
+        return self.loop.resolves and bool(self.loop.resolved(t, list(y), self.a, integrator.resolution,
+                                                              integrator.atol))
 
     def guard(self, t, y) -> float:
         return self.fns.guard(t, list(y), self.cs, self.a)
@@ -191,6 +203,8 @@ class _Run:
             g_old = g_new
             self.fill(solver.t, dense)
             self.t = solver.t
+            if self.resolved(solver.t, y_new, integrator):
+                return Status.REACHED, status_message(Status.REACHED, solver.t), solver.t
             if solver.status == "finished":
                 break
             if self.n_steps >= integrator.max_steps:

@@ -26,7 +26,7 @@ from typing import Any
 
 import sympy as sp
 
-from .simplify import is_zero
+from .simplify import is_zero, seeded
 
 __all__ = ["IntegrabilityReport", "lie_bracket", "wedge_test", "involutivity_test", "integrability",
            "jacobian_symmetry_test", "kernel_basis_symbolic", "involutive_closure_rank"]
@@ -65,6 +65,7 @@ def lie_bracket(X, Y, q) -> sp.Matrix:
     return (Y.jacobian(qv) * X - X.jacobian(qv) * Y).applyfunc(sp.simplify)
 
 
+@seeded
 def wedge_test(A, q) -> IntegrabilityReport:
     """Frobenius for one 1-form: integrable iff every component of ``A ^ dA`` vanishes.
 
@@ -84,6 +85,7 @@ def wedge_test(A, q) -> IntegrabilityReport:
     return IntegrabilityReport(True, "A^dA", None, "A^dA = 0")
 
 
+@seeded
 def kernel_basis_symbolic(A) -> list[sp.Matrix]:
     """A basis of ker A(q) with denominators cleared, so its entries stay bounded.
 
@@ -114,6 +116,7 @@ def _in_span(basis: sp.Matrix, vec: sp.Matrix) -> bool:
     return basis.row_join(vec).rank(simplify=True) == basis.rank(simplify=True)
 
 
+@seeded
 def involutivity_test(A, q, G=None) -> IntegrabilityReport:
     """Frobenius in general: ``ker A`` is integrable iff it is involutive.
 
@@ -167,6 +170,7 @@ def involutive_closure_rank(fields, q, max_depth: int = 4) -> int:
     return r
 
 
+@seeded
 def integrability(A, q, G=None) -> IntegrabilityReport:
     """The proper test: ``A ^ dA`` for one form, involutivity of ``ker A`` otherwise.
 

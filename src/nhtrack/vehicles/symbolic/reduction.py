@@ -31,7 +31,7 @@ from typing import Any
 import sympy as sp
 
 from .integrability import IntegrabilityReport, integrability, kernel_basis_symbolic
-from .simplify import is_zero, tidy
+from .simplify import is_zero, seeded, tidy
 from .system import NonholonomicSystem, SystemError_
 
 __all__ = ["ReducedModel", "reduce", "orthonormalize"]
@@ -114,11 +114,33 @@ class ReducedModel:
                            for k, v in self.objects().items())
 
     def latex(self) -> str:
-        """LaTeX rendering of :meth:`objects` (one ``% name`` line before each)."""
-        return "\n".join(f"% {k}\n{v if isinstance(v, str) else sp.latex(v)}"
-                         for k, v in self.objects().items())
+        """LaTeX rendering of :meth:`objects` (one ``% name`` line before each; a verdict in words is a
+        comment too), with the time derivatives as dots: ``\\dot{q}_{1}``, ``\\ddot{\\theta}``."""
+        def render(v: Any) -> str:
+            if isinstance(v, str):
+                return "% " + v
+            return sp.latex(v, symbol_names={x: _latex_name(x.name) for x in v.free_symbols
+                                             if isinstance(x, sp.Symbol)})
+        return "\n".join(f"% {k}\n{render(v)}" for k, v in self.objects().items())
 
 
+_DERIVATIVES = (("_ddot", r"\ddot"), ("_dot", r"\dot"), ("''", r"\ddot"), ("'", r"\dot"))
+
+
+def _latex_name(name: str) -> str:
+    """A symbol's LaTeX, a derivative (``x_dot``, ``q1_ddot``, ``v1'``) with its dots over the base:
+    ``\\dot{x}``, ``\\ddot{q}_{1}``, ``\\dot{v}_{1}``."""
+    for suffix, accent in _DERIVATIVES:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            base = name[: -len(suffix)]
+            stem = base.rstrip("0123456789")
+            digits = base[len(stem):]
+            head = f"{accent}{{{sp.latex(sp.Symbol(stem or base))}}}"
+            return f"{head}_{{{digits}}}" if digits and stem else head
+    return sp.latex(sp.Symbol(name))
+
+
+@seeded
 def reduce(system: NonholonomicSystem, G: Any = None, *, orthonormal: bool = True,
            check_integrability: bool = True) -> ReducedModel:
     """Derive the reduced model of ``system`` (Section 4, general G).

@@ -1,11 +1,45 @@
-"""Simplification helpers shared by the toolkit's modules (no toolkit imports: no circle)."""
+"""Simplification helpers shared by the toolkit's modules (no toolkit imports: no circle).
+
+SymPy's factorisation (reached from ``trigsimp`` and ``simplify``) draws random evaluation points from
+the module-wide generator of :mod:`sympy.core.random`; an unlucky draw made ``nhtrack derive exact`` run for
+minutes in about one run in ten. :func:`deterministic` seeds that generator for the length of a
+derivation (and restores it after), so a derivation takes the same path, and the same time, every run.
+"""
 from __future__ import annotations
 
-from typing import Any
+import contextlib
+import functools
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
 
 import sympy as sp
+import sympy.core.random as sympy_random
 
-__all__ = ["is_zero", "tidy"]
+__all__ = ["is_zero", "tidy", "deterministic", "seeded", "SEED"]
+
+#: the seed of SymPy's generator during a derivation
+SEED = 20240101
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+@contextlib.contextmanager
+def deterministic(seed: int = SEED) -> Iterator[None]:
+    """SymPy's random generator seeded for the block (its state before restored after)."""
+    state = sympy_random.rng.getstate()
+    sympy_random.seed(seed)
+    try:
+        yield
+    finally:
+        sympy_random.rng.setstate(state)
+
+
+def seeded(func: _F) -> _F:
+    """``func`` run under :func:`deterministic` (a derivation's entry point)."""
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with deterministic():
+            return func(*args, **kwargs)
+    return wrapper  # type: ignore[return-value]
 
 
 def is_zero(expr: Any) -> bool:

@@ -25,7 +25,7 @@ from typing import Any
 import sympy as sp
 
 from ...errors import ParameterError
-from .simplify import is_zero, tidy
+from .simplify import is_zero, seeded, tidy
 
 __all__ = ["NonholonomicSystem", "SystemError_"]
 
@@ -129,6 +129,7 @@ class NonholonomicSystem:
         return cls(q, sp.Matrix(rows), qd=qd, **kw)
 
     @classmethod
+    @seeded
     def from_body_frame(cls, q, R, f, A, B, *, eta=None, **kw) -> NonholonomicSystem:
         """Convert the body-frame form (6) to form (1), as in (11)-(14).
 
@@ -166,6 +167,7 @@ class NonholonomicSystem:
     def m(self) -> int:
         return self.C.cols
 
+    @seeded
     def validate(self) -> NonholonomicSystem:
         """Check dimensions, that A and C depend on q only, and that the A_j are independent.
 

@@ -1,0 +1,299 @@
+"""Faults while a command writes its files: after a SIGKILL at any step, a Ctrl-C or a full disk, the files
+of one run are all old or all new, and the sidecar describes the CSV beside it.
+
+Each command that writes more than one file (``simulate`` with its sidecar, ``--save-config`` and
+``--animate``; ``compare``; ``reproduce``; ``study --plot``) runs in a child process with
+``NHTRACK_FAULT=POINT:ACTION`` (:func:`nhtrack.fileio.fault_point`): ``stage-N`` is the N-th file's first
+write, ``journal`` the commit point, ``rename-N`` the N-th rename, ``renamed`` the end of the renames;
+ACTION is ``kill`` (SIGKILL), ``interrupt`` (Ctrl-C) or ``enospc`` (a full disk). A few runs are also
+killed from outside at a time into the run. Then the folder is recovered as the next run would
+(:func:`nhtrack.fileio.recover`), and the set is compared with the old files.
+"""
+import contextlib
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from nhtrack.fileio import JOURNAL_PREFIX, TEMP_PREFIX, OutputSet, recover
+
+OLD = b"old file of an earlier run\n"
+
+
+#: marks the processes a test starts, and their children (found by it in /proc after a kill)
+TAG = f"nhtrack-test-{os.getpid()}"
+
+
+def nhtrack(argv, fault=None, cwd=None, timeout=240, kill_after=None):
+    """``python -m nhtrack ARGV`` with the fault; its return code and stderr. ``kill_after`` [s]: SIGKILL it
+    from outside then (its own process only: its workers must end by themselves)."""
+    env = dict(os.environ, NHTRACK_FAULT=fault or "", NHTRACK_TEST_TAG=TAG, PYTHONWARNINGS="ignore")
+    p = subprocess.Popen([sys.executable, "-m", "nhtrack", *argv], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    if kill_after is not None:
+        time.sleep(kill_after)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(p.pid, signal.SIGKILL)
+    _, err = p.communicate(timeout=timeout)
+    return p.returncode, err
+
+
+def tagged_processes() -> list[int]:
+    """The live processes that carry this test's tag in their environment (a worker left behind)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            with contextlib.suppress(OSError):
+                if f"NHTRACK_TEST_TAG={TAG}".encode() in (d / "environ").read_bytes().split(b"\0"):
+                    found.append(int(d.name))
+    return found
+
+
+def wait_for_no_workers(seconds=10.0) -> list[int]:
+    end = time.monotonic() + seconds
+    while (left := tagged_processes()) and time.monotonic() < end:
+        time.sleep(0.2)
+    return left
+
+
+def plant_old(paths):
+    for p in paths:
+        p.write_bytes(OLD)
+
+
+def state(paths, folder):
+    """'old', 'new' or a description of a mixed set, after the folder is recovered as the next run would."""
+    recover(folder)
+    old = [p.read_bytes() == OLD if p.exists() else False for p in paths]
+    new = [p.exists() and p.read_bytes() != OLD for p in paths]
+    assert not list(folder.glob(JOURNAL_PREFIX + "*")), "a journal left after recovery"
+    if all(old):
+        return "old"
+    if all(new):
+        return "new"
+    return "mixed: " + ", ".join(f"{p.name}={'old' if o else 'new' if n else 'absent'}"
+                                 for p, o, n in zip(paths, old, new))
+
+
+def no_temporaries(folder):
+    return [p.name for p in folder.rglob(TEMP_PREFIX + "*")]
+
+
+# -- simulate: the CSV, its sidecar, --save-config and --animate -------------------------------------------
+def simulate_argv(d):
+    return ["simulate", "--scenario", "circle", "--t-final", "2", "--out", str(d / "run.csv"), "--save-config",
+            str(d / "run.toml"), "--animate", str(d / "run.gif"), "--fps", "10", "--no-progress"]
+
+
+def simulate_files(d):
+    return [d / "run.csv", d / "run.csv.toml", d / "run.toml", d / "run.gif"]
+
+
+@pytest.mark.parametrize("fault, expect", [
+    ("stage-1:kill", "old"), ("stage-2:kill", "old"), ("stage-4:kill", "old"),     # the first write of each
+    ("journal:kill", "new"), ("rename-2:kill", "new"), ("renamed:kill", "new"),
+    ("stage-3:interrupt", "old"), ("rename-1:interrupt", "new"), ("stage-2:enospc", "old")])
+def test_simulate_set_is_all_old_or_all_new(tmp_path, fault, expect):
+    files = simulate_files(tmp_path)
+    plant_old(files)
+    code, err = nhtrack(simulate_argv(tmp_path), fault)
+    action = fault.split(":")[1]
+    assert code == {"kill": -signal.SIGKILL, "interrupt": 130, "enospc": 2}[action], err
+    if action != "kill":
+        assert err.strip().count("\n") == 0 and "Traceback" not in err, err
+    assert state(files, tmp_path) == expect
+    if expect == "new":                                  # the sidecar names the CSV's run
+        sidecar = (tmp_path / "run.csv.toml").read_text()
+        rows = sum(1 for _ in (tmp_path / "run.csv").open()) - 1
+        assert f"rows = {rows}\n" in sidecar
+    rerun, err = nhtrack(simulate_argv(tmp_path))          # the next run cleans what the killed one left
+    assert rerun == 0, err
+    assert no_temporaries(tmp_path) == [] and state(files, tmp_path) == "new"
+
+
+@pytest.mark.parametrize("share", [0.35, 0.8])
+def test_simulate_killed_from_outside_mid_run(tmp_path, share):
+    """Killed at a time into the run (the integration, the drawing or the writing): all old or all new."""
+    files = simulate_files(tmp_path)
+    t0 = time.perf_counter()
+    assert nhtrack(simulate_argv(tmp_path))[0] == 0
+    wall = time.perf_counter() - t0
+    plant_old(files)
+    nhtrack(simulate_argv(tmp_path), kill_after=share * wall)
+    assert state(files, tmp_path) in ("old", "new")
+
+
+def test_simulate_on_a_full_disk_keeps_the_old_csv_and_its_sidecar(tmp_path):
+    """A real full disk: a 64 KiB tmpfs holding an old run.csv and run.csv.toml (root only)."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root); the injected ENOSPC above covers the case")
+    try:
+        files = [disk / "run.csv", disk / "run.csv.toml"]
+        plant_old(files)
+        code, err = nhtrack(["simulate", "--scenario", "circle", "--t-final", "20", "--out", str(disk / "run.csv"),
+                             "--no-progress"])
+        assert code == 2 and "run.csv" in err and "No space left" in err and err.count("\n") == 1, err
+        assert state(files, disk) == "old" and no_temporaries(disk) == []
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
+
+
+# -- compare, reproduce, study ------------------------------------------------------------------------
+COMPARE_FILES = ("compare.md", "compare.csv", "compare_paths.png", "compare_error.png", "compare_thrust.png")
+
+
+@pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), ("rename-3:kill", "new"),
+                                           ("stage-2:interrupt", "old"), ("stage-5:enospc", "old")])
+def test_compare_set_is_all_old_or_all_new(tmp_path, fault, expect):
+    out = tmp_path / "cmp"
+    out.mkdir()
+    files = [out / n for n in COMPARE_FILES]
+    plant_old(files)
+    code, err = nhtrack(["compare", "--controllers", "geometric,kanayama", "--scenarios", "circle", "--mc-runs", "4",
+                         "--workers", "2", "--no-progress", "--out", str(out)], fault)
+    action = fault.split(":")[1]
+    assert code == {"kill": -signal.SIGKILL, "interrupt": 130, "enospc": 2}[action], err
+    if action != "kill":
+        assert err.strip().count("\n") == 0 and "Traceback" not in err, err
+    assert state(files, out) == expect
+    assert wait_for_no_workers() == []                    # the workers and the resource tracker ended too
+
+
+def test_compare_killed_from_outside_leaves_no_worker(tmp_path):
+    """SIGKILL of compare itself, its two workers busy: they end with it (within a few seconds)."""
+    code, _ = nhtrack(["compare", "--controllers", "geometric,kanayama", "--scenarios", "circle", "--mc-runs", "4",
+                       "--workers", "2", "--no-progress", "--out", str(tmp_path / "cmp")], kill_after=6.0)
+    assert code == -signal.SIGKILL
+    assert wait_for_no_workers() == []
+
+
+REPRODUCE_FILES = ("fig1_configuration_point.png", "summary.md")
+
+
+@pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), ("rename-4:kill", "new"),
+                                           ("stage-8:enospc", "old")])
+def test_reproduce_set_is_all_old_or_all_new(tmp_path, fault, expect):
+    out = tmp_path / "figs"
+    assert nhtrack(["reproduce", "--out", str(out)])[0] == 0
+    files = sorted(p for p in out.iterdir() if not p.name.startswith("."))
+    assert len(files) >= 8
+    plant_old(files)
+    code, err = nhtrack(["reproduce", "--out", str(out)], fault)
+    assert code == (-signal.SIGKILL if fault.endswith("kill") else 2), err
+    assert state(files, out) == expect
+
+
+STUDY = """[study]
+name = "s"
+n = 40
+chunk = 20
+t_final = 6.0
+dt_out = 0.1
+t_transient = 3.0
+[scenario]
+reference = "circle"
+[vary]
+"x0.q3" = { range = [-1.0, 1.0] }
+[[plot]]
+type = "histogram"
+metric = "rms_e1"
+file = "s_hist.png"
+[[plot]]
+type = "line"
+x = "x0.q3"
+metric = "rms_e1"
+file = "s_line.png"
+"""
+
+
+@pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), ("stage-2:kill", "old"),
+                                           ("rename-2:kill", "new"), ("stage-3:enospc", "old"),
+                                           ("stage-2:interrupt", "old")])
+def test_study_results_and_figures_are_one_set(tmp_path, fault, expect):
+    spec = tmp_path / "s.toml"
+    spec.write_text(STUDY)
+    argv = ["study", str(spec), "--out", str(tmp_path / "s.parquet"), "--plot", "--no-progress"]
+    assert nhtrack(argv)[0] == 0
+    files = [tmp_path / "s.parquet", tmp_path / "s_hist.png", tmp_path / "s_line.png"]
+    (tmp_path / "s.parquet").unlink()                     # a study to run again, beside old figures
+    plant_old(files)
+    (tmp_path / "s.parquet").unlink()
+    code, err = nhtrack(argv, fault)
+    action = fault.split(":")[1]
+    assert code == {"kill": -signal.SIGKILL, "interrupt": 130, "enospc": 2}[action], err
+    if action != "kill":
+        assert err.strip().count("\n") == 0 and "Traceback" not in err, err
+    recover(tmp_path)
+    figures_old = [p.read_bytes() == OLD for p in files[1:]]
+    if expect == "old":                                   # no results yet, the old figures as they were
+        assert not files[0].exists() and all(figures_old)
+    else:
+        assert files[0].exists() and not any(figures_old)
+    assert nhtrack(argv)[0] == 0                          # and the study resumes from its chunks
+    assert not any(p.read_bytes() == OLD for p in files[1:])
+
+
+# -- the output set itself --------------------------------------------------------------------------------
+def test_a_set_left_without_commit_changes_nothing(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    plant_old([a, b])
+    with pytest.raises(KeyboardInterrupt), OutputSet() as files:
+        files.write(a, b"new")
+        raise KeyboardInterrupt
+    assert a.read_bytes() == b.read_bytes() == OLD and sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]
+
+
+def test_a_commit_replaces_removes_and_leaves_no_journal(tmp_path):
+    a, b, gone = tmp_path / "a", tmp_path / "sub" / "b", tmp_path / "gone"
+    b.parent.mkdir()
+    plant_old([a, b, gone])
+    with OutputSet() as files:
+        files.write(a, b"A")
+        files.write(b, "B")
+        files.remove(gone)
+        files.commit()
+    assert a.read_bytes() == b"A" and b.read_bytes() == b"B" and not gone.exists()
+    assert not list(tmp_path.rglob(".nhtrack-*"))
+
+
+def test_recover_completes_a_journal_and_is_idempotent(tmp_path):
+    """A process killed between two renames of its set: the next recovery finishes the set, once."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    plant_old([a, b])
+    code = subprocess.run([sys.executable, "-c", "import sys; from nhtrack.fileio import OutputSet\n"
+                           "with OutputSet() as f:\n    f.write(sys.argv[1], b'A'); f.write(sys.argv[2], b'B')\n"
+                           "    f.commit()", str(a), str(b)], env=dict(os.environ, NHTRACK_FAULT="rename-2:kill"),
+                          capture_output=True).returncode
+    assert code == -signal.SIGKILL
+    assert a.read_bytes() == b"A" and b.read_bytes() == OLD                  # a mixed set, with its journal
+    assert len(list(tmp_path.glob(JOURNAL_PREFIX + "*"))) == 1
+    assert recover(tmp_path) == 1 and b.read_bytes() == b"B" and recover(tmp_path) == 0
+    assert not list(tmp_path.glob(".nhtrack-*"))
+
+
+def test_staging_a_device_or_a_missing_folder_is_refused_by_the_users_path(tmp_path):
+    from nhtrack.errors import ParameterError
+    with OutputSet() as files:
+        for target, says in (("/dev/full", "character device"), (tmp_path / "no" / "x", "does not exist"),
+                             (tmp_path, "is a directory")):
+            with pytest.raises(ParameterError, match=says) as e:
+                files.stage(target)
+            assert str(target) in str(e.value) and TEMP_PREFIX not in str(e.value)
+
+
+def test_a_full_disk_while_staging_names_the_users_file(tmp_path, monkeypatch):
+    from nhtrack.errors import OutputError
+    monkeypatch.setenv("NHTRACK_FAULT", "stage-1:enospc")
+    import nhtrack.fileio as fileio
+    monkeypatch.setattr(fileio, "_FIRED", set())
+    with pytest.raises(OutputError) as e, OutputSet() as files:
+        files.write(tmp_path / "x.csv", b"1")
+    assert e.value.errno == errno.ENOSPC and e.value.filename == str(tmp_path / "x.csv")
+    assert isinstance(e.value, OSError) and list(tmp_path.iterdir()) == []
