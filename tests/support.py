@@ -1,4 +1,6 @@
 """Helpers shared by the test files (not tests themselves)."""
+import contextlib
+import io
 import os
 import pickle
 import resource
@@ -108,12 +110,24 @@ class Raised(Exception):
             name, message, value_error, runtime_error, mro)
 
 
+def _preloaded():
+    """The CLI and the modules its commands import when they run, imported here, in the parent: a forked
+    entry then starts in milliseconds instead of importing them again (a second each)."""
+    import importlib
+    for name in ("nhtrack.app.cli", "nhtrack.app.compare", "nhtrack.app.animate", "nhtrack.app.reproduce",
+                 "nhtrack.studies.runner", "nhtrack.studies.spec", "nhtrack.vehicles.symbolic.examples",
+                 "nhtrack.vehicles.symbolic.reduction", "sympy", "pyarrow.parquet"):
+        with contextlib.suppress(ImportError):
+            importlib.import_module(name)
+    from nhtrack.app.cli import main
+    return main
+
+
 def main_capped(argv: list[str]) -> tuple[int, str, str]:
     """``nhtrack.app.cli.main(argv)`` under :func:`capped`: ``(exit code, stdout, stderr)``."""
+    main = _preloaded()
+
     def run():
-        import contextlib
-        import io
-        from nhtrack.app.cli import main
         out, err = io.StringIO(), io.StringIO()
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             rc = main(list(argv))

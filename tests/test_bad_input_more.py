@@ -38,7 +38,9 @@ FILES = {
     "params_ctl.toml": "[controller]\neps = 0.2\n",
 }
 for field in ("m", "l", "Izz", "X_udot", "N_rdot", "D_u", "D_r"):
-    for tag, value in (("zero", "0.0"), ("text", '"3"'), ("bool", "true"), ("nan", "nan"), ("inf", "inf")):
+    # zero is a legal added mass or drag; a mass, a length and an inertia must be positive
+    bad = (("zero", "0.0"),) if field in ("m", "l", "Izz") else (("neg_huge", "-1e300"),)
+    for tag, value in (*bad, ("text", '"3"'), ("bool", "true"), ("nan", "nan"), ("inf", "inf")):
         FILES[f"p_{field}_{tag}.toml"] = f"{field} = {value}\n"
 FILES["p_unknown.toml"] = "mass = 3.0\n"
 FILES["p_drag.toml"] = 'drag_sign = "up"\n'
@@ -166,7 +168,9 @@ STUDIES = [
     ("st_plot_type", _S + '[[plot]]\ntype = "pie"', "pie"),
     ("st_plot_metric", _S + '[[plot]]\ntype = "histogram"\nmetric = "speed"', "speed"),
     ("st_plot_x", _S + '[[plot]]\ntype = "line"\nx = "x0.q7"', "x0.q7"),
-    ("st_plot_file", _S + '[[plot]]\ntype = "histogram"\nmetric = "rms_e1"\nfile = "../up.png"', "file"),
+    ("st_plot_file", _S + '[[plot]]\ntype = "histogram"\nmetric = "rms_e1"\nfile = "../up.png"', "plain file name"),
+    ("st_plot_suffix", _S + '[[plot]]\ntype = "histogram"\nmetric = "rms_e1"\nfile = "up.txt"', ".png"),
+    ("st_plot_agg", _S + '[[plot]]\ntype = "histogram"\nmetric = "rms_e1"\nagg = "mode"', "mode"),
     ("st_tol", _S + "tol = 0.0", "tol"),
     ("st_transient", _S + "t_transient = 10.0", "t_transient"),
     ("st_dt_out", _S + "dt_out = 0.0", "dt_out"),
@@ -196,13 +200,19 @@ def workdir(tmp_path, monkeypatch):
     return tmp_path
 
 
+def _fingerprint(path):
+    """A file's bytes; for the sparse giants, their size and modification time (read them: 300 MiB)."""
+    st = path.stat()
+    return (st.st_size, st.st_mtime_ns) if st.st_size > (1 << 20) else path.read_bytes()
+
+
 def _names(d):
     return sorted(p.name for p in d.iterdir())
 
 
 def refused(workdir, argv, needle, code=2, keep=()):
     """``argv`` exits with ``code`` and one line naming ``needle``, no traceback, every file as it was."""
-    before = {n: (workdir / n).read_bytes() for n in _names(workdir) if (workdir / n).is_file() and n != "fifo"}
+    before = {n: _fingerprint(workdir / n) for n in _names(workdir) if (workdir / n).is_file() and n != "fifo"}
     rc, _, err = main_capped(argv)
     assert rc == code, err
     assert err.startswith("nhtrack: error:") and err.count("\n") == 1, err
@@ -210,7 +220,7 @@ def refused(workdir, argv, needle, code=2, keep=()):
     after = _names(workdir)
     assert after == sorted([*before, "fifo"]), f"new files: {sorted(set(after) - set(before) - {'fifo'})}"
     for n, data in before.items():
-        assert (workdir / n).read_bytes() == data, f"{n} changed"
+        assert _fingerprint(workdir / n) == data, f"{n} changed"
 
 
 # -- files that are not what they seem, on every option that reads one ----------------------------------
@@ -232,7 +242,7 @@ FILE_CASES += [(f"animate {f}", ["animate", f, "--out", "a.gif"], says)
                for f, says in [("/dev/zero", "character device"), ("/dev/urandom", "character device"),
                                ("fifo", "FIFO"), (".", "directory"), ("missing.csv", "does not exist"),
                                ("sparse.csv", "limit of 256 MiB"), ("binary.csv", "not a text CSV"),
-                               ("empty.csv", "is empty"), ("one_row.csv", "2 rows"), ("nan.csv", "non-finite"),
+                               ("empty.csv", "is empty"), ("one_row.csv", "at least 2"), ("nan.csv", "non-finite"),
                                ("back.csv", "increasing"), ("cols.csv", "no column 'q1'"),
                                ("ragged.csv", "line 3"), ("words.csv", "'zero'")]]
 
@@ -313,16 +323,16 @@ def test_files_with_bad_content_name_the_key(workdir, argv, needle):
 
 # -- formulas and their parameters -------------------------------------------------------------------------
 FORMULAS = [
-    ("t", "one formula"), ("t; 0; 1", "two formulas"), ("; 0", "X"), ("__import__('os'); 0", "__import__"),
-    ("t.real; 0", "attribute"), ("(lambda x: x)(t); 0", "lambda"), ("[t for t in t]; 0", "comprehension"),
-    ("(y := t); 0", ":="), ("f'{t}'; 0", "string"), ("'t'; 0", "string"), ("speed*t; 0", "speed"),
-    ("gamma(t); 0", "gamma"), ("sin(t, 2); 0", "sin"), ("sin(x=t); 0", "keyword"), ("1/t; 0", "not finite"),
+    ("t", "two formulas"), ("t; 0; 1", "two formulas"), ("; 0", "X"), ("__import__('os'); 0", "__import__"),
+    ("t.real; 0", "an attribute"), ("(lambda x: x)(t); 0", "lambda"), ("[t for t in t]; 0", "a comprehension"),
+    ("(y := t); 0", ":="), ("f'{t}'; 0", "an f-string"), ("'t'; 0", "a string"), ("speed*t; 0", "speed"),
+    ("gamma(t); 0", "gamma"), ("sin(t, 2); 0", "sin"), ("sin(x=t); 0", "no keyword argument"), ("1/t; 0", "not finite"),
     ("log(t); 0", "not finite"), ("sqrt(t); 0", "shift it"), ("sqrt(t**2); 0", "smooth"), ("abs(t); 0", "abs"),
     ("9**9**9; 0", "9"), ("exp(exp(exp(100))); 0", "not finite"), ("t" + " + t" * 1200 + "; 0", "2000"),
-    ("sin(" * 25 + "t" + ")" * 25 + "; 0", "20 deep"), ("t if t else 1; 0", "if"), ("t > 1; 0", "compar"),
-    ("t and 1; 0", "and"), ("t[0]; 0", "subscript"), ("{t}; 0", "set"), ("1e999; 0", "finite"),
-    ("pi(); 0", "pi"), ("t ^^ 2; 0", "not a formula"), ("t @ t; 0", "@"), ("t // 2; 0", "//"),
-    ("t % 2; 0", "%"), ("-; 0", "not a formula"),
+    ("sin(" * 25 + "t" + ")" * 25 + "; 0", "20 deep"), ("t if t else 1; 0", "if"), ("t > 1; 0", "a comparison"),
+    ("t and 1; 0", "and"), ("t[0]; 0", "a subscript"), ("{t}; 0", "a set"), ("1e999; 0", "finite"),
+    ("pi(); 0", "pi"), ("t ^^ 2; 0", "does not parse"), ("t @ t; 0", "MatMult"), ("t // 2; 0", "FloorDiv"),
+    ("t % 2; 0", "Mod"), ("-; 0", "does not parse"),
 ]
 EXPR_CASES = [(f"--reference-expr {f[:30]!r}", ["simulate", "--reference-expr", f, "--out", "keep.csv"], needle)
               for f, needle in FORMULAS]
@@ -455,7 +465,7 @@ API = [
     ("PlantOptions u_max 0", lambda: PlantOptions(u_max=0.0), "u_max"),
     ("PlantOptions current 1", lambda: PlantOptions(current=(1.0,)), "current"),
     ("expression unknown name", lambda: ExpressionReference("speed*t", "0"), "speed"),
-    ("expression attribute", lambda: ExpressionReference("t.real", "0"), "attribute"),
+    ("expression attribute", lambda: ExpressionReference("t.real", "0"), "an attribute"),
     ("expression param a=0", lambda: ExpressionReference("1/a*t", "0", params={"a": 0.0}), "change the parameters"),
     ("expression with_params unknown", lambda: ExpressionReference("a*t", "0", params={"a": 1.0}).with_params(b=1),
      "b"),

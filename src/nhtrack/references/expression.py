@@ -71,6 +71,24 @@ def _known(params) -> str:
     return f"it knows {names} and the functions {', '.join(FUNCTIONS)}"
 
 
+#: what a refused piece of syntax is, in words (the message names it)
+_KINDS = {ast.Attribute: "an attribute", ast.Subscript: "a subscript", ast.ListComp: "a comprehension",
+          ast.SetComp: "a comprehension", ast.DictComp: "a comprehension", ast.GeneratorExp: "a comprehension",
+          ast.JoinedStr: "an f-string", ast.Compare: "a comparison", ast.BoolOp: "and / or",
+          ast.IfExp: "an if-expression", ast.Lambda: "a lambda", ast.NamedExpr: "an assignment :=",
+          ast.Set: "a set", ast.List: "a list", ast.Tuple: "a tuple", ast.Dict: "a dict", ast.Starred: "a star",
+          ast.Await: "await", ast.Yield: "yield", ast.YieldFrom: "yield"}
+
+
+def _what(node: ast.AST) -> str:
+    """A refused node in words: ``an attribute``, ``a string``, or the operator's name."""
+    if isinstance(node, ast.Constant):
+        return f"a {type(node.value).__name__.replace('str', 'string')} constant"
+    if isinstance(node, (ast.BinOp, ast.UnaryOp)):
+        return f"the operator {type(node.op).__name__}"
+    return _KINDS.get(type(node), type(node).__name__)
+
+
 class _Formula:
     """SymPy from a Python syntax tree, node by node; anything not listed is refused."""
 
@@ -107,8 +125,8 @@ class _Formula:
             return self.binary[type(node.op)](self(node.left), self(node.right))
         if isinstance(node, ast.Call):
             return self.nested(node, lambda: self.call(node))
-        raise self.fail(f"{ast.unparse(node)!r} is not allowed; a formula has numbers, t, parameters, "
-                        f"+ - * / ** (or ^) and calls of {', '.join(FUNCTIONS)}")
+        raise self.fail(f"{ast.unparse(node)!r} ({_what(node)}) is not allowed; a formula has numbers, t, "
+                        f"parameters, + - * / ** (or ^) and calls of {', '.join(FUNCTIONS)}")
 
     def name(self, ident: str) -> Any:
         sp = self.sp
@@ -128,7 +146,9 @@ class _Formula:
         fname = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)
         if fname not in FUNCTIONS:
             raise self.fail(f"unknown function {fname!r}; the functions are {', '.join(FUNCTIONS)}")
-        if node.keywords or len(node.args) != FUNCTIONS[fname] or any(isinstance(a, ast.Starred) for a in node.args):
+        if node.keywords:
+            raise self.fail(f"{fname} takes no keyword argument (got {ast.unparse(node)!r}); write {fname}(...)")
+        if len(node.args) != FUNCTIONS[fname] or any(isinstance(a, ast.Starred) for a in node.args):
             raise self.fail(f"{fname} takes {FUNCTIONS[fname]} argument(s) (got {ast.unparse(node)!r})")
         return getattr(self.sp, fname)(*(self(a) for a in node.args))
 

@@ -352,6 +352,20 @@ def _dimension(source: str, key: str, d: Any, design_kind: str, groups: Mapping[
     return Dimension(key, range=(lo, hi), n=n, log=log)
 
 
+#: the formats a study figure may be written in (matplotlib's, by the file's suffix)
+_PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+def _plot_file(source: str, where: str, name: Any) -> None:
+    """A figure's ``file``: a plain name (it goes into --plot-dir) with a figure's suffix."""
+    if not isinstance(name, str) or not name or "/" in name or "\\" in name or name in (".", "..") \
+            or name.startswith("."):
+        raise _err(source, f"{where} file", f"must be a plain file name such as 'rms.png' (got {name!r}); the "
+                                             "figures go into --plot-dir")
+    if Path(name).suffix.lower() not in _PLOT_SUFFIXES:
+        raise _err(source, f"{where} file", f"must end in {', '.join(_PLOT_SUFFIXES)} (got {name!r})")
+
+
 @dataclass(frozen=True)
 class StudySpec:
     """A validated study; build it with :meth:`from_toml` or :meth:`from_mapping`."""
@@ -614,6 +628,7 @@ class StudySpec:
 
     @staticmethod
     def _plots(source: str, plots: Any, dims: tuple[Dimension, ...]) -> tuple[dict[str, Any], ...]:
+        """The ``[[plot]]`` tables, each checked."""
         from ..solvers.engine import METRIC_COLUMNS
         if isinstance(plots, Mapping):
             plots = [plots]
@@ -640,14 +655,17 @@ class StudySpec:
                     raise _err(source, f"{where} where", f"{k!r} is not a [vary] key ({', '.join(sorted(keys))})")
                 _number(source, f"{where} where.{k}", v, finite=False)
             if p.get("type") not in _PLOT_TYPES:
-                raise _err(source, f"{where} type", f"must be one of {', '.join(_PLOT_TYPES)}")
+                raise _err(source, f"{where} type", f"must be one of {', '.join(_PLOT_TYPES)} (got {p.get('type')!r})")
+            if "file" in p:
+                _plot_file(source, where, p["file"])
             for k in ("x", "y", "by"):
                 if k in p and p[k] not in keys and not (k == "y" and p["type"] == "scatter" and p[k] in metrics):
                     raise _err(source, f"{where} {k}", f"{p[k]!r} is not a [vary] key ({', '.join(sorted(keys))})")
             if p.get("metric", "rms_e1") not in metrics:
-                raise _err(source, f"{where} metric", f"must be one of {', '.join(sorted(metrics))}")
+                raise _err(source, f"{where} metric", f"must be one of {', '.join(sorted(metrics))} "
+                                                      f"(got {p.get('metric')!r})")
             if p.get("agg", "median") not in _AGGS:
-                raise _err(source, f"{where} agg", f"must be one of {', '.join(_AGGS)}")
+                raise _err(source, f"{where} agg", f"must be one of {', '.join(_AGGS)} (got {p.get('agg')!r})")
             need = {"heatmap": ("x", "y"), "line": ("x",), "scatter": ("x",), "histogram": ()}[p["type"]]
             for k in need:
                 if k not in p:

@@ -30,6 +30,20 @@ AUVHot = struct("AUVHot", ("m11", "m22", "m33", "alpha1", "alpha2", "alpha3", "d
                            "inv_m11", "inv_m22", "inv_m33", "inv_alpha1", "inv_alpha3"))
 
 
+#: the largest magnitude of a vehicle parameter in SI units (kg, m, kg m^2, N s/m): beyond it the model's
+#: products overflow long before a run could mean anything
+MAX_MAGNITUDE = 1e9
+
+
+def _bounded(owner: str, name: str, value) -> float:
+    """A finite parameter of magnitude at most :data:`MAX_MAGNITUDE`."""
+    x = finite(owner, name, value)
+    if abs(x) > MAX_MAGNITUDE:
+        raise ParameterError(f"{owner}.{name} = {x:g} is beyond +-{MAX_MAGNITUDE:g} (SI units); pass the vehicle's "
+                             "value")
+    return x
+
+
 @dataclass(frozen=True)
 class AUVParams:
     """Physical parameters of the planar AUV of Section 6, Eqs. (42)-(43).
@@ -89,14 +103,14 @@ class AUVParams:
     def __post_init__(self) -> None:
         c = "AUVParams"
         for f in ("m", "l", "X_udot", "Y_vdot", "N_rdot", "D_u", "D_v", "D_r"):
-            object.__setattr__(self, f, finite(c, f, getattr(self, f)))
+            object.__setattr__(self, f, _bounded(c, f, getattr(self, f)))
         if self.Izz is None:
             izz = self.m * self.l * self.l / 12.0          # (l**2 would raise on overflow; this gives inf)
             if not math.isfinite(izz):
                 raise ParameterError(f"AUVParams.l = {self.l:g} with m = {self.m:g} gives no finite slender-rod "
                                      "Izz = m l^2 / 12; give Izz, or a vehicle of a physical size")
             object.__setattr__(self, "Izz", izz)
-        object.__setattr__(self, "Izz", finite(c, "Izz", self.Izz))
+        object.__setattr__(self, "Izz", _bounded(c, "Izz", self.Izz))
         if self.m <= 0:
             raise ParameterError(f"{c}.m must be > 0 (got {self.m}); pass the vehicle mass in kg")
         if self.l <= 0:
