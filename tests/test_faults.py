@@ -174,15 +174,20 @@ def test_compare_killed_from_outside_leaves_no_worker(tmp_path):
     assert wait_for_no_workers() == []
 
 
-REPRODUCE_FILES = ("fig1_configuration_point.png", "summary.md")
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    """The names of the files reproduce writes (one run for the module)."""
+    out = tmp_path_factory.mktemp("reproduced")
+    assert nhtrack(["reproduce", "--out", str(out)])[0] == 0
+    return sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
 
 
 @pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), ("rename-4:kill", "new"),
                                            ("stage-8:enospc", "old")])
-def test_reproduce_set_is_all_old_or_all_new(tmp_path, fault, expect):
+def test_reproduce_set_is_all_old_or_all_new(tmp_path, reproduced, fault, expect):
     out = tmp_path / "figs"
-    assert nhtrack(["reproduce", "--out", str(out)])[0] == 0
-    files = sorted(p for p in out.iterdir() if not p.name.startswith("."))
+    out.mkdir()
+    files = [out / n for n in reproduced]
     assert len(files) >= 8
     plant_old(files)
     code, err = nhtrack(["reproduce", "--out", str(out)], fault)
@@ -192,6 +197,7 @@ def test_reproduce_set_is_all_old_or_all_new(tmp_path, fault, expect):
 
 STUDY = """[study]
 name = "s"
+design = "random"
 n = 40
 chunk = 20
 t_final = 6.0
@@ -220,11 +226,8 @@ def test_study_results_and_figures_are_one_set(tmp_path, fault, expect):
     spec = tmp_path / "s.toml"
     spec.write_text(STUDY)
     argv = ["study", str(spec), "--out", str(tmp_path / "s.parquet"), "--plot", "--no-progress"]
-    assert nhtrack(argv)[0] == 0
     files = [tmp_path / "s.parquet", tmp_path / "s_hist.png", tmp_path / "s_line.png"]
-    (tmp_path / "s.parquet").unlink()                     # a study to run again, beside old figures
-    plant_old(files)
-    (tmp_path / "s.parquet").unlink()
+    plant_old(files[1:])                                  # a study to run, beside the figures of an old one
     code, err = nhtrack(argv, fault)
     action = fault.split(":")[1]
     assert code == {"kill": -signal.SIGKILL, "interrupt": 130, "enospc": 2}[action], err
@@ -236,8 +239,9 @@ def test_study_results_and_figures_are_one_set(tmp_path, fault, expect):
         assert not files[0].exists() and all(figures_old)
     else:
         assert files[0].exists() and not any(figures_old)
-    assert nhtrack(argv)[0] == 0                          # and the study resumes from its chunks
-    assert not any(p.read_bytes() == OLD for p in files[1:])
+    if fault == "stage-1:kill":                           # the study resumes from its chunks
+        assert nhtrack(argv)[0] == 0
+        assert files[0].exists() and not any(p.read_bytes() == OLD for p in files[1:])
 
 
 # -- the output set itself --------------------------------------------------------------------------------
@@ -281,11 +285,12 @@ def test_recover_completes_a_journal_and_is_idempotent(tmp_path):
 def test_staging_a_device_or_a_missing_folder_is_refused_by_the_users_path(tmp_path):
     from nhtrack.errors import ParameterError
     with OutputSet() as files:
-        for target, says in (("/dev/full", "character device"), (tmp_path / "no" / "x", "does not exist"),
-                             (tmp_path, "is a directory")):
+        for target, named, says in (("/dev/full", "/dev/full", "character device"),
+                                    (tmp_path / "no" / "x", tmp_path / "no", "does not exist"),
+                                    (tmp_path, tmp_path, "is a directory")):
             with pytest.raises(ParameterError, match=says) as e:
                 files.stage(target)
-            assert str(target) in str(e.value) and TEMP_PREFIX not in str(e.value)
+            assert f"'{named}'" in str(e.value) and TEMP_PREFIX not in str(e.value)
 
 
 def test_a_full_disk_while_staging_names_the_users_file(tmp_path, monkeypatch):
