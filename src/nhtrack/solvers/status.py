@@ -31,10 +31,10 @@ STATUS_TEXT = {Status.DIVERGED: "state diverged", Status.SINGULAR: "control law 
 
 #: The constant ``c`` of the resolution stop (:func:`nhtrack.loop.hot.loop_resolved`): a run of a law that has
 #: no value at the target of a point (the geometric law as printed) ends with ``REACHED`` once
-#: ``|e1| <= c eps max(1, |y_r|) / atol``. Measured on the paper's point (5, -5) and on (50, 20), gains
-#: (1, 5, 25, 10) and (2, 8, 40, 14), rtol 1e-6 to 1e-11, atol 1e-12 to 1e-6 (benchmarks/bench_point.py):
-#: the explicit Runge-Kutta methods need 3,000 steps to reach ``|e1| = 0.0032 eps |y_r| / atol`` (steps that
-#: then shrink in proportion to |e1|), IDAS 5,000 per output chunk to reach ``0.2-0.4 eps |y_r| / atol``.
-#: The stop comes at about 1,500 steps on the first, before IDAS's struggle on the second. "implicit" is
-#: IDAS's, also taken for SciPy's Radau, BDF and LSODA (not measured there).
-RESOLUTION = {"explicit": 0.005, "implicit": 1.0}
+#: ``|e1| <= c eps max(1, |y_r|) / atol``. Measured by benchmarks/bench_point.py on the points (5, -5) and
+#: (50, 20), gains (1, 5, 25, 10) and (2, 8, 40, 14), rtol 1e-6 and 1e-9, atol 1e-12 to 1e-6: 3,000 steps of
+#: the explicit Runge-Kutta methods reach 0.002-0.0045 of that unit (the steps shrink with |e1|), 5,000 IDAS
+#: steps per output chunk 0.14-2.0 of it. The stop comes before both: at 0.005 (about 2,300 steps for the
+#: paper's point at the CLI's tolerances) and 3. "implicit" is IDAS's, also taken for SciPy's Radau, BDF and
+#: LSODA (not measured there).
+RESOLUTION = {"explicit": 0.005, "implicit": 3.0}
