@@ -123,21 +123,18 @@ def refs_dir(tmp_path, monkeypatch):
     return tmp_path
 
 
-def test_non_finite_outputs_never_reach_the_csv(tmp_path, capsys, recwarn):
-    """A thrust magnitude u1 = |ubar| of (8) that overflows while ubar and the state are finite: once a status
-    OK with u1 = inf in every row.
-
-    (0.1 overflowed at m = 1e300, squaring ubar; 0.2's u1 is hypot(ubar), which overflows only when |ubar|
-    itself exceeds the largest float. At x0 = 0 on the circle, ubar(0) = (35.36 m, 3.25 m): m = 5.075e306,
-    with the slender-rod Izz = m l^2 / 12 given, puts ubar1 just below 1.797e308 and |ubar| just above.)
-    """
+def test_a_vehicle_whose_thrust_would_overflow_is_refused_before_the_run(tmp_path, capsys, recwarn):
+    """A mass of 5.075e306 puts |ubar(0)| of the circle above the largest double (0.2 wrote u1 = inf, 0.3 ended
+    the result at the first non-finite output): since 0.4.1 a parameter beyond 1e9 in SI units is refused
+    at the boundary, in one line, and nothing is written. (A non-finite output of a law still ends a result
+    at that sample: tests/test_simulate.py.)"""
     p = tmp_path / "big.toml"
     m = 5.075e306
     p.write_text(f"m = {m!r}\nIzz = {m * 0.5**2 / 12!r}\n")
     out = tmp_path / "big.csv"
     rc, so, se = run(["simulate", "--scenario", "circle", "--params", str(p), "--t-final", "2", "--out", str(out)],
                      capsys)
-    assert rc == 2 and "non-finite u" in se and not out.exists()
+    assert rc == 2 and "AUVParams.m" in se and "1e+09" in se and se.count("\n") == 1 and not out.exists()
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]     # the one line is all stderr gets
 
 
@@ -373,7 +370,7 @@ def test_the_console_script_is_the_cli_of_this_package():
     import nhtrack
     import nhtrack.app.cli
     assert meta["scripts"]["nhtrack"] == "nhtrack.app.cli:main" and nhtrack.app.cli.main is main
-    assert meta["version"] == nhtrack.__version__ == "0.4.0"
+    assert meta["version"] == nhtrack.__version__ == "0.4.1"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")]))}
     outs = []
     for argv in (["-m", "nhtrack", "list"], ["-m", "nhtrack.app.cli", "list"], ["-m", "nhtrack", "--version"]):
@@ -381,4 +378,4 @@ def test_the_console_script_is_the_cli_of_this_package():
         assert proc.returncode == 0, proc.stderr
         outs.append(proc.stdout)
     assert outs[0] == outs[1] and "geometric" in _listed(outs[0])["controllers"]
-    assert outs[2].strip() == "nhtrack 0.4.0"
+    assert outs[2].strip() == "nhtrack 0.4.1"

@@ -152,3 +152,15 @@ def test_se2_equivariance(dx, dy, phi):
     np.testing.assert_allclose(se2_act(g, a.q[:, :2]), b.q[:, :2], atol=1e-7)
     np.testing.assert_allclose(a.q[:, 2] + phi, b.q[:, 2], atol=1e-7)
     np.testing.assert_allclose(a.uhat, b.uhat, atol=1e-6)        # the law is invariant
+
+
+def test_a_non_finite_output_ends_the_result_at_that_sample():
+    """SimResult.finite, which every path builds its result with: the first sample where a series is not
+    finite ends the result, with SINGULAR, the series named and t_stop there; no NaN or inf is kept."""
+    from nhtrack.results import SimResult
+    t = np.linspace(0.0, 1.0, 6)
+    u = np.ones((6, 2))
+    u[3, 1] = np.inf
+    res = SimResult.finite(t=t, x=np.zeros((6, 5)), signals={"u": u, "e1": np.zeros((6, 2))})
+    assert res.status == Status.SINGULAR and res.t_stop == t[3] and res.t.size == 3
+    assert "non-finite u" in res.message and np.all(np.isfinite(res.u))
