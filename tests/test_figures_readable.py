@@ -117,15 +117,24 @@ def test_failed_counts_reached_as_a_success():
     assert study_metric(_study_table(), "failed").tolist()[-2:] == [1.0, 0.0]
 
 
+_SEPARATOR = re.compile(r"\|?(\s*:?-{3,}:?\s*\|)+\s*(:?-{3,}:?)?\s*\|?")
+
+
 def markdown_tables(text: str) -> list[list[str]]:
-    """The tables of a Markdown text: runs of lines that start with a pipe."""
-    tables, current = [], []
-    for line in text.splitlines() + [""]:
-        if line.lstrip().startswith("|"):
-            current.append(line)
-        elif current:
-            tables.append(current)
-            current = []
+    """The tables of a Markdown text as a renderer finds them: a line with pipes, then a separator line
+    (``|---|---|``), then the lines that start with a pipe. (A paragraph line that starts with ``|e1|`` is
+    no table.)"""
+    lines = text.splitlines() + [""]
+    tables, i = [], 0
+    while i < len(lines) - 1:
+        if "|" in lines[i] and _SEPARATOR.fullmatch(lines[i + 1].strip()):
+            j = i + 2
+            while j < len(lines) and lines[j].lstrip().startswith("|"):
+                j += 1
+            tables.append(lines[i:j])
+            i = j
+        else:
+            i += 1
     return tables
 
 
@@ -134,7 +143,6 @@ def check_tables(text: str, where: str) -> int:
     tables = markdown_tables(text)
     for t in tables:
         n = len(cells(t[0]))
-        assert len(t) >= 2 and re.fullmatch(r"\|?(\s*:?-{3,}:?\s*\|)+\s*:?-*:?\s*\|?", t[1].strip()), (where, t[:2])
         for line in t[1:]:
             assert len(cells(line)) == n, f"{where}: {len(cells(line))} cells, header {n}: {line[:100]}"
     return len(tables)
