@@ -369,7 +369,7 @@ def test_the_console_script_is_the_cli_of_this_package():
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     import nhtrack
     import nhtrack.app.cli
-    assert meta["scripts"]["nhtrack"] == "nhtrack.app.cli:main" and nhtrack.app.cli.main is main
+    assert meta["scripts"]["nhtrack"] == "nhtrack.app.cli:program" and nhtrack.app.cli.main is main
     assert meta["version"] == nhtrack.__version__ == "0.4.1"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")]))}
     outs = []
@@ -379,3 +379,12 @@ def test_the_console_script_is_the_cli_of_this_package():
         outs.append(proc.stdout)
     assert outs[0] == outs[1] and "geometric" in _listed(outs[0])["controllers"]
     assert outs[2].strip() == "nhtrack 0.4.1"
+
+
+def test_main_called_from_python_leaves_the_callers_ctrl_c_alone(tmp_path):
+    """Only the program takes over SIGINT (main(program=True)); a Python caller keeps its own handler."""
+    import signal
+    before = signal.getsignal(signal.SIGINT)
+    assert main(["simulate", "--scenario", "circle", "--t-final", "1", "--out", str(tmp_path / "c.csv"),
+                 "--no-progress"]) == 0
+    assert signal.getsignal(signal.SIGINT) is before

@@ -302,3 +302,22 @@ def test_a_full_disk_while_staging_names_the_users_file(tmp_path, monkeypatch):
         files.write(tmp_path / "x.csv", b"1")
     assert e.value.errno == errno.ENOSPC and e.value.filename == str(tmp_path / "x.csv")
     assert isinstance(e.value, OSError) and list(tmp_path.iterdir()) == []
+
+
+def test_a_real_ctrl_c_in_compares_write_phase_exits_130_in_one_line(tmp_path):
+    """SIGINT to the whole process group (what a terminal's Ctrl-C sends) while compare writes its files:
+    one line, exit 130 (0.4 died by the signal, -2), the old set kept, no worker left."""
+    out = tmp_path / "cmp"
+    out.mkdir()
+    files = [out / n for n in COMPARE_FILES]
+    plant_old(files)
+    env = dict(os.environ, NHTRACK_FAULT="stage-2:pause", NHTRACK_TEST_TAG=TAG, PYTHONWARNINGS="ignore")
+    p = subprocess.Popen([sys.executable, "-m", "nhtrack", "compare", "--controllers", "geometric,kanayama",
+                          "--scenarios", "circle", "--mc-runs", "4", "--workers", "2", "--no-progress", "--out",
+                          str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    assert "paused at stage-2" in p.stderr.readline()
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and err.strip() == "nhtrack: interrupted", err
+    assert state(files, out) == "old" and wait_for_no_workers() == []

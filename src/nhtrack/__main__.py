@@ -1,7 +1,7 @@
 """``python -m nhtrack ...``: the same CLI as the ``nhtrack`` console script."""
 import sys
 
-from .app.cli import main
+from .app.cli import program
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(program())

@@ -54,7 +54,7 @@ from .runconfig import (ANIMATION, apply_config, config_text, effective_config, 
                         sidecar_path)
 from .scenarios import SCENARIOS, get_scenario
 
-__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
+__all__ = ["main", "program", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -774,10 +774,18 @@ def _watch_interrupts() -> None:
 _PROGRAM = {"ours": False, "interrupted": False}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def program() -> int:
+    """The ``nhtrack`` console script and ``python -m nhtrack``: :func:`main` as the process itself, which may
+    take over Ctrl-C (a note of one that a library swallows, none during the teardown)."""
+    return main(program=True)
+
+
+def main(argv: Sequence[str] | None = None, *, program: bool = False) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); the exit code. Called from Python
+    (``program=False``), it leaves the caller's signal handlers as they are."""
     parser = build_parser()
     command = None
-    _PROGRAM.update(ours=argv is None, interrupted=False)
+    _PROGRAM.update(ours=program, interrupted=False)
     try:
         args = list(sys.argv[1:] if argv is None else argv)
         a = parser.parse_args(args)
@@ -812,4 +820,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(program())
