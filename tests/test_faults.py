@@ -11,6 +11,7 @@ killed from outside at a time into the run. Then the folder is recovered as the 
 """
 import contextlib
 import errno
+import json
 import os
 import signal
 import subprocess
@@ -114,6 +115,18 @@ def test_simulate_set_is_all_old_or_all_new(tmp_path, fault, expect):
     rerun, err = nhtrack(simulate_argv(tmp_path))          # the next run cleans what the killed one left
     assert rerun == 0, err
     assert no_temporaries(tmp_path) == [] and state(files, tmp_path) == "new"
+
+
+def test_a_ctrl_c_while_the_movie_is_drawn_writes_the_run_without_it(tmp_path):
+    """The run is done when --animate draws it: Ctrl-C then writes the CSV, its sidecar and --save-config
+    (the rows, as promised) and removes the old movie, which showed another run; exit 130, one line."""
+    files = simulate_files(tmp_path)
+    plant_old(files)
+    code, err = nhtrack(simulate_argv(tmp_path), "stage-4:interrupt")
+    assert code == 130 and err.count("\n") == 1 and "without" in err and "Traceback" not in err, err
+    recover(tmp_path)
+    assert all(p.read_bytes() != OLD for p in files[:3]) and not files[3].exists()
+    assert no_temporaries(tmp_path) == []
 
 
 @pytest.mark.parametrize("share", [0.35, 0.8])
@@ -321,3 +334,86 @@ def test_a_real_ctrl_c_in_compares_write_phase_exits_130_in_one_line(tmp_path):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130 and err.strip() == "nhtrack: interrupted", err
     assert state(files, out) == "old" and wait_for_no_workers() == []
+
+
+def test_a_real_ctrl_c_mid_run_writes_the_rows_and_says_so_once(tmp_path):
+    """SIGINT to the process group during a long SciPy run: the rows so far, one line, exit 130."""
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    p = subprocess.Popen([sys.executable, "-m", "nhtrack", "simulate", "--scenario", "lemniscate", "--t-final",
+                          "10000", "--dt-out", "0.1", "--out", str(tmp_path / "r.csv"), "--no-progress"], env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(6.0)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and err.count("\n") == 1 and err.startswith("nhtrack: interrupted at t="), err
+    rows = sum(1 for _ in (tmp_path / "r.csv").open()) - 1
+    assert rows > 10 and f"wrote {rows} rows" in err and 'status = "INTERRUPTED"' in (tmp_path / "r.csv.toml").read_text()
+
+
+def test_a_study_on_a_local_cluster_leaves_no_worker_when_killed(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(STUDY.replace("n = 40", "n = 2000").replace("chunk = 20", "chunk = 100"))
+    code, _ = nhtrack(["study", str(spec), "--out", str(tmp_path / "s.parquet"), "--local-cluster", "2",
+                       "--no-progress"], kill_after=7.0)
+    assert code == -signal.SIGKILL
+    assert wait_for_no_workers(15.0) == []
+
+
+# -- what a set must survive: relative paths, planted journals, a second writer, a partial commit ----------
+def test_a_relative_set_is_recovered_from_another_folder(tmp_path, monkeypatch):
+    work, other = tmp_path / "work", tmp_path / "other"
+    work.mkdir(), other.mkdir()
+    plant_old([work / "a.csv", work / "a.csv.toml", other / "a.csv.toml"])
+    code = subprocess.run([sys.executable, "-c", "from nhtrack.fileio import OutputSet\n"
+                           "with OutputSet() as f:\n    f.write('a.csv', b'A'); f.write('a.csv.toml', b'B')\n"
+                           "    f.commit()"], cwd=work, env=dict(os.environ, NHTRACK_FAULT="rename-2:kill")).returncode
+    assert code == -signal.SIGKILL
+    monkeypatch.chdir(other)
+    assert recover(work) == 1
+    assert (work / "a.csv").read_bytes() == b"A" and (work / "a.csv.toml").read_bytes() == b"B"
+    assert (other / "a.csv.toml").read_bytes() == OLD and not (other / "a.csv").exists()
+
+
+def test_a_journal_nhtrack_did_not_write_is_left_alone(tmp_path):
+    """A planted journal (a shared folder): nothing it names is removed or replaced, and it stays."""
+    victim = tmp_path / "victim.txt"
+    victim.write_bytes(OLD)
+    for plan in ({"replace": [], "remove": [str(victim)], "journals": []},
+                 {"replace": [[str(victim), str(tmp_path / "x.csv")]], "remove": [],
+                  "journals": [str(tmp_path / f"{JOURNAL_PREFIX}0123456789abcdef.json")]},
+                 {"replace": [], "remove": ["victim.txt"],
+                  "journals": [str(tmp_path / f"{JOURNAL_PREFIX}0123456789abcdef.json")]}):
+        journal = tmp_path / f"{JOURNAL_PREFIX}0123456789abcdef.json"
+        journal.write_text(json.dumps(plan))
+        assert recover(tmp_path) == 0 and victim.read_bytes() == OLD and journal.exists()
+
+
+def test_a_second_writer_does_not_delete_a_live_writers_temporary(tmp_path):
+    from nhtrack.fileio import check_output_path
+    target = tmp_path / "out.csv"
+    with OutputSet() as first:
+        tmp = first.stage(target)
+        tmp.write_bytes(b"A")
+        check_output_path(target, "--out")               # a second command checks the same --out
+        assert tmp.exists()
+        first.commit()
+    assert target.read_bytes() == b"A"
+
+
+def test_a_commit_killed_between_its_journals_is_rolled_back(tmp_path):
+    """A set over two folders, killed after the first journal: no folder is left mixed, both stay old."""
+    one, two = tmp_path / "one", tmp_path / "two"
+    one.mkdir(), two.mkdir()
+    plant_old([one / "a", two / "b"])
+    code = subprocess.run([sys.executable, "-c", "import sys; from nhtrack.fileio import OutputSet\n"
+                           "with OutputSet() as f:\n    f.write(sys.argv[1], b'A'); f.write(sys.argv[2], b'B')\n"
+                           "    f.commit()", str(one / "a"), str(two / "b")],
+                          env=dict(os.environ, NHTRACK_FAULT="journal-1:kill")).returncode
+    assert code == -signal.SIGKILL
+    recover(two)                                          # the folder without a journal: nothing to do there
+    recover(one)                                          # the partial journal: rolled back
+    assert (one / "a").read_bytes() == OLD and (two / "b").read_bytes() == OLD
+    assert not list(tmp_path.rglob(".nhtrack-journal-*"))
+    from nhtrack.fileio import check_output_path
+    check_output_path(two / "b")                          # the next run there removes the orphan temporary
+    assert no_temporaries(tmp_path) == []

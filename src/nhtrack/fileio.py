@@ -16,12 +16,13 @@ replaced), and an error names the user's path, not the temporary one.
 
 **Writing a set.** :class:`OutputSet` replaces several files together (a CSV
 and its sidecar, a comparison's table and figures): each file is staged as a
-temporary beside its target, then a journal naming every rename is written
-(the commit point), then the renames run and the journal is removed. A run
-killed before the journal leaves the old set (its temporaries are removed by
-the next run); one killed after it is completed by the next run that checks or
-reads a path in that folder (:func:`recover`). Either way the set ends all old
-or all new.
+temporary beside its target (locked while its writer lives), then, with the
+folders locked, a journal naming every rename is written into each folder (the
+commit point is the last journal), then the renames run and the journals go. A
+run killed before its journals are all written leaves the old set (the next
+check of that folder rolls the partial journals back and removes their
+temporaries); one killed after it is completed by the next check of any of
+those folders (:func:`recover`). Either way the set ends all old or all new.
 
 :func:`check_output_path` is called at the boundary, *before* any work, so a
 bad ``--out`` fails in one line instead of after a long run.
@@ -53,6 +54,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import json
 import os
 import re
@@ -163,8 +165,6 @@ def read_limited(path: str | Path, what: str, limit: int, error: type[ParameterE
     """
     p = Path(path)
     name = f"{what} {str(p)!r}"
-    with contextlib.suppress(OSError):
-        recover(p.parent)                          # a set committed by a killed writer: completed first
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
@@ -232,12 +232,29 @@ def _check_target(path: str | Path, what: str) -> Path:
     return p
 
 
-def _temporary(target: Path, suffix: bool = False) -> Path:
-    """A new temporary file beside ``target`` (named after it; ending in its suffix when asked)."""
+def _temporary(target: Path, suffix: bool = False) -> tuple[Path, int]:
+    """A new temporary file beside ``target`` (named after it; ending in its suffix when asked), and a
+    descriptor that holds an exclusive ``flock`` on it for as long as its writer lives: cleaners of stale
+    temporaries (:func:`_unlink_if_stale`) leave a locked one alone."""
     fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{target.name}.", suffix=target.suffix if suffix else "",
                                dir=target.parent)
-    os.close(fd)
-    return Path(tmp)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    return Path(os.path.abspath(tmp)), fd
+
+
+def _unlink_if_stale(path: Path) -> None:
+    """Remove a temporary of ours that no live writer holds (its lock is free); a held one is left."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.unlink(path)
+    except OSError:                                   # held by its writer, or gone
+        pass
+    finally:
+        os.close(fd)
 
 
 def _named(exc: OSError, path: Path, doing: str) -> OutputError:
@@ -263,7 +280,7 @@ def atomic_path(path: str | Path, what: str = "output file") -> Iterator[Path]:
     """
     target = _check_target(path, what)
     try:
-        tmp = _temporary(target)
+        tmp, lock = _temporary(target)
     except OSError as exc:
         raise _named(exc, Path(path), "create a file beside it") from None
     try:
@@ -277,6 +294,8 @@ def atomic_path(path: str | Path, what: str = "output file") -> Iterator[Path]:
         if isinstance(exc, OSError) and not isinstance(exc, OutputError):
             raise _named(exc, Path(path), "write it") from None
         raise
+    finally:
+        os.close(lock)
     fsync_dir(target.parent)
 
 
@@ -299,21 +318,24 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[
 class OutputSet:
     """Files replaced together: after any failure, Ctrl-C or kill, the set is all old or all new.
 
-    :meth:`stage` (or :meth:`open`) gives each file a temporary beside its
-    target; :meth:`remove` adds an old file that the new set does not have;
-    :meth:`commit` makes the set the new one. Used as a context manager, a set
-    left without :meth:`commit` (an exception, Ctrl-C) removes its temporaries
-    and changes nothing.
+    :meth:`stage` (or :meth:`open`, :meth:`write`) gives each file a temporary
+    beside its target; :meth:`remove` adds an old file that the new set does
+    not have; :meth:`commit` makes the set the new one. Used as a context
+    manager, a set left without :meth:`commit` (an exception, Ctrl-C) removes
+    its temporaries and changes nothing.
 
-    The commit writes a journal (the pairs temporary -> target, the files to
-    remove) into every folder of the set, atomically; that is the commit point.
-    The renames follow, then the journals go. A process killed between the two
-    leaves journals that the next :func:`recover` of any of those folders
-    completes (every check of an output path and every bounded read runs it).
+    The commit, holding a lock on every folder of the set (``flock`` on the
+    folders themselves), writes a journal (absolute paths: the pairs temporary
+    -> target, the files to remove) into every folder, then renames and
+    removes, then removes the journals. The set is committed once every journal
+    is written. A process killed before that leaves partial journals, which
+    :func:`recover` rolls back (the old set stands); one killed after it leaves
+    journals that :func:`recover` completes (the new set stands). Every check of
+    an output path or folder recovers that folder first.
     """
 
     def __init__(self) -> None:
-        self._staged: dict[Path, Path] = {}
+        self._staged: dict[Path, tuple[Path, int]] = {}
         self._removed: list[Path] = []
         self.committed = False
 
@@ -323,25 +345,22 @@ class OutputSet:
     def __exit__(self, *exc: Any) -> None:
         if not self.committed:
             self.discard()
-
-    @property
-    def targets(self) -> list[Path]:
-        return list(self._staged)
+        self._release()
 
     def stage(self, target: str | Path, what: str = "output file", *, keep_suffix: bool = False) -> Path:
         """A temporary path for ``target`` (checked: a regular file or a new path); ``keep_suffix`` ends it in
-        the target's suffix (a writer that picks the format by it)."""
+        the target's suffix (a writer that picks the format by it). Write it in place: a writer that renames
+        a file of its own over it loses the temporary's lock."""
         user = Path(target)
-        real = _check_target(target, what)
+        real = Path(os.path.abspath(_check_target(target, what)))
         if real in self._staged:
             raise ParameterError(f"{what}: {str(user)!r} is already in this set of outputs; give each its own file")
         try:
             fault_point(f"stage-{len(self._staged) + 1}")
-            tmp = _temporary(real, keep_suffix)
+            self._staged[real] = _temporary(real, keep_suffix)
         except OSError as exc:
             raise _named(exc, user, "create a file beside it") from None
-        self._staged[real] = tmp
-        return tmp
+        return self._staged[real][0]
 
     @contextlib.contextmanager
     def open(self, target: str | Path, mode: str = "w", what: str = "output file", **open_kw: Any) -> Iterator[IO[Any]]:
@@ -363,48 +382,85 @@ class OutputSet:
         with self.open(target, "wb", what) as fh:
             fh.write(raw)
 
+    def unstage(self, target: str | Path) -> None:
+        """Leave ``target`` out of the set after all (a drawing that was interrupted): its temporary goes."""
+        staged = self._staged.pop(Path(os.path.abspath(_check_target(target, "output file"))), None)
+        if staged is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(staged[0])
+            os.close(staged[1])
+
     def remove(self, target: str | Path) -> None:
         """The commit removes ``target`` (an old file that the new set does not have), if it exists."""
         p = Path(target)
-        self._removed.append(Path(os.path.realpath(p)) if p.is_symlink() else p)
+        self._removed.append(Path(os.path.realpath(p) if p.is_symlink() else os.path.abspath(p)))
 
     def commit(self) -> None:
-        """Make the set the new one: journal, renames, journals removed. An OS error names the file."""
-        for target, tmp in self._staged.items():
+        """Make the set the new one: journals, renames, journals removed. An OS error names the file."""
+        for target, (tmp, _) in self._staged.items():
             try:
                 _finish(tmp, target)
             except OSError as exc:
                 raise _named(exc, target, "write it") from None
-        plan = {"replace": [[str(tmp), str(t)] for t, tmp in self._staged.items()],
-                "remove": [str(p) for p in self._removed]}
-        folders = sorted({t.parent.resolve() for t in [*self._staged, *self._removed]}, key=str)
+        folders = sorted({str(t.parent) for t in [*self._staged, *self._removed]})
         token = secrets.token_hex(8)
-        plan["journals"] = [str(d / f"{JOURNAL_PREFIX}{token}.json") for d in folders]
-        written = []
-        try:
-            for j in plan["journals"]:
-                with atomic_write(j, "w", encoding="utf-8") as fh:
-                    json.dump(plan, fh)
-                written.append(j)
-        except BaseException:
-            for j in written:
-                with contextlib.suppress(OSError):
-                    os.unlink(j)
-            raise
-        self.committed = True                      # from here on the new set stands: recover() completes it
-        try:
-            fault_point("journal")
-            _apply(plan)
-        except KeyboardInterrupt:                  # Ctrl-C past the commit point: finish the set, then stop
-            _apply(plan)
-            raise
+        plan = {"replace": [[str(tmp), str(t)] for t, (tmp, _) in self._staged.items()],
+                "remove": [str(p) for p in self._removed],
+                "journals": [os.path.join(d, f"{JOURNAL_PREFIX}{token}.json") for d in folders]}
+        with _folders_locked(folders):
+            _write_journals(plan)
+            self.committed = True                  # every journal written: the new set stands
+            try:
+                fault_point("journal")
+                _apply(plan)
+            except KeyboardInterrupt:              # Ctrl-C past the commit point: finish the set, then stop
+                _apply(plan)
+                raise
 
     def discard(self) -> None:
         """Remove the temporaries; the old files stay as they were."""
-        for tmp in self._staged.values():
+        for tmp, _ in self._staged.values():
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+
+    def _release(self) -> None:
+        for _, lock in self._staged.values():
+            with contextlib.suppress(OSError):
+                os.close(lock)
         self._staged.clear()
+
+
+@contextlib.contextmanager
+def _folders_locked(folders: list[str]) -> Iterator[None]:
+    """An exclusive ``flock`` on each folder (in sorted order: no deadlock between two sets), for a commit or
+    a recovery; folders that cannot be opened are skipped."""
+    fds = []
+    try:
+        for d in sorted(folders):
+            with contextlib.suppress(OSError):
+                fd = os.open(d, os.O_RDONLY | os.O_DIRECTORY)
+                fds.append(fd)
+                fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+def _write_journals(plan: dict[str, Any]) -> None:
+    """Each journal of ``plan``, atomically; on failure the ones written are removed (the old set stands)."""
+    written = []
+    try:
+        for j in plan["journals"]:
+            with atomic_write(j, "w", encoding="utf-8") as fh:
+                json.dump(plan, fh)
+            written.append(j)
+            fault_point(f"journal-{len(written)}")
+    except BaseException:
+        for j in written:
+            with contextlib.suppress(OSError):
+                os.unlink(j)
+        raise
 
 
 def _apply(plan: dict[str, Any]) -> None:
@@ -425,39 +481,78 @@ def _apply(plan: dict[str, Any]) -> None:
             os.unlink(j)
 
 
+def _roll_back(plan: dict[str, Any]) -> None:
+    """A commit killed while it wrote its journals: its temporaries and journals go, the old set stands."""
+    for tmp, _ in plan["replace"]:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    for j in plan["journals"]:
+        with contextlib.suppress(OSError):
+            os.unlink(j)
+
+
+def _trusted_plan(path: Path) -> dict[str, Any] | None:
+    """The plan of the journal ``path`` if it is one nhtrack wrote for this user, else None (left alone):
+    owned by this user; absolute paths; every target, removal and journal in the folders of the journals,
+    this journal among them; every temporary beside its target and named as ours."""
+    try:
+        if path.stat().st_uid != os.getuid():
+            return None
+        plan = json.loads(path.read_text(encoding="utf-8"))
+        journals = [Path(j) for j in plan["journals"]]
+        folders = {j.parent for j in journals}
+        pairs = [(Path(tmp), Path(t)) for tmp, t in plan["replace"]]
+        removed = [Path(r) for r in plan["remove"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    token = path.name[len(JOURNAL_PREFIX):]
+    ok = (path.resolve() in {j.resolve() for j in journals}
+          and all(j.is_absolute() and j.name == JOURNAL_PREFIX + token for j in journals)
+          and all(t.is_absolute() and t.parent in folders and tmp.parent == t.parent
+                  and re.fullmatch(rf"{re.escape(TEMP_PREFIX + t.name)}\.{_RAND}(?:{re.escape(t.suffix)})?", tmp.name)
+                  for tmp, t in pairs)
+          and all(r.is_absolute() and r.parent in folders for r in removed))
+    return plan if ok else None
+
+
 def recover(directory: str | Path) -> int:
-    """Complete the sets whose commit a killed process left in ``directory`` (their journals); remove our
-    temporaries there that no one touched for :data:`STALE_SECONDS`. Returns the sets completed."""
-    d = Path(directory)
+    """Settle the sets whose commit a killed process left in ``directory``: a complete set of journals is
+    carried out (the new set stands), a partial one rolled back (the old set stands); journals that nhtrack
+    did not write for this user are left alone. Then our temporaries there that no writer holds and no one
+    touched for :data:`STALE_SECONDS` go. Returns the sets completed."""
+    d = Path(os.path.abspath(directory))
     done = 0
     try:
         names = [e.name for e in os.scandir(d) if e.name.startswith(".nhtrack-")]
     except OSError:
         return 0
     for name in names:
-        if _JOURNAL_RE.fullmatch(name):
-            try:
-                plan = json.loads((d / name).read_text(encoding="utf-8"))
+        if not _JOURNAL_RE.fullmatch(name) or (plan := _trusted_plan(d / name)) is None:
+            continue
+        with _folders_locked([os.path.dirname(j) for j in plan["journals"]]):
+            if not (d / name).exists():             # its writer (or another recovery) settled it meanwhile
+                continue
+            if all(os.path.exists(j) for j in plan["journals"]):
                 _apply(plan)
                 done += 1
-            except (OSError, ValueError, KeyError, TypeError):
-                continue                            # not readable, or not ours: left alone
+            else:
+                _roll_back(plan)
     now = time.time()
     for name in names:
         if name.startswith(TEMP_PREFIX):
             with contextlib.suppress(OSError):
                 if now - (d / name).stat().st_mtime > STALE_SECONDS:
-                    (d / name).unlink()
+                    _unlink_if_stale(d / name)
     return done
 
 
 def _remove_stale(parent: Path, name: str) -> None:
-    """The temporaries of writers of ``name`` that were killed (and not another file's, nor a user's)."""
+    """The temporaries of writers of ``name`` that were killed (not a live writer's, another file's, nor a
+    user's)."""
     mine = re.compile(rf"{re.escape(TEMP_PREFIX + name)}\.{_RAND}(?:{re.escape(Path(name).suffix)})?")
     for stale in parent.glob(f"{TEMP_PREFIX}{name}.*"):
         if mine.fullmatch(stale.name):
-            with contextlib.suppress(OSError):
-                stale.unlink()
+            _unlink_if_stale(stale)
 
 
 def check_output_path(path: str | Path, what: str = "output") -> Path:
@@ -475,11 +570,12 @@ def check_output_path(path: str | Path, what: str = "output") -> Path:
     recover(parent)
     _remove_stale(parent, p.name)
     try:                                  # the very temporary name atomic_write will use
-        tmp = _temporary(p)
+        tmp, lock = _temporary(p)
     except OSError as exc:
         raise ParameterError(f"{what}: cannot create {p.name!r} in {str(parent)!r} "
                              f"({exc.strerror or type(exc).__name__}); choose another path") from None
     os.unlink(tmp)
+    os.close(lock)
     return p
 
 

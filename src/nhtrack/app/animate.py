@@ -50,6 +50,7 @@ array([0.  , 0.25, 0.5 , 0.75, 1.  , 1.1 ])
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
@@ -697,7 +698,8 @@ def check_animation_path(out: str | os.PathLike[str], option: str = "animate out
 # -- the animation ---------------------------------------------------------------------------------------
 def animate(source: RunTrack | SimResult | str | os.PathLike[str], out: str | os.PathLike[str], *,
             fps: float = 20.0, speed: float = 1.0, every: int = 1, hull_length: float | None = None,
-            thrust_per_hull: float | None = None, dpi: int = DEFAULT_DPI, progress: bool = False) -> Path:
+            thrust_per_hull: float | None = None, dpi: int = DEFAULT_DPI, progress: bool = False,
+            in_place: bool = False) -> Path:
     """Render a run as a GIF or an MP4; return the path written.
 
     Parameters
@@ -723,6 +725,9 @@ def animate(source: RunTrack | SimResult | str | os.PathLike[str], out: str | os
         Pixels per inch of the :data:`FIGSIZE` figure: 80 gives 440 x 400 pixel frames.
     progress : bool
         Show a progress bar (tqdm, on stderr).
+    in_place : bool
+        Write ``out`` itself instead of a temporary renamed over it: ``out`` is already a temporary (of an
+        :class:`~nhtrack.fileio.OutputSet`, which renames it with the rest of its set).
 
     Returns
     -------
@@ -754,19 +759,21 @@ def animate(source: RunTrack | SimResult | str | os.PathLike[str], out: str | os
                                                                 10 * plan.centiseconds)
     else:
         writer = _RawFFMpegWriter(fps=rate, codec="h264", extra_args=["-f", "mp4"])
-    _save(scene, times.size, writer, plan.out, plan.ffmpeg, progress)
+    _save(scene, times.size, writer, plan.out, plan.ffmpeg, progress, in_place)
     return plan.out
 
 
 def _save(scene: _Scene, n_frames: int, writer: PillowWriter | FFMpegWriter, out: Path, ffmpeg: str,
-          progress: bool) -> None:
-    """Drive the frames through FuncAnimation into ``writer``, to a temporary file renamed over ``out``."""
+          progress: bool, in_place: bool = False) -> None:
+    """Drive the frames through FuncAnimation into ``writer``: to a temporary file renamed over ``out``, or
+    into ``out`` itself (``in_place``)."""
     from tqdm.auto import tqdm
 
     bar = tqdm(total=n_frames, unit="frame", desc=f"animate {out.name}", disable=not progress, leave=False)
     anim = FuncAnimation(scene.fig, scene.render, frames=range(n_frames), cache_frame_data=False, repeat=False)
+    target = contextlib.nullcontext(out) if in_place else atomic_path(out)
     try:
-        with atomic_path(out) as tmp, rc_context({"animation.ffmpeg_path": ffmpeg or "ffmpeg"}):
+        with target as tmp, rc_context({"animation.ffmpeg_path": ffmpeg or "ffmpeg"}):
             anim.save(str(tmp), writer=writer, dpi=scene.fig.dpi,
                       progress_callback=lambda i, n: bar.update(1))
     finally:

@@ -36,7 +36,7 @@ from .. import __version__
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
 from ..errors import ConfigError, InvalidReferenceError, NhtrackError
-from ..fileio import OutputSet, check_output_dir, check_output_path, output_dir
+from ..fileio import OutputSet, check_output_path, output_dir
 from ..loop.options import PlantOptions
 from ..references.expression import ExpressionReference, differentiate
 from ..references.user import CallableReference
@@ -609,7 +609,10 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     if res.t.size == 0:
         raise NhtrackError(f"the run stopped before its first sample ({res.status.name}): {res.message}; "
                            f"nothing written")
-    _write_run(res, outs, a, resolved, res.status.name, draw=res.t.size > 1)
+    if _write_run(res, outs, a, resolved, res.status.name, draw=res.t.size > 1):
+        print(f"nhtrack: interrupted while drawing the animation; wrote {res.t.size} rows to {outs.csv}, without "
+              f"{outs.animation}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if res.ok:
         print(f"wrote {outs.csv} ({res.t.size} rows): {res.summary()}")
     if res.status == Status.REACHED:               # a success that ends before the horizon: say why, and where
@@ -623,12 +626,14 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
 
 
 def _write_run(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: dict, status: str,
-               draw: bool) -> None:
+               draw: bool) -> bool:
     """The run's files as one set (:class:`~nhtrack.fileio.OutputSet`): the CSV, its sidecar (the
     configuration that made it, with the versions, the status and t_stop), --save-config and, when ``draw``,
-    the --animate movie (else an old movie of that name goes: it showed another run). A failure, Ctrl-C or
-    kill at any point leaves every file as it was, or every file new."""
+    the --animate movie (else an old movie of that name goes: it showed another run). A failure or kill at any
+    point leaves every file as it was, or every file new. A Ctrl-C while the movie is drawn writes the run
+    without it (and removes the old movie); returns whether that happened."""
     prov = provenance(status=status, rows=res.t.size, t_stop=res.t_stop, argv=a.argv)
+    interrupted, seconds = False, 0.0
     with OutputSet() as files:
         with files.open(outs.csv, "w", "--out", newline="") as fh:
             res.write_csv(fh)
@@ -639,21 +644,26 @@ def _write_run(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: 
             files.write(outs.config, config_text(effective_config(a.simulate_parser, a, resolved, outs.config.parent),
                                                  prov, outs.config.name), "--save-config")
         if outs.animation is not None and draw:
-            seconds = _animate_run(res, files.stage(outs.animation, "--animate", keep_suffix=True), a,
-                                   progress=not a.no_progress and sys.stderr.isatty())
-        elif outs.animation is not None:
+            try:
+                seconds = _animate_run(res, files.stage(outs.animation, "--animate", keep_suffix=True), a,
+                                       progress=not a.no_progress and sys.stderr.isatty())
+            except KeyboardInterrupt:
+                files.unstage(outs.animation)
+                interrupted = True
+        if outs.animation is not None and (interrupted or not draw):
             files.remove(outs.animation)
         files.commit()
-    if outs.animation is not None and draw:
+    if outs.animation is not None and draw and not interrupted:
         print(f"wrote {outs.animation} in {seconds:.1f} s")
+    return interrupted
 
 
 def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bool = False) -> float:
     """``--animate``: the run drawn at ``a``'s --fps, --speed, --every (20 fps, real time, every frame) into
-    ``path``; the seconds it took."""
+    ``path``, a staged temporary of an output set; the seconds it took."""
     from .animate import animate
     t0 = time.perf_counter()
-    animate(res, path, progress=progress, **_animation_options(a))
+    animate(res, path, progress=progress, in_place=True, **_animation_options(a))
     return time.perf_counter() - t0
 
 
@@ -798,7 +808,7 @@ def main(argv: Sequence[str] | None = None, *, program: bool = False) -> int:
         _watch_interrupts()
         code = _COMMANDS[command](a)
         _quiet_teardown()
-        if _PROGRAM["interrupted"]:                # a Ctrl-C that a library swallowed still ends the command
+        if _PROGRAM["interrupted"] and code != EXIT_INTERRUPTED:   # a Ctrl-C a library swallowed: still ends it
             raise KeyboardInterrupt
         return code
     except _UsageError as exc:
