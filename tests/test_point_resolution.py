@@ -76,11 +76,39 @@ def test_no_stop_where_the_law_has_a_value(case):
     assert res.status == Status.OK
 
 
+@pytest.mark.parametrize("case", ["fast pass", "atol 1e-20", "Radau", "rk4"])
+def test_no_false_arrival(case):
+    """A pass through the target at 1 m/s is no arrival (the law meets w = 0 and the solver gives up); an
+    absurd atol does not stop a run metres away; Radau (not measured) and a fixed step have no stop."""
+    x0, integ, t = [0] * 5, None, 20.0
+    if case == "fast pass":
+        x0, t = (5 - 0.1 / math.sqrt(2), -5 + 0.1 / math.sqrt(2), -math.pi / 4, 1.0, 0.0), 5.0
+        integ = ScipyIntegrator(max_steps=3000)
+    elif case == "atol 1e-20":
+        integ = ScipyIntegrator(atol=1e-20, max_steps=2000)
+    elif case == "Radau":
+        integ = ScipyIntegrator("Radau", max_steps=300)
+    else:
+        integ = EngineOptions(method="rk4", h=0.01)
+    res = simulate(ReducedPlant(), GeometricController(), PointReference(TARGET), x0, t, integrator=integ)
+    assert res.status != Status.REACHED, (res.status, res.t_stop, res.e1_norm[-1])
+
+
+def test_a_run_reached_before_the_window_has_its_last_error_there():
+    """rms_e1 and max_e1 over t >= t_transient of a run that ended REACHED before it: its last |e1| (it stays
+    within the resolution), the same on the engine's kernel and in SimResult.metrics."""
+    opts = EngineOptions(method="dop853", rtol=1e-9, atol=1e-12)
+    res = simulate(ReducedPlant(), GeometricController(), PointReference(TARGET), [0] * 5, 30.0, integrator=opts)
+    m = res.metrics(t_transient=20.0, tol=1e-3)
+    assert res.t_stop < 20.0 and m["rms_e1"] == m["max_e1"] == m["final_e1"] == res.e1_norm[-1]
+    batch = simulate_batch(compose(ReducedPlant(), GeometricController(), PointReference(TARGET)),
+                           np.zeros((1, 5)), 30.0, options=opts)
+    k = batch.metrics(20.0, 1e-3)
+    assert k["rms_e1"][0] == m["rms_e1"] and k["converged"][0] == 1.0 and bool(batch.ok[0])
+
+
 def test_the_cli_scenario_answers_in_seconds_and_says_why():
     t0 = time.perf_counter()
-    rc, out, err = main_capped(["simulate", "--scenario", "point", "--terminal", "none", "--t-final", "20",
-                                "--out", "/dev/null/never"])
-    assert rc == 2                                               # (the path is checked first: nothing run)
     import tempfile
     with tempfile.TemporaryDirectory() as d:
         rc, out, err = main_capped(["simulate", "--scenario", "point", "--terminal", "none", "--t-final", "20",

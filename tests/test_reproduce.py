@@ -71,7 +71,7 @@ def test_summary_rows(rows):
 
 def test_summary_T_has_enough_digits(rows):
     fast = rows["fast arrival (0.1 m, 1 m/s), law as printed"]
-    assert fast["status"] == "REACHED"          # it passes through the target, where the law has no value
+    assert fast["status"] == "MAX_STEPS"        # it passes through the target at speed: no arrival, no value
     assert 0.14 < float(fast["T"]) < 0.15        # stops at t = 0.147 s, not "T = 0"
     assert float(rows["point, law as printed (Figs. 1-3)"]["T"]) == 20.0
     assert float(rows["point, terminal hold tol=0.001, 60 s (Fig. 2, right)"]["T"]) == 60.0

@@ -97,10 +97,8 @@ def test_law_as_printed_overshoot_stops_with_status_and_time():
     x0 = (5 - 0.1 / math.sqrt(2), -5 + 0.1 / math.sqrt(2), -math.pi / 4, 1.0, 0.0)
     res = simulate(ReducedPlant(), GeometricController(terminal=NoTerminal()), PointReference(), x0, 5.0,
                    integrator=ScipyIntegrator(max_steps=3000))
-    assert res.status in (Status.REACHED, Status.MAX_STEPS, Status.FAILED, Status.SINGULAR)
+    assert res.status in (Status.MAX_STEPS, Status.FAILED, Status.SINGULAR)      # a pass is not an arrival
     assert 0.1 < res.t_stop < 0.2 and np.all(np.isfinite(res.q))
-    if res.status == Status.REACHED:                 # it passes through the target (between two samples)
-        assert res.e1_norm[-1] < 0.01 and "--terminal hold" in res.message
 
 
 def test_divergence_detected_with_time():

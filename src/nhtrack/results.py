@@ -133,10 +133,14 @@ def _row_squares(u: np.ndarray) -> np.ndarray:
     return out
 
 
-def _tracking_metrics(t: np.ndarray, e: np.ndarray, ok: bool, t_transient: float, tol: float) -> dict[str, float]:
-    """``final_e1``, ``rms_e1``, ``max_e1``, ``settling_time`` and ``converged`` of |e1| samples ``e``."""
+def _tracking_metrics(t: np.ndarray, e: np.ndarray, ok: bool, t_transient: float, tol: float,
+                      reached: bool = False) -> dict[str, float]:
+    """``final_e1``, ``rms_e1``, ``max_e1``, ``settling_time`` and ``converged`` of |e1| samples ``e``; a run
+    that ended REACHED before ``t_transient`` has its last |e1| for the window (it stays within the resolution)."""
     from .studies.metrics import settling_time
     late = e[t >= t_transient]
+    if reached and not late.size and e.size:
+        late = e[-1:]
     settle = settling_time(t, e, tol) if e.size else math.nan
     return {"final_e1": float(e[-1]) if e.size else math.nan,
             "rms_e1": math.sqrt(_running_sum(late * late) / late.size) if late.size else math.nan,
@@ -266,7 +270,8 @@ class SimResult:
 
         * ``final_e1`` [m]: ``e`` at the last sample (nan without samples);
         * ``rms_e1``, ``max_e1`` [m]: RMS and maximum of ``e`` over the samples with
-          ``t >= t_transient`` (nan if the run stopped before ``t_transient``);
+          ``t >= t_transient`` (a run that ended REACHED before ``t_transient``: its last ``e``, within the
+          resolution from then on; nan if it stopped before ``t_transient`` otherwise);
         * ``max_u1``, ``max_u1_cmd`` [N]: largest ``|ubar_applied|`` and ``|ubar|`` (the thrust u1 of (8));
         * ``sat_fraction``: share of samples with ``|ubar| > u_max``;
         * ``visited_pi``: 1.0 if the heading error came within 0.1 rad of pi (``cos_th`` below
@@ -304,7 +309,7 @@ class SimResult:
         applied = self.ubar_applied
         applied = cmd if applied is None else np.asarray(applied, dtype=float).reshape(t.size, -1)
         cmd2 = _row_squares(cmd)
-        out = {**_tracking_metrics(t, e, self.ok, t_transient, tol),
+        out = {**_tracking_metrics(t, e, self.ok, t_transient, tol, self.status == Status.REACHED),
                **_input_metrics(cmd2, _row_squares(applied), u_max),
                "visited_pi": self._visited_pi(), **_integral_metrics(t, e, cmd, cmd2)}
         return {name: out[name] for name in METRIC_COLUMNS}
@@ -444,7 +449,8 @@ class BatchResult:
 
     @property
     def ok(self) -> np.ndarray:
-        return self.status == Status.OK
+        """Per run: it ended as it should (``OK`` or ``REACHED``, as :attr:`SimResult.ok`)."""
+        return np.isin(self.status, [int(s) for s in SUCCESS])
 
     @property
     def t_stop(self) -> np.ndarray:

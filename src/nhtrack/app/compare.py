@@ -41,6 +41,7 @@ from ..registry import CONTROLLERS, PLANTS
 from ..solvers.compiled import EngineOptions, simulate_batch
 from ..solvers.scipy_ivp import ScipyIntegrator
 from ..solvers.simulate import simulate
+from ..solvers.status import SUCCESS, Status
 from ..validate import integer_in
 from ..vehicles.auv.params import AUVParams
 from ..workers import quiet_spawn, worker_pool
@@ -322,7 +323,7 @@ def _rows(settings: CompareSettings, results: list[dict], mc: list[dict]) -> lis
     for r in results:
         if r["case"].variant == "mc":
             key = (r["case"].controller, r["case"].scenario)
-            value = r["metrics"]["rms_e1"] if r["status"] == "OK" else np.inf
+            value = r["metrics"]["rms_e1"] if _succeeded(r["status"]) else np.inf
             mc_by[key] = np.append(mc_by.get(key, np.zeros(0)), value)
     rows = []
     for ctrl in settings.controllers:
@@ -351,11 +352,16 @@ def _verdict(nominal: dict, settings: CompareSettings) -> str:
     m = nominal["metrics"]
     failed = int(nominal.get("timing", {}).get("failed", 0))
     note = f" ({failed} solves unfinished)" if failed else ""
-    if nominal["status"] != "OK":
+    if not _succeeded(nominal["status"]):
         return f"{nominal['status']} at t = {nominal['t_stop']:.3g} s: {nominal['message']}{note}"
     if m.get("converged") == 1.0:
         return f"tracks: |e1| < {settings.tol:g} m from t = {m['settling_time']:.3g} s{note}"
     return f"does not converge: final |e1| = {m['final_e1']:.3g} m{note}"
+
+
+def _succeeded(status: str) -> bool:
+    """A status by name that ends a run as it should (``OK``, ``REACHED``)."""
+    return Status[status] in SUCCESS
 
 
 def _csv_text(rows: list[dict[str, Any]]) -> str:

@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 
 from ..fileio import atomic_write
 from ..results import SimResult
+from ..solvers.status import SUCCESS
 
 __all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "study_label", "save_png", "png_bytes", "legend_outside",
            "U2_MASK_BELOW"]
@@ -189,7 +190,7 @@ def study_metric(table: dict, name: str) -> np.ndarray:
     """A metric column of a study table; ``failed`` is derived from the status (a run that ended as it should,
     ``OK`` or ``REACHED``, did not fail)."""
     if name == "failed":
-        return (~np.isin(np.asarray(table["status"]), ("OK", "REACHED"))).astype(float)
+        return (~np.isin(np.asarray(table["status"]), [s.name for s in SUCCESS])).astype(float)
     return np.asarray(table[name], dtype=float)
 
 

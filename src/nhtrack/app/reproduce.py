@@ -121,7 +121,7 @@ def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
                                                             plant_params=params.perturbed(MISMATCH))
     # fast arrival: start 0.1 m short of the target, heading at it, at 1 m/s
     fast_x0 = (5 - 0.1 / np.sqrt(2), -5 + 0.1 / np.sqrt(2), -np.pi / 4, 1.0, 0.0)
-    # the printed law meets |w| = 0 there: it ends REACHED as it passes the target (a step budget bounds the rest)
+    # the printed law meets |w| = 0 there; a step budget bounds the integrator's struggle
     budget = ScipyIntegrator("DOP853", rtol=1e-10, atol=1e-9, max_steps=5000)
     runs["point_fast"], wall["point_fast"] = _run("point", printed, x0=fast_x0, integrator=budget)
     runs["point_fast_hold"], wall["point_fast_hold"] = _run("point", hold, x0=fast_x0)
@@ -233,9 +233,9 @@ def _summary_text(runs, wall, gains: Gains, params: AUVParams, hold_tol: float) 
         "",
         "Fast arrival: the vehicle starts 0.1 m short of the point, heading at it at 1 m/s. "
         "The law as printed must overshoot, and at the target |w| = 0, where q3r = angle(w) is undefined "
-        "and q3r' = (w x w')/|w|^2 blows up: the run stops with a status where it passes within the solver's "
-        "resolution of the target (REACHED; MAX_STEPS or SINGULAR where the integrator gives up first), and "
-        "never returns NaNs. The terminal hold reverses along the held axis instead.",
+        "and q3r' = (w x w')/|w|^2 blows up: the adaptive integrator cannot step across and the run "
+        "stops with a status (it never returns NaNs; a pass at speed is no arrival, so not REACHED). The "
+        "terminal hold reverses along the held axis instead.",
         "",
         _no_overshoot_text(runs["point"], gains),
         "",

@@ -201,7 +201,7 @@ class ClosedLoop:
 
     @property
     def resolved(self):
-        """``resolved(t, y, a, resolution, atol) -> bool`` (:func:`nhtrack.loop.hot.loop_resolved`)."""
+        """``resolved(t, y, cs, a, resolution, atol) -> bool`` (:func:`nhtrack.loop.hot.loop_resolved`)."""
         return self._loop_resolved
 
     @property
@@ -344,7 +344,8 @@ class ClosedLoop:
                          loop_unpack=self.Args.unpack, loop_rhs=self._loop_rhs, loop_guard=self._loop_guard, loop_jump=self._loop_jump,
                          loop_outputs=self._loop_outputs, loop_initial_cs=self._loop_initial_cs,
                          loop_error_states=self._loop_error_states, loop_thrust_limit=self._loop_thrust_limit,
-                         loop_resolved=self._loop_resolved, RESOLVES=self.resolves,
+                         loop_resolved=self._loop_resolved,
+                         RESOLVES=self.resolves and TABLEAUX[method].adaptive,      # a fixed step does not collapse
                          RESOLUTION=RESOLUTION["explicit"])
             cache[method] = Kernels(
                 jit(bind_used(engine.integrate, names)),

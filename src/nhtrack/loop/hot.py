@@ -39,10 +39,15 @@ from __future__ import annotations
 from math import sqrt
 
 __all__ = ["loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
-           "loop_thrust_limit", "loop_resolved", "EPS"]
+           "loop_thrust_limit", "loop_resolved", "EPS", "RESOLUTION_CAP", "SETTLE_RATE"]
 
 #: the spacing of doubles at 1.0
 EPS = 2.220446049250313e-16
+#: the resolution stop never fires farther from the target than this share of the position's scale
+RESOLUTION_CAP = 1e-3
+#: ... nor while the position moves faster than this rate [1/s] times |e1| (a pass, not an arrival; the
+#: geometric law arrives at k1 |e1|, k1 = 1 by default)
+SETTLE_RATE = 100.0
 
 
 def loop_rhs(t, y, cs, a):
@@ -81,21 +86,26 @@ def loop_jump(t, y, cs, a):
     return terminal_jump(t, m, reference_eval(t, a.reference), cs, a.controller.terminal)
 
 
-def loop_resolved(t, y, a, resolution, atol):
-    """Whether the target is reached to within the solver's resolution (loops with ``RESOLVES`` only):
-    ``|e1| atol <= resolution EPS max(1, |y_r|)`` on the true position.
+def loop_resolved(t, y, cs, a, resolution, atol):
+    """Whether the target is reached to within the solver's resolution (loops with ``RESOLVES`` only), on
+    the true position: ``|e1| atol <= resolution EPS max(1, |y_r|)``, ``|e1| <= RESOLUTION_CAP max(1, |y_r|)``,
+    and the vehicle arriving, not passing: ``|d(q1, q2)/dt| <= SETTLE_RATE |e1|``.
 
     There the rounding of ``e1 = q - y_r`` (``EPS |y_r|``) is a share of ``|e1|`` that makes the
     geometric law's heading reference angle(w) noise, and an adaptive solver that holds the yaw rate to
     ``atol`` takes steps that shrink with ``|e1| atol``. ``resolution`` is the solver's constant (measured;
-    nhtrack.solvers.status.RESOLUTION)."""
+    nhtrack.solvers.status.RESOLUTION). A pass through the target at speed is no arrival: the law meets
+    ``w = 0`` there, and the run goes on to whatever the solver makes of it."""
     if RESOLVES:
         m = plant_measure(y, a.plant)
         r = reference_eval(t, a.reference)
         e1x = m[0] - r[0]
         e1y = m[1] - r[1]
+        e = sqrt(e1x * e1x + e1y * e1y)
         scale = max(1.0, max(abs(r[0]), abs(r[1])))
-        return sqrt(e1x * e1x + e1y * e1y) * atol <= resolution * EPS * scale
+        if e * atol <= resolution * EPS * scale and e <= RESOLUTION_CAP * scale:
+            d = loop_rhs(t, y, cs, a)
+            return sqrt(d[0] * d[0] + d[1] * d[1]) <= SETTLE_RATE * e
     return False
 
 

@@ -9,7 +9,7 @@ the result, with every component inlined:
   parameters as a named tuple, :mod:`nhtrack.structs`), ``loop_rhs(t, y, cs, a)`` (a tuple),
   ``loop_guard(t, y, cs, a)``, ``loop_jump(t, y, cs, a)``,
   ``loop_initial_cs(a)``, ``loop_error_states(a)``, ``loop_outputs(t, y, cs, a, row)``,
-  ``loop_resolved(t, y, a, resolution, atol)`` with ``RESOLVES`` and ``RESOLUTION`` (a run of a law that
+  ``loop_resolved(t, y, cs, a, resolution, atol)`` with ``RESOLVES`` and ``RESOLUTION`` (a run of a law that
   has no value at its target ends, ``REACHED``, at the first step where the target is reached to the
   solver's resolution), and its sizes ``NY`` (states), ``NCS`` (discrete controller state), ``NOUT``;
 * the method (:meth:`nhtrack.solvers.tableaux.Tableau.constants`):
@@ -352,7 +352,7 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
                     X[k, i] = y[i] + h * acc
             store_cs(CS, k, cs)
             k += 1
-        if RESOLVES and loop_resolved(t_new, yn, a, RESOLUTION, atol):    # a point reached to the resolution
+        if RESOLVES and loop_resolved(t_new, yn, cs, a, RESOLUTION, atol):    # a point reached to the resolution
             status, t_stop = REACHED, t_new
             break
         g_old = g_new
@@ -454,8 +454,10 @@ def run_metrics(X, CS, n, status, grid, rec, t_transient, tol, out):
         if not e < tol:
             last_above = k
     out[0] = e
-    out[1] = math.sqrt(ss / cnt) if cnt > 0 else np.nan
-    out[2] = emax if cnt > 0 else np.nan
+    # a run that ended REACHED before the window stays within the resolution: its last |e1| is the window's
+    held = status == REACHED and n > 0
+    out[1] = math.sqrt(ss / cnt) if cnt > 0 else (e if held else np.nan)
+    out[2] = emax if cnt > 0 else (e if held else np.nan)
     out[3] = umax
     out[4] = ucmd
     out[5] = nsat / n if n > 0 else 0.0

@@ -36,7 +36,8 @@ DEFAULT_MAX_STEPS = 150_000
 #: seconds a run takes before its progress bar shows
 PROGRESS_DELAY = 2.0
 
-_IMPLICIT = ("Radau", "BDF", "LSODA")
+#: the methods whose resolution constant was measured (benchmarks/bench_point.py: the engine's twins)
+_MEASURED = ("RK45", "DOP853")
 _SOLVERS = {"RK23": integrate.RK23, "RK45": integrate.RK45, "DOP853": integrate.DOP853,
             "Radau": integrate.Radau, "BDF": integrate.BDF, "LSODA": integrate.LSODA}
 
@@ -83,9 +84,10 @@ class ScipyIntegrator:
     solves_dae: ClassVar[bool] = False
 
     @property
-    def resolution(self) -> float:
-        """The constant of the resolution stop (:data:`nhtrack.solvers.status.RESOLUTION`) of this method."""
-        return RESOLUTION["implicit" if self.method in _IMPLICIT else "explicit"]
+    def resolution(self) -> float | None:
+        """The constant of the resolution stop (:data:`nhtrack.solvers.status.RESOLUTION`) of this method;
+        None (no stop) for the methods where it was not measured: RK23, Radau, BDF, LSODA."""
+        return RESOLUTION["explicit"] if self.method in _MEASURED else None
 
     def integrate(self, loop, x0, grid: np.ndarray, *, divergence_bound: float = 1e6, progress: bool = False,
                   meta: dict[str, Any] | None = None) -> SimResult:
@@ -140,8 +142,12 @@ class _Run:
     def resolved(self, t, y, integrator) -> bool:
         """The target of a point reached to this solver's resolution, where the law has no value
         (:func:`nhtrack.loop.hot.loop_resolved`)."""
-        return self.loop.resolves and bool(self.loop.resolved(t, list(y), self.a, integrator.resolution,
-                                                              integrator.atol))
+        if not self.loop.resolves or integrator.resolution is None:
+            return False
+        try:
+            return bool(self.loop.resolved(t, list(y), self.cs, self.a, integrator.resolution, integrator.atol))
+        except (ZeroDivisionError, ValueError, OverflowError):    # the law undefined there: no arrival
+            return False
 
     def guard(self, t, y) -> float:
         return self.fns.guard(t, list(y), self.cs, self.a)

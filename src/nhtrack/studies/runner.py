@@ -105,6 +105,7 @@ def _chunk_table(spec: StudySpec, i: int, inputs: dict[str, Any]) -> dict[str, n
     cols.update({k: np.asarray(v, dtype=float) for k, v in design(spec, a, b).items()})
     status = m.pop("status")
     names = np.array([Status(int(s)).name for s in status], dtype=object)
+    # why a run ended before its horizon ("" for OK): a failure, or the target reached at the resolution
     reason = np.array(["" if s == Status.OK else f"{Status(int(s)).name.lower()} at t={t:.6g}"
                        for s, t in zip(status, m["t_stop"])], dtype=object)
     cols.update(status=names, reason=reason, n_steps=res.n_steps.astype(np.int64))
