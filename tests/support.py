@@ -7,7 +7,6 @@ import resource
 import signal
 from pathlib import Path
 
-from nhtrack import fileio
 
 
 def tiny(**over):
@@ -30,22 +29,6 @@ def one_line(e) -> str:
     s = str(e.value if hasattr(e, "value") else e)
     assert "\n" not in s, s
     return s
-
-
-def recording_atomic_write(monkeypatch, *modules, raising=True):
-    """Route ``modules``' atomic_write through a recorder; returns the list of (path, mode) written.
-
-    ``raising=False`` also sets it on a module that does not import atomic_write (yet)."""
-    seen = []
-    real = fileio.atomic_write
-
-    def rec(path, mode="w", **kw):
-        seen.append((str(path), mode))
-        return real(path, mode, **kw)
-
-    for mod in modules:
-        monkeypatch.setattr(mod, "atomic_write", rec, raising=raising)
-    return seen
 
 
 #: the memory a corpus entry may add to the test process, and the seconds it may take

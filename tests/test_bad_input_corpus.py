@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from nhtrack import (AUVParams, CallableReference, CircleReference, ConstrainedPlant, DAEPlant, EngineOptions,
-                     GeometricController, Gains, NhtrackError, NumbaReference, PlantOptions, PointReference,
+                     GeometricController, Gains, NumbaReference, PlantOptions, PointReference,
                      IdasIntegrator, ReducedPlant, ScipyIntegrator, SplineReference, TerminalHold, compose,
                      register_controller, simulate, simulate_batch, simulate_fast)
 from nhtrack.app.cli import main

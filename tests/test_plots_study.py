@@ -1,4 +1,4 @@
-"""Study figures (plots.fig_study): what a figure cannot show is said in it, with no warning; files are atomic."""
+"""Study figures (plots.fig_study): what a figure cannot show is said in it, with no warning; files are one set."""
 import io
 import types
 import warnings
@@ -6,32 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
-from nhtrack.app.plots import fig_study, save_png
-
-
-def test_save_png_is_atomic(tmp_path, monkeypatch):
-    target = tmp_path / "f.png"
-    target.write_bytes(b"old")
-
-    class Boom(RuntimeError):
-        pass
-
-    fig = fig_study({"run": np.arange(3), "status": np.array(["OK"] * 3), "rms_e1": np.ones(3)},
-                    {"type": "histogram"})
-
-    def fails_midway(fh, **kw):
-        fh.write(b"partial")
-        raise Boom
-
-    monkeypatch.setattr(fig, "savefig", fails_midway)
-    with pytest.raises(Boom):
-        save_png(fig, target)
-    assert target.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["f.png"]
-    monkeypatch.undo()
-    save_png(fig, target, dpi=40)
-    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
+from nhtrack.app.plots import fig_study
 
 
 def test_study_figures_are_written_as_one_set(tmp_path, monkeypatch):

@@ -6,7 +6,6 @@ same CSV byte for byte; so does a run from the CSV's sidecar.
 from __future__ import annotations
 
 import tomllib
-from pathlib import Path
 
 import pytest
 
@@ -69,7 +68,7 @@ def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, varian
     saved = tomllib.loads(cfg.read_text())
     assert saved["out"] == "../a.csv"                                 # relative to the config's folder
     if variant == "every_option":                                     # the file holds every option given
-        from nhtrack.app.runconfig import ANIMATION, CONFIG_FREE, SOURCES, _actions
+        from nhtrack.app.runconfig import ANIMATION, CONFIG_FREE, _actions
         from nhtrack.app.cli import build_parser
         sub = build_parser()._subparsers._group_actions[0].choices["simulate"]      # noqa: SLF001
         other_sources = {"scenario", "reference", "differentiate", "terminal_tol"}

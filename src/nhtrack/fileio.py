@@ -165,13 +165,16 @@ def read_limited(path: str | Path, what: str, limit: int, error: type[ParameterE
     """
     p = Path(path)
     name = f"{what} {str(p)!r}"
+
+    def unreadable(exc: OSError) -> ParameterError:
+        return error(f"{name} cannot be read ({exc.strerror or type(exc).__name__}); {fix or 'pass a readable file'}")
+
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
         raise error(f"{name} does not exist; {fix or 'pass an existing file'}") from None
     except OSError as exc:
-        raise error(f"{name} cannot be read ({exc.strerror or type(exc).__name__}); "
-                    f"{fix or 'pass a readable file'}") from None
+        raise unreadable(exc) from None
     mode = os.fstat(fd).st_mode
     if not stat.S_ISREG(mode):
         os.close(fd)
@@ -184,8 +187,7 @@ def read_limited(path: str | Path, what: str, limit: int, error: type[ParameterE
         try:
             data = fh.read(limit + 1)
         except OSError as exc:
-            raise error(f"{name} cannot be read ({exc.strerror or type(exc).__name__}); "
-                        f"{fix or 'pass a readable file'}") from None
+            raise unreadable(exc) from None
     if len(data) > limit:                          # it grew while we read it
         raise error(f"{name} {too_big}")
     return data

@@ -111,6 +111,7 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
 
 def dask_setup(worker: object) -> None:
     """Dask's preload hook (``LocalCluster(preload=["nhtrack.workers"])``): a worker of a local cluster that
-    nhtrack starts ignores Ctrl-C (the client stops it) and ends with its parent, as a pool worker does."""
+    nhtrack starts ignores Ctrl-C (the client stops it). (It ends with its parent through Dask's own watch
+    of its nanny's pipe; tests/test_faults.py kills a study's client and finds no worker left.)"""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)

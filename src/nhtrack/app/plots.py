@@ -1,36 +1,26 @@
 """Figures of the paper (Figs. 1-6), drawn headless with matplotlib's object API.
 
 No ``pyplot`` and no ``show()``: every function returns a
-:class:`matplotlib.figure.Figure`; :func:`save_png` writes one atomically
-(through :func:`nhtrack.fileio.atomic_write`).
+:class:`matplotlib.figure.Figure`; :func:`png_bytes` renders one, for an
+:class:`nhtrack.fileio.OutputSet` to write with the rest of its set.
 """
 from __future__ import annotations
 
 import io
-from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..fileio import atomic_write
 from ..results import SimResult
 from ..solvers.status import SUCCESS
 
-__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "study_label", "save_png", "png_bytes", "legend_outside",
+__all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "study_label", "png_bytes", "legend_outside",
            "U2_MASK_BELOW"]
 
 #: u2 = atan2(ubar2, ubar1) is not drawn where the thrust u1 is below this [N]. In the paper's point
 #: case u1 falls below it at t = 14.9 s; above it u2 stays within 4e-4 rad of pi, below it (u1 ~ 1e-6 N
 #: at 17 s) it is the angle of rounding noise and jumps by radians.
 U2_MASK_BELOW = 1e-5
-
-
-def save_png(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` as a PNG through :func:`~nhtrack.fileio.atomic_write`; return the path."""
-    path = Path(path)
-    with atomic_write(path, "wb") as fh:
-        fh.write(png_bytes(fig, dpi))
-    return path
 
 
 def png_bytes(fig: Figure, dpi: int = 110) -> bytes:

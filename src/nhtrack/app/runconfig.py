@@ -45,10 +45,10 @@ from typing import Any
 
 from .. import __version__
 from ..errors import ConfigError
-from ..fileio import atomic_write, read_toml
+from ..fileio import read_toml
 from ..validate import parse_floats
 
-__all__ = ["CONFIG_FREE", "SOURCES", "ANIMATION", "given_options", "apply_config", "effective_config", "write_config",
+__all__ = ["CONFIG_FREE", "SOURCES", "ANIMATION", "given_options", "apply_config", "effective_config",
            "config_text", "sidecar_path", "provenance"]
 
 #: options of ``simulate`` that are not keys of a config file
@@ -230,7 +230,8 @@ def provenance(status: str | None = None, rows: int | None = None, t_stop: float
 
 
 def config_text(config: Mapping[str, Any], prov: Mapping[str, Any] | None = None, name: str = "FILE.toml") -> str:
-    """``config`` (and a ``[provenance]`` table) as the TOML text of the file ``name`` (:func:`write_config`)."""
+    """``config`` (and a ``[provenance]`` table) as the TOML text of the file ``name`` (a sidecar, a
+    ``--save-config`` file)."""
     import tomli_w
     head = (f"# nhtrack simulate configuration, written by nhtrack {__version__}\n"
             f"# run it again: nhtrack simulate --config {name}\n")
@@ -238,13 +239,6 @@ def config_text(config: Mapping[str, Any], prov: Mapping[str, Any] | None = None
     if prov:
         body["provenance"] = dict(prov)
     return head + tomli_w.dumps(body)
-
-
-def write_config(path: Path, config: Mapping[str, Any], prov: Mapping[str, Any] | None = None) -> Path:
-    """Write ``config`` (and a ``[provenance]`` table) as TOML, atomically."""
-    with atomic_write(Path(path), "w") as fh:
-        fh.write(config_text(config, prov, Path(path).name))
-    return Path(path)
 
 
 def sidecar_path(csv_path: Path) -> Path:

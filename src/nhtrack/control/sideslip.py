@@ -38,11 +38,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..backend import bind
 from ..errors import ParameterError
 from ..protocols import StartsFromMeasurement
 from ..structs import compound, struct
-from ..validate import finite, positive
+from ..validate import positive
 from ..vehicles.auv.model import body_force, thrust_of_inputs
 from ..vehicles.auv.params import AUVHot, AUVParams
 from ..vehicles.auv.plants import AUVModel

@@ -524,45 +524,56 @@ def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, sched
         _check_ours(out, parts)             # before anything is deleted
         _clear(out, parts)
     elif out.exists():
-        _check_digest(_study_meta(out), spec, out)
-        for f in (parts.iterdir() if parts.is_dir() else ()):    # left by a merge killed before it removed them
-            with contextlib.suppress(ConfigError):
-                if _PART_RE.fullmatch(f.name) and _study_meta(f).get(_META_HASH) == spec.digest.encode():
-                    f.unlink()
-        _remove_temporaries(out, parts)
-        _remove_if_empty(parts)
-        res = StudyResult(spec, out, _Columns(out), 0, time.perf_counter() - t0)
-        if figures is not None:
-            res.figures = save_study_figures(res, figures)
-        return res
+        return _complete(spec, out, parts, figures, t0)
     _remove_temporaries(out, parts)
     done = _done_chunks(parts, spec)
-    spec_json = spec.to_json()
-    meta = {_META_SPEC: spec_json.encode(), _META_HASH: spec.digest.encode()}
-    pending = (i for i in range(spec.n_chunks) if i not in done)
+    meta = {_META_SPEC: spec.to_json().encode(), _META_HASH: spec.digest.encode()}
+    n_ran = _run_chunks(spec, parts, done, meta, progress, scheduler, n_workers)
+    with OutputSet() as files:              # the merged results and the figures: one set
+        merged = StudyResult(spec, out, _Columns(_merge(parts, out, spec, meta, files)), n_ran)
+        if figures is not None:
+            merged.figures = _stage_figures(merged, figures, files)
+        files.commit()
+    _remove_parts(parts, out, spec)
+    merged.wall = time.perf_counter() - t0
+    return merged
+
+
+def _complete(spec: StudySpec, out: Path, parts: Path, figures: Path | None, t0: float) -> StudyResult:
+    """A study whose results are in place: checked, the leftovers of a killed merge removed, figures drawn."""
+    _check_digest(_study_meta(out), spec, out)
+    for f in (parts.iterdir() if parts.is_dir() else ()):    # left by a merge killed before it removed them
+        with contextlib.suppress(ConfigError):
+            if _PART_RE.fullmatch(f.name) and _study_meta(f).get(_META_HASH) == spec.digest.encode():
+                f.unlink()
+    _remove_temporaries(out, parts)
+    _remove_if_empty(parts)
+    res = StudyResult(spec, out, _Columns(out), 0, time.perf_counter() - t0)
+    if figures is not None:
+        res.figures = save_study_figures(res, figures)
+    return res
+
+
+def _run_chunks(spec: StudySpec, parts: Path, done: set[int], meta: dict[bytes, bytes], progress: bool,
+                scheduler: Any, n_workers: int | None) -> int:
+    """Run the chunks not ``done``, each written into ``parts`` as it finishes; the runs made. A failure
+    keeps the chunks written (the message says where)."""
     from tqdm.auto import tqdm
-    n_done = sum(b - a for a, b in map(spec.chunk_range, done))
+    pending = (i for i in range(spec.n_chunks) if i not in done)
     n_ran = 0
     try:
         with contextlib.ExitStack() as stack:
-            bar = tqdm(total=spec.n, initial=n_done, unit="run", desc=spec.name, disable=not progress)
+            bar = tqdm(total=spec.n, initial=sum(b - a for a, b in map(spec.chunk_range, done)), unit="run",
+                       desc=spec.name, disable=not progress)
             stack.callback(bar.close)
-            if scheduler is None:
-                stream = _chunks_local(spec, pending)         # the first chunk's inputs are checked before it runs
-            else:
-                first = next(pending, None)
-                if first is not None:
-                    run_inputs(spec, *spec.chunk_range(first))     # check here what workers will build
-                    pending = _prepend(first, pending)
-                stream = _chunks_dask(spec, spec_json, pending, _client(scheduler, n_workers, stack))
+            stream = _stream(spec, pending, scheduler, n_workers, stack)
             stack.enter_context(contextlib.closing(stream))   # closed (its tasks cancelled) before the client
             for i, cols in stream:
                 parts.mkdir(exist_ok=True)
                 _write_part(_to_table(cols, {**meta, _META_CHUNK: str(i).encode()}), _part_path(parts, i))
                 done.add(i)
-                k = int(cols["run"].size)
-                n_ran += k
-                bar.update(k)
+                n_ran += int(cols["run"].size)
+                bar.update(int(cols["run"].size))
     except ConfigError as e:
         _remove_if_empty(parts)
         if not done:
@@ -571,14 +582,20 @@ def _run_locked(spec: StudySpec, out: Path, restart: bool, progress: bool, sched
     except BaseException:
         _remove_if_empty(parts)
         raise
-    with OutputSet() as files:
-        merged = StudyResult(spec, out, _Columns(_merge(parts, out, spec, meta, files)), n_ran)
-        if figures is not None:
-            merged.figures = _stage_figures(merged, figures, files)
-        files.commit()
-    _remove_parts(parts, out, spec)
-    merged.wall = time.perf_counter() - t0
-    return merged
+    return n_ran
+
+
+def _stream(spec: StudySpec, pending: Iterator[int], scheduler: Any, n_workers: int | None,
+            stack: contextlib.ExitStack):
+    """The finished chunks ``(i, columns)``: in this process, or on Dask (the first chunk's inputs checked
+    here, before workers build them)."""
+    if scheduler is None:
+        return _chunks_local(spec, pending)         # the first chunk's inputs are checked before it runs
+    first = next(pending, None)
+    if first is not None:
+        run_inputs(spec, *spec.chunk_range(first))
+        pending = _prepend(first, pending)
+    return _chunks_dask(spec, spec.to_json(), pending, _client(scheduler, n_workers, stack))
 
 
 def _prepend(first: int, rest: Iterator[int]) -> Iterator[int]:
