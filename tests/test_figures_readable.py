@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def covered_points(fig) -> list[tuple[str, int]]:
     """For each legend of ``fig``: the axes' title and how many drawn points of any axes' lines lie inside
-    the legend's box (points outside their axes' box are clipped away, so not counted)."""
+    the legend's box (points outside their axes' box are clipped away, so not counted), plus one for each
+    axis label or title it overlaps."""
     FigureCanvasAgg(fig).draw()
     renderer = fig.canvas.get_renderer()
     out = []
@@ -26,7 +27,8 @@ def covered_points(fig) -> list[tuple[str, int]]:
         if legend is None:
             continue
         box = legend.get_window_extent(renderer)
-        hits = 0
+        texts = [t for a in fig.axes for t in (a.xaxis.label, a.yaxis.label, a.title) if t.get_text()]
+        hits = sum(1 for t in texts if box.overlaps(t.get_window_extent(renderer)))
         for other in fig.axes:
             frame = other.get_window_extent(renderer)
             for line in other.lines:

@@ -35,7 +35,7 @@ def legend_outside(ax, where: str = "right", **kw):
     constrained layout makes room for it."""
     if where == "below":
         kw.setdefault("ncol", 3)
-        return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), borderaxespad=0.0, **kw)
+        return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.26), borderaxespad=0.0, **kw)
     return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
 
 
@@ -284,7 +284,7 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
         if nan_cells.any():
             yy, xx = np.nonzero(nan_cells)
             ax.plot(xx, yy, "rx", ms=5, label="no value (never settled / failed)")
-            legend_outside(ax, "below", fontsize=8)
+            legend_outside(ax, fontsize=8)
         ax.set_xlabel(study_label(plot["x"]))
         ax.set_ylabel(study_label(plot["y"]))
     elif kind == "histogram":
