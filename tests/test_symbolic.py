@@ -212,3 +212,22 @@ def test_cli_derive(capsys):
 def test_pretty_printing(auv_red):
     out = auv_red.pretty()
     assert "G (16):" in out and "α₁" in out and "λ =" in out
+
+
+def test_derivations_are_seeded_and_leave_sympys_generator_as_it_was():
+    """SymPy's factoring draws from sympy.core.random: a derivation runs under a fixed seed (the same path,
+    and time, every run: `derive exact` hung in 3 of 27 runs before) and restores the generator after."""
+    import sympy.core.random as sr
+    from nhtrack.vehicles.symbolic.examples import EXAMPLES
+    from nhtrack.vehicles.symbolic.reduction import reduce
+    from nhtrack.vehicles.symbolic.simplify import deterministic
+    sr.seed(123)
+    state = sr.rng.getstate()
+    first = reduce(EXAMPLES["unicycle"]()).pretty()
+    assert sr.rng.getstate() == state                       # the caller's generator, untouched
+    sr.seed(999)                                            # whatever the caller's state, the same result
+    assert reduce(EXAMPLES["unicycle"]()).pretty() == first
+    with deterministic():
+        a = [sr.randint(0, 10**9) for _ in range(3)]
+    with deterministic():
+        assert [sr.randint(0, 10**9) for _ in range(3)] == a
