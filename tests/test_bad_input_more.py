@@ -192,8 +192,8 @@ def workdir(tmp_path, monkeypatch):
     os.mkfifo(tmp_path / "fifo")
     with open(tmp_path / "sparse.toml", "wb") as fh:             # 2 MiB of nothing, read in no time
         fh.truncate(2 << 20)
-    with open(tmp_path / "sparse.csv", "wb") as fh:              # 300 MiB, over the CSV limit
-        fh.truncate(300 << 20)
+    with open(tmp_path / "sparse.csv", "wb") as fh:              # 600 MiB, over the CSV limit
+        fh.truncate(600 << 20)
     (tmp_path / "keep.csv").write_bytes(SENTINEL)
     (tmp_path / "keep.gif").write_bytes(SENTINEL)
     monkeypatch.chdir(tmp_path)
@@ -241,7 +241,7 @@ FILE_CASES = [(f"{what} {f}", make(f), f"{label}" if not says else says)
 FILE_CASES += [(f"animate {f}", ["animate", f, "--out", "a.gif"], says)
                for f, says in [("/dev/zero", "character device"), ("/dev/urandom", "character device"),
                                ("fifo", "FIFO"), (".", "directory"), ("missing.csv", "does not exist"),
-                               ("sparse.csv", "limit of 256 MiB"), ("binary.csv", "not a text CSV"),
+                               ("sparse.csv", "limit of 512 MiB"), ("binary.csv", "not a text CSV"),
                                ("empty.csv", "is empty"), ("one_row.csv", "at least 2"), ("nan.csv", "non-finite"),
                                ("back.csv", "increasing"), ("cols.csv", "no column 'q1'"),
                                ("ragged.csv", "line 3"), ("words.csv", "'zero'")]]

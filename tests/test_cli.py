@@ -369,7 +369,7 @@ def test_the_console_script_is_the_cli_of_this_package():
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     import nhtrack
     import nhtrack.app.cli
-    assert meta["scripts"]["nhtrack"] == "nhtrack.app.cli:program" and nhtrack.app.cli.main is main
+    assert meta["scripts"]["nhtrack"] == "nhtrack_cli:program" and nhtrack.app.cli.main is main
     assert meta["version"] == nhtrack.__version__ == "0.4.1"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")]))}
     outs = []

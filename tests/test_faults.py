@@ -11,6 +11,7 @@ killed from outside at a time into the run. Then the folder is recovered as the 
 """
 import contextlib
 import errno
+import hashlib
 import json
 import os
 import signal
@@ -108,10 +109,11 @@ def test_simulate_set_is_all_old_or_all_new(tmp_path, fault, expect):
     if action != "kill":
         assert err.strip().count("\n") == 0 and "Traceback" not in err, err
     assert state(files, tmp_path) == expect
-    if expect == "new":                                  # the sidecar names the CSV's run
+    if expect == "new":                                  # the sidecar names the CSV's run, and its digest
         sidecar = (tmp_path / "run.csv.toml").read_text()
         rows = sum(1 for _ in (tmp_path / "run.csv").open()) - 1
-        assert f"rows = {rows}\n" in sidecar
+        digest = hashlib.sha256((tmp_path / "run.csv").read_bytes()).hexdigest()
+        assert f"rows = {rows}\n" in sidecar and f'csv_sha256 = "{digest}"' in sidecar
     rerun, err = nhtrack(simulate_argv(tmp_path))          # the next run cleans what the killed one left
     assert rerun == 0, err
     assert no_temporaries(tmp_path) == [] and state(files, tmp_path) == "new"

@@ -70,7 +70,7 @@ from typing import IO, Any
 
 from .errors import ConfigError, OutputError, ParameterError
 
-__all__ = ["read_toml", "read_limited", "atomic_write", "atomic_path", "check_output_path", "check_output_dir",
+__all__ = ["read_toml", "parse_toml", "read_limited", "atomic_write", "atomic_path", "check_output_path", "check_output_dir",
            "output_dir", "fsync_dir", "OutputSet", "recover", "fault_point", "TEMP_PREFIX", "JOURNAL_PREFIX",
            "MAX_TOML_BYTES", "MAX_CSV_BYTES", "STALE_SECONDS"]
 
@@ -80,10 +80,13 @@ TEMP_PREFIX = ".nhtrack-tmp-"
 JOURNAL_PREFIX = ".nhtrack-journal-"
 #: the largest TOML file read (params files, run configs, study files): a params file is a few kB
 MAX_TOML_BYTES = 1 << 20
-#: the largest run CSV read (``nhtrack animate``): a run at the 1,000,000-row limit is about 150 MB
-MAX_CSV_BYTES = 256 << 20
-#: a temporary of ours untouched this long [s] was left by a killed writer, whatever its target
-STALE_SECONDS = 3600.0
+#: the largest run CSV read (``nhtrack animate``): a run at the 1,000,000-row limit is about 340 MB
+MAX_CSV_BYTES = 512 << 20
+#: a temporary of ours that no writer holds (its lock is free) and untouched this long [s] was left by a
+#: killed writer, whatever its target (the grace covers the instant between its creation and its lock)
+STALE_SECONDS = 60.0
+#: temporaries are named after at most this many characters of their target's name (a 255-byte name fits)
+_STEM = 200
 
 _RAND = r"[a-z0-9_]{8}"                           # the random part of a tempfile.mkstemp name
 _FIRED: set[str] = set()
@@ -147,10 +150,11 @@ def _kind(mode: int) -> str:
 
 
 def _size(n: int) -> str:
+    """A size in words: ``1 MiB``, ``512 MiB``; bytes, with their digits, where that would round."""
     for unit, scale in (("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
-        if n >= scale:
-            return f"{n / scale:.3g} {unit}"
-    return f"{n} bytes"
+        if n >= scale and n % scale == 0:
+            return f"{n // scale} {unit}"
+    return f"{n:,} bytes"
 
 
 def read_limited(path: str | Path, what: str, limit: int, error: type[ParameterError] = ConfigError,
@@ -198,12 +202,20 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
     :class:`~nhtrack.errors.ConfigError` naming ``what`` (``"params file"``, ``"--config"``) and the file."""
     p = Path(path)
     data = read_limited(p, what, MAX_TOML_BYTES)
+    return parse_toml(data, f"{what} {str(p)!r}")
+
+
+def parse_toml(data: bytes, name: str) -> dict[str, Any]:
+    """The table of TOML ``data``, or a one-line :class:`~nhtrack.errors.ConfigError` naming ``name``."""
     try:
         return tomllib.loads(data.decode("utf-8"))
     except UnicodeDecodeError:
-        raise ConfigError(f"{what} {str(p)!r} is not UTF-8 text; pass a TOML file") from None
+        raise ConfigError(f"{name} is not UTF-8 text; pass a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{what} {str(p)!r} is not valid TOML: {exc}") from None
+        raise ConfigError(f"{name} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{name} nests its arrays or tables too deeply; pass a TOML file of tables and "
+                          "values") from None
 
 
 # -- writing one file ------------------------------------------------------------------------------------
@@ -238,8 +250,8 @@ def _temporary(target: Path, suffix: bool = False) -> tuple[Path, int]:
     """A new temporary file beside ``target`` (named after it; ending in its suffix when asked), and a
     descriptor that holds an exclusive ``flock`` on it for as long as its writer lives: cleaners of stale
     temporaries (:func:`_unlink_if_stale`) leave a locked one alone."""
-    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{target.name}.", suffix=target.suffix if suffix else "",
-                               dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{target.name[:_STEM]}.",
+                               suffix=target.suffix if suffix else "", dir=target.parent)
     fcntl.flock(fd, fcntl.LOCK_EX)
     return Path(os.path.abspath(tmp)), fd
 
@@ -410,7 +422,11 @@ class OutputSet:
                 "remove": [str(p) for p in self._removed],
                 "journals": [os.path.join(d, f"{JOURNAL_PREFIX}{token}.json") for d in folders]}
         with _folders_locked(folders):
-            _write_journals(plan)
+            try:
+                _write_journals(plan)
+            except OSError as exc:                 # a full disk: the old set stands; name the set's first file
+                first = next(iter(self._staged), Path(folders[0]))
+                raise _named(exc, first, "write it with the rest of its set") from None
             self.committed = True                  # every journal written: the new set stands
             try:
                 fault_point("journal")
@@ -511,7 +527,7 @@ def _trusted_plan(path: Path) -> dict[str, Any] | None:
     ok = (path.resolve() in {j.resolve() for j in journals}
           and all(j.is_absolute() and j.name == JOURNAL_PREFIX + token for j in journals)
           and all(t.is_absolute() and t.parent in folders and tmp.parent == t.parent
-                  and re.fullmatch(rf"{re.escape(TEMP_PREFIX + t.name)}\.{_RAND}(?:{re.escape(t.suffix)})?", tmp.name)
+                  and _temporary_pattern(t.name).fullmatch(tmp.name)
                   for tmp, t in pairs)
           and all(r.is_absolute() and r.parent in folders for r in removed))
     return plan if ok else None
@@ -548,11 +564,16 @@ def recover(directory: str | Path) -> int:
     return done
 
 
+def _temporary_pattern(name: str) -> re.Pattern[str]:
+    """The names :func:`_temporary` gives the temporaries of a file ``name``."""
+    return re.compile(rf"{re.escape(TEMP_PREFIX + name[:_STEM])}\.{_RAND}(?:{re.escape(Path(name).suffix)})?")
+
+
 def _remove_stale(parent: Path, name: str) -> None:
     """The temporaries of writers of ``name`` that were killed (not a live writer's, another file's, nor a
     user's)."""
-    mine = re.compile(rf"{re.escape(TEMP_PREFIX + name)}\.{_RAND}(?:{re.escape(Path(name).suffix)})?")
-    for stale in parent.glob(f"{TEMP_PREFIX}{name}.*"):
+    mine = _temporary_pattern(name)
+    for stale in parent.glob(f"{TEMP_PREFIX}{name[:_STEM]}.*"):
         if mine.fullmatch(stale.name):
             _unlink_if_stale(stale)
 

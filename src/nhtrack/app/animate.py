@@ -52,9 +52,13 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import io
 import math
 import os
+import subprocess
+import warnings
+from array import array
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,7 +75,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon
 from PIL import Image
 
-from ..errors import ParameterError
+from ..errors import OutputError, ParameterError
 from ..fileio import MAX_CSV_BYTES, atomic_path, check_output_path, read_limited
 from ..results import SimResult
 from ..validate import integer, positive
@@ -233,46 +237,72 @@ def read_run_csv(path: str | os.PathLike[str]) -> RunTrack:
         strictly increasing.
     """
     name = str(path)
-    rows = _csv_rows(Path(path), name)
-    if not rows:
+    raw = read_limited(Path(path), "run CSV", MAX_CSV_BYTES, ParameterError, _HINT)
+    head, _, rest = raw.partition(b"\n")
+    del raw
+    try:
+        header_line = head.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ParameterError(f"{name} is not a text CSV; {_HINT}") from None
+    header = [h.strip() for h in _csv_line(header_line, name)]
+    if not header_line.strip():
         raise ParameterError(f"{name} is empty; {_HINT}")
-    header = [h.strip() for h in rows[0]]
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ParameterError(f"{name} has no column {missing[0]!r}; {_HINT}")
-    body = [(k, r) for k, r in enumerate(rows[1:], start=2) if r]       # blank lines carry nothing
-    for k, r in body:
-        if len(r) != len(header):
-            raise ParameterError(f"{name}: line {k} has {len(r)} fields, the header {len(header)}; {_HINT}")
     index = {h: j for j, h in reversed(list(enumerate(header)))}       # the first of repeated names
     thrust = next((p for p in _THRUST_COLUMNS if p[0] in index and p[1] in index), ())
     wanted = [*REQUIRED_COLUMNS, *thrust]
-    columns = {c: _parsed(name, c, [(k, r[index[c]]) for k, r in body]) for c in wanted}
-    contiguous = all(k == i + 2 for i, (k, _) in enumerate(body))
-    return RunTrack.from_columns(columns, name, first_line=2 if contiguous else None)
+    columns = _fast_columns(rest, header, [index[c] for c in wanted])
+    if columns is None:                            # something is wrong: find the first bad line, row by row
+        columns = _checked_columns(rest, header, [index[c] for c in wanted], name)
+    contiguous = b"\n\n" not in rest and not rest.startswith(b"\n")
+    return RunTrack.from_columns(dict(zip(wanted, columns)), name, first_line=2 if contiguous else None)
 
 
-def _csv_rows(path: Path, name: str) -> list[list[str]]:
-    """The rows of a text CSV (a regular file of at most :data:`~nhtrack.fileio.MAX_CSV_BYTES`), or a
-    one-line error."""
-    raw = read_limited(path, "run CSV", MAX_CSV_BYTES, ParameterError, _HINT)
+def _csv_line(line: str, name: str) -> list[str]:
     try:
-        return list(csv.reader(io.StringIO(raw.decode("utf-8-sig"), newline="")))
-    except (UnicodeDecodeError, csv.Error):
+        return next(csv.reader([line]), [])
+    except csv.Error:
         raise ParameterError(f"{name} is not a text CSV; {_HINT}") from None
 
 
-def _parsed(name: str, column: str, cells: list[tuple[int, str]]) -> np.ndarray:
-    """One column's cells as floats, or an error naming the line of the first that is not a number."""
+def _fast_columns(body: bytes, header: list[str], cols: list[int]) -> list[np.ndarray] | None:
+    """The columns ``cols`` of a well-formed body, parsed in C (a run at the row limit in seconds, in about
+    the memory of its floats); None if the body is not plain rows of numbers as wide as the header."""
+    if not body.strip():
+        return [np.zeros(0) for _ in cols]
     try:
-        return np.array([c for _, c in cells], dtype=float)
-    except ValueError:
-        for k, c in cells:
-            try:
-                float(c)
-            except ValueError:
-                raise ParameterError(f"{name}: {column} = {c!r} at line {k} is not a number; {_HINT}") from None
-        raise
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = np.loadtxt(io.BytesIO(body), delimiter=",", dtype=float, ndmin=2, comments=None,
+                              usecols=range(len(header)), encoding="utf-8")
+    except (ValueError, UnicodeDecodeError):
+        return None
+    if data.shape[1] != len(header):
+        return None
+    return [np.ascontiguousarray(data[:, j]) for j in cols]
+
+
+def _checked_columns(body: bytes, header: list[str], cols: list[int], name: str) -> list[np.ndarray]:
+    """The columns ``cols``, row by row, or a one-line error naming the first line that is not a row of
+    numbers as wide as the header (only the wanted columns are kept: 8 bytes a value)."""
+    out = [array("d") for _ in cols]
+    lines = io.TextIOWrapper(io.BytesIO(body), encoding="utf-8", newline="")
+    try:
+        for k, r in enumerate(csv.reader(lines), start=2):
+            if not r:
+                continue                           # blank lines carry nothing
+            if len(r) != len(header):
+                raise ParameterError(f"{name}: line {k} has {len(r)} fields, the header {len(header)}; {_HINT}")
+            for a, j, c in zip(out, cols, (header[j] for j in cols)):
+                try:
+                    a.append(float(r[j]))
+                except ValueError:
+                    raise ParameterError(f"{name}: {c} = {r[j]!r} at line {k} is not a number; {_HINT}") from None
+    except (csv.Error, UnicodeDecodeError):
+        raise ParameterError(f"{name} is not a text CSV; {_HINT}") from None
+    return [np.frombuffer(a, dtype=float) if len(a) else np.zeros(0) for a in out]
 
 
 def track_of(source: RunTrack | SimResult | str | os.PathLike[str]) -> RunTrack:
@@ -312,7 +342,8 @@ def frame_times(t0: float, t_end: float, fps: float = 20.0, speed: float = 1.0, 
     n_kept = -(-n // every) + ((n - 1) % every != 0)
     if n_kept > MAX_FRAMES:
         raise ParameterError(f"{span:g} s at fps {fps:g}, speed {speed:g} and every {every} would make "
-                             f"{n_kept} frames, more than {MAX_FRAMES}; raise --speed or --every, or lower --fps")
+                             f"{n_kept} frames, more than {MAX_FRAMES}; raise the speed or every, or lower the fps "
+                             "(--speed, --every, --fps)")
     times = t0 + step * np.arange(n, dtype=float)
     times[-1] = t_end
     kept = times[::every]
@@ -611,16 +642,19 @@ class _RawFFMpegWriter(FFMpegWriter):
 
 
 def _gif_centiseconds(fps: float, every: int, cli: bool = False) -> int:
-    """A GIF frame's duration in 1/100 s, or an error if viewers would not honour it (naming ``--fps`` first
-    when ``cli``)."""
-    lead = "--fps: " if cli else ""
+    """A GIF frame's duration in 1/100 s, or an error if viewers would not honour it. The message names the
+    option to change as the caller spells it (``--fps`` when ``cli``, else ``fps``): too short, the frame
+    rate; too long, the thinning (``every``)."""
+    fps_name, every_name = ("--fps", "--every") if cli else ("fps", "every")
     if 100.0 * every / fps < _GIF_MIN_CS - 1e-9:
-        raise ParameterError(f"{lead}GIF frames of {1000.0 * every / fps:.3g} ms (fps {fps:g}, every {every}) are "
-                             "too short: GIF counts 10 ms steps and most viewers show frames under 20 ms for 100 ms; "
-                             "use --fps 50 or less, raise --every, or write .mp4")
+        raise ParameterError(f"{fps_name + ': ' if cli else ''}GIF frames of {1000.0 * every / fps:.3g} ms (fps "
+                             f"{fps:g}, every {every}) are too short: GIF counts 10 ms steps and most viewers show "
+                             f"frames under 20 ms for 100 ms; use {fps_name} 50 or less, raise {every_name}, or "
+                             "write .mp4")
     if 100.0 * every / fps > _GIF_MAX_CS:
-        raise ParameterError(f"{lead}GIF frames of {every / fps:.3g} s (fps {fps:g}, every {every}) are too long: a GIF "
-                             f"frame lasts at most {_GIF_MAX_CS / 100:g} s; raise --fps or lower --every")
+        raise ParameterError(f"{every_name + ': ' if cli else ''}GIF frames of {every / fps:.3g} s (fps {fps:g}, "
+                             f"every {every}) are too long: a GIF frame lasts at most {_GIF_MAX_CS / 100:g} s; "
+                             f"lower {every_name} or raise {fps_name}")
     return round(100.0 * every / fps)
 
 
@@ -629,8 +663,8 @@ def _check_gif_memory(n_frames: int, dpi: int) -> None:
     pixels = round(FIGSIZE[0] * dpi) * round(FIGSIZE[1] * dpi)
     if n_frames * pixels > GIF_MAX_BYTES:
         raise ParameterError(f"a GIF of {n_frames} frames of {pixels} pixels would hold "
-                             f"{n_frames * pixels / 2 ** 30:.1f} GiB in memory while it is written; raise --every "
-                             "or --speed, lower --dpi, or write .mp4 (streamed)")
+                             f"{n_frames * pixels / 2 ** 30:.1f} GiB in memory while it is written; raise every "
+                             "or speed, lower dpi (--every, --speed, --dpi), or write .mp4 (streamed)")
 
 
 def _ffmpeg_exe() -> str:
@@ -774,7 +808,11 @@ def _save(scene: _Scene, n_frames: int, writer: PillowWriter | FFMpegWriter, out
     target = contextlib.nullcontext(out) if in_place else atomic_path(out)
     try:
         with target as tmp, rc_context({"animation.ffmpeg_path": ffmpeg or "ffmpeg"}):
-            anim.save(str(tmp), writer=writer, dpi=scene.fig.dpi,
-                      progress_callback=lambda i, n: bar.update(1))
+            try:
+                anim.save(str(tmp), writer=writer, dpi=scene.fig.dpi,
+                          progress_callback=lambda i, n: bar.update(1))
+            except subprocess.CalledProcessError as exc:     # ffmpeg gave up (a full disk, a codec)
+                raise OutputError(errno.EIO, f"cannot write it (ffmpeg exited with {exc.returncode})",
+                                  str(out)) from None
     finally:
         bar.close()

@@ -35,7 +35,7 @@ from pathlib import Path
 from .. import __version__
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
-from ..errors import ConfigError, InvalidReferenceError, NhtrackError
+from ..errors import ConfigError, InvalidReferenceError, NhtrackError, OutputError, ParameterError
 from ..fileio import OutputSet, check_output_path, output_dir
 from ..loop.options import PlantOptions
 from ..references.expression import ExpressionReference, differentiate
@@ -135,6 +135,19 @@ def _number(name: str, *, positive: bool = True, integer: bool = False):
     return conv
 
 
+def _path(option: str, folder: bool = False):
+    """An argparse type: a path, not empty; a file's, not ending in a slash (``x.csv/`` would silently name
+    ``x.csv``)."""
+    def conv(text: str) -> Path:
+        if not text.strip():
+            raise argparse.ArgumentTypeError("is empty; give a path")
+        if not folder and text.endswith(("/", os.sep)):
+            raise argparse.ArgumentTypeError(f"{text!r} ends in '/', which names a folder; give a file path")
+        return Path(text)
+    conv.__name__ = option
+    return conv
+
+
 def _assignment(text: str) -> tuple[str, float]:
     """An argparse type: ``NAME=VALUE`` with a finite number."""
     name, sep, value = text.partition("=")
@@ -176,10 +189,10 @@ def _add_simulate(sub) -> None:
                                          "--plant dae) and write its series to a CSV, with a sidecar "
                                          "FILE.csv.toml that says how it was made."))
     s.set_defaults(simulate_parser=s)
-    s.add_argument("--config", type=Path, default=None, metavar="RUN.toml",
+    s.add_argument("--config", type=_path("--config"), default=None, metavar="RUN.toml",
                    help="read the options from a TOML file (keys: the options' names, e.g. t_final = 30.0); "
                         "options on the command line override it")
-    s.add_argument("--save-config", type=Path, default=None, metavar="FILE.toml",
+    s.add_argument("--save-config", type=_path("--save-config"), default=None, metavar="FILE.toml",
                    help="write the run's effective configuration (every option, the parameters inline): "
                         "--config FILE.toml repeats the run; the CSV's sidecar FILE.csv.toml holds the same")
     src = s.add_mutually_exclusive_group()
@@ -214,11 +227,11 @@ def _add_simulate(sub) -> None:
     s.add_argument("--plant", choices=sorted(PLANTS), default="reduced",
                    help="reduced: (18), (20); constrained: (6) as an ODE, lambda eliminated; unconstrained: "
                         "sway only damped (no constraint); dae: (6) by IDAS (needs nhtrack[dae]); nhtrack list")
-    s.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
+    s.add_argument("--params", type=_path("--params"), default=None, metavar="FILE.toml",
                    help="AUV parameters of the controller's model (and of the plant, unless --plant-params), "
                         "fields of AUVParams at top level or under [auv]; a [controller] table gives the "
                         "controller's own options (docs/robust.md)")
-    s.add_argument("--plant-params", type=Path, default=None, metavar="FILE.toml",
+    s.add_argument("--plant-params", type=_path("--plant-params"), default=None, metavar="FILE.toml",
                    help="the true vehicle's parameters (the plant), when they differ from the model's: a "
                         "model-error run")
     s.add_argument("--terminal", choices=sorted(TERMINAL_POLICIES), default="none",
@@ -238,10 +251,10 @@ def _add_simulate(sub) -> None:
     s.add_argument("--tracking-tol", type=_number("--tracking-tol"), default=DEFAULT_TRACKING_TOL, metavar="M",
                    help="the run counts as tracking when its final |e1| [m] is below this")
     s.add_argument("--no-progress", action="store_true", help="no progress bar (it shows after 2 s)")
-    s.add_argument("--out", type=Path, default=None, metavar="FILE.csv",
+    s.add_argument("--out", type=_path("--out"), default=None, metavar="FILE.csv",
                    help="the CSV to write (replaced atomically; required, here or in --config), with its "
                         "sidecar FILE.csv.toml: the configuration that made it and the nhtrack version")
-    s.add_argument("--animate", type=Path, default=None, metavar="FILE.gif",
+    s.add_argument("--animate", type=_path("--animate"), default=None, metavar="FILE.gif",
                    help="also draw the run as an animation (.gif; .mp4 with nhtrack[video])")
     an = s.add_argument_group("animation (with --animate; also nhtrack animate)")
     _add_animation_options(an, defaults=False)
@@ -284,8 +297,8 @@ def _add_animate(sub) -> None:
                                           "hull with its thrust (the force ubar = (ubar1, ubar2) of the vectored "
                                           "thruster, at the stern), the reference point and its trail, the "
                                           "vehicle's trail and the time."))
-    an.add_argument("csv", type=Path, metavar="RUN.csv", help="a CSV of nhtrack simulate")
-    an.add_argument("--out", type=Path, required=True, metavar="FILE.gif",
+    an.add_argument("csv", type=_path("csv"), metavar="RUN.csv", help="a CSV of nhtrack simulate")
+    an.add_argument("--out", type=_path("--out"), required=True, metavar="FILE.gif",
                     help="the animation to write: .gif, or .mp4 (needs imageio-ffmpeg: pip install 'nhtrack[video]')")
     _add_animation_options(an, defaults=True)
     an.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -296,11 +309,11 @@ def _add_study(sub) -> None:
                         epilog=f"{STUDY_FORMAT}\n\n{EXIT_CODES}",
                         description=_wrap("Run a study on the batch engine, chunk by chunk; a killed study "
                                           "resumes where it stopped when run again."))
-    st.add_argument("file", type=Path, metavar="FILE.toml", help="the study file (format below)")
-    st.add_argument("--out", type=Path, default=None, metavar="FILE.parquet",
+    st.add_argument("file", type=_path("file"), metavar="FILE.toml", help="the study file (format below)")
+    st.add_argument("--out", type=_path("--out"), default=None, metavar="FILE.parquet",
                     help="results file (default: STEM.parquet in the current directory)")
     st.add_argument("--plot", action="store_true", help="draw the study's [[plot]] figures")
-    st.add_argument("--plot-dir", type=Path, default=None, metavar="DIR",
+    st.add_argument("--plot-dir", type=_path("--plot-dir", folder=True), default=None, metavar="DIR",
                     help="where the figures go (default: beside the results)")
     st.add_argument("--restart", action="store_true",
                     help="discard the results of an earlier version of the study at --out")
@@ -319,10 +332,10 @@ def _add_reproduce(sub) -> None:
                                          "circle), with the terminal hold and a model mismatch beside them, and "
                                          "write Figs. 1-6, Fig. 5b and summary.md to DIR (about a minute from a "
                                          "cold cache, seconds from a warm one)."))
-    r.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR",
+    r.add_argument("--out", type=_path("--out", folder=True), default=Path("figures"), metavar="DIR",
                    help="directory of the figures (created if missing)")
     r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4", help="controller gains")
-    r.add_argument("--params", type=Path, default=None, metavar="FILE.toml", help="AUV parameters")
+    r.add_argument("--params", type=_path("--params"), default=None, metavar="FILE.toml", help="AUV parameters")
     r.add_argument("--animate", action="store_true",
                    help="also draw the point and circle runs as DIR/point.gif and DIR/circle.gif")
     _add_animation_options(r.add_argument_group("animation (with --animate)"), defaults=False)
@@ -353,7 +366,7 @@ def _add_compare(sub) -> None:
                    help="scenarios, comma-separated")
     c.add_argument("--plant", default="reduced", metavar="NAME",
                    help="the plant of every run: reduced, constrained or unconstrained")
-    c.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
+    c.add_argument("--params", type=_path("--params"), default=None, metavar="FILE.toml",
                    help="AUV parameters (plant and every controller's model)")
     c.add_argument("--mc-runs", type=_number("--mc-runs", positive=False, integer=True), default=1000,
                    metavar="N", help="Monte-Carlo vehicles per controller (0: none)")
@@ -376,7 +389,7 @@ def _add_compare(sub) -> None:
     c.add_argument("--workers", type=_number("--workers", integer=True), default=None, metavar="N",
                    help="worker processes (default: the cores, at most 4)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
-    c.add_argument("--out", type=Path, required=True, metavar="DIR",
+    c.add_argument("--out", type=_path("--out", folder=True), required=True, metavar="DIR",
                    help="directory of compare.md, compare.csv and the figures (created if missing)")
 
 
@@ -438,12 +451,14 @@ def _integrator_name(a: argparse.Namespace, is_dae: bool) -> str:
 
 
 def _integrator(a: argparse.Namespace, name: str):
-    """The path of ``simulate``: SciPy, the compiled engine or IDAS, with the tolerances."""
-    if name == "idas":
-        return IdasIntegrator(rtol=a.rtol, atol=a.atol, max_num_steps=a.max_steps)
-    if name == "engine":
-        return EngineOptions(method="dop853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps)
-    return ScipyIntegrator("DOP853", rtol=a.rtol, atol=a.atol, max_steps=a.max_steps)
+    """The path of ``simulate``: SciPy, the compiled engine or IDAS, with the tolerances (a bad one named by
+    its option)."""
+    kinds = {"idas": (IdasIntegrator, {"max_num_steps": a.max_steps}),
+             "engine": (EngineOptions, {"method": "dop853", "max_steps": a.max_steps}),
+             "scipy": (ScipyIntegrator, {"method": "DOP853", "max_steps": a.max_steps})}
+    cls, kw = kinds[name]
+    with _named_option(_INTEGRATOR_OPTIONS, cls.__name__):
+        return cls(rtol=a.rtol, atol=a.atol, **kw)
 
 
 def _load_reference(spec: str, differentiate_it: bool = False, folders: Sequence[Path] = ()):
@@ -488,7 +503,31 @@ def _plant_options(a: argparse.Namespace) -> PlantOptions | None:
     if a.noise is not None:
         kw.update(zip(("noise_q", "noise_theta", "noise_v", "noise_r"), parse_floats(a.noise, 4, "--noise")))
         kw.update(noise_dt=0.01 if a.noise_dt is None else a.noise_dt, seed=0 if a.seed is None else a.seed)
-    return PlantOptions(**kw) if kw else None
+    with _named_option({f: opt for opt, fields in _PLANT_OPTION_FIELDS.items() for f in fields}, "PlantOptions"):
+        return PlantOptions(**kw) if kw else None
+
+
+#: the CLI option of each PlantOptions field, for messages
+_PLANT_OPTION_FIELDS = {"--u-max": ("u_max",), "--delta-max": ("delta_max",), "--tau": ("tau",),
+                        "--current": ("current",), "--noise": ("noise_q", "noise_theta", "noise_v", "noise_r"),
+                        "--noise-dt": ("noise_dt",), "--seed": ("seed",)}
+#: the CLI option of each integrator field
+_INTEGRATOR_OPTIONS = {"rtol": "--rtol", "atol": "--atol", "max_steps": "--max-steps", "max_num_steps": "--max-steps"}
+
+
+@contextlib.contextmanager
+def _named_option(options: dict[str, str], owner: str):
+    """A :class:`ParameterError` about ``owner.FIELD`` led by the CLI option of that field: ``--delta-max:
+    PlantOptions.delta_max must be ...``."""
+    try:
+        yield
+    except ParameterError as exc:
+        text = str(exc)
+        field = next((f for f in options if text.startswith(f"{owner}.{f} ") or f"{owner}.{f} " in text[:60]),
+                     None)
+        if field is None:
+            raise
+        raise ParameterError(f"{options[field]}: {text}") from None
 
 
 def _terminal(a: argparse.Namespace):
@@ -578,7 +617,8 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
                            "in --config)")
     t_final = _horizon(a)
     outs = _outputs(a, t_final)
-    gains = Gains.parse(a.gains)
+    with _named_option({k: "--gains" for k in ("k1", "k2", "k3", "k4")}, "Gains"):
+        gains = Gains.parse(a.gains)
     params, options_table = _read_params(a.params, "--params", a.config)
     plant_params = _params_without_table(a.plant_params, "--plant-params", "a [controller] table belongs in "
                                          "--params (the controller's file), not in the true vehicle's",
@@ -632,11 +672,12 @@ def _write_run(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: 
     the --animate movie (else an old movie of that name goes: it showed another run). A failure or kill at any
     point leaves every file as it was, or every file new. A Ctrl-C while the movie is drawn writes the run
     without it (and removes the old movie); returns whether that happened."""
-    prov = provenance(status=status, rows=res.t.size, t_stop=res.t_stop, argv=a.argv)
     interrupted, seconds = False, 0.0
     with OutputSet() as files:
         with files.open(outs.csv, "w", "--out", newline="") as fh:
             res.write_csv(fh)
+        prov = provenance(status=status, rows=res.t.size, t_stop=res.t_stop, argv=a.argv,
+                          csv_sha256=_sha256(fh.name))
         files.write(outs.sidecar, config_text(effective_config(a.simulate_parser, a, resolved, outs.sidecar.parent,
                                                                ANIMATION), prov, outs.sidecar.name),
                     "the CSV's sidecar")
@@ -645,8 +686,7 @@ def _write_run(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: 
                                                  prov, outs.config.name), "--save-config")
         if outs.animation is not None and draw:
             try:
-                seconds = _animate_run(res, files.stage(outs.animation, "--animate", keep_suffix=True), a,
-                                       progress=not a.no_progress and sys.stderr.isatty())
+                seconds = _draw_into(files, res, outs.animation, a, progress=not a.no_progress and sys.stderr.isatty())
             except KeyboardInterrupt:
                 files.unstage(outs.animation)
                 interrupted = True
@@ -658,12 +698,28 @@ def _write_run(res: SimResult, outs: _Outputs, a: argparse.Namespace, resolved: 
     return interrupted
 
 
-def _animate_run(res: SimResult, path: Path, a: argparse.Namespace, progress: bool = False) -> float:
+def _sha256(path: str) -> str:
+    """The SHA-256 of a file (the CSV a sidecar describes)."""
+    import hashlib
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _draw_into(files: OutputSet, res: SimResult, target: Path, a: argparse.Namespace, progress: bool = False) -> float:
     """``--animate``: the run drawn at ``a``'s --fps, --speed, --every (20 fps, real time, every frame) into
-    ``path``, a staged temporary of an output set; the seconds it took."""
+    ``target``'s temporary in ``files``; the seconds it took. A failure names ``target``, not the temporary."""
     from .animate import animate
     t0 = time.perf_counter()
-    animate(res, path, progress=progress, in_place=True, **_animation_options(a))
+    try:
+        animate(res, files.stage(target, "--animate", keep_suffix=True), progress=progress, in_place=True,
+                **_animation_options(a))
+    except OSError as exc:
+        if exc.filename == str(target):
+            raise
+        raise OutputError(exc.errno or 0, exc.strerror or str(exc), str(target)) from None
     return time.perf_counter() - t0
 
 
@@ -681,8 +737,7 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
             check_animation_path(a.out / f"{name}.gif", "--animate", duration=get_scenario(name).t_final,
                                  **_animation_options(a))
         rep = reproduce(a.out, gains=gains, params=params, files=files)
-        seconds = {name: _animate_run(rep.runs[name], files.stage(a.out / f"{name}.gif", "--animate",
-                                                                  keep_suffix=True), a) for name in names}
+        seconds = {name: _draw_into(files, rep.runs[name], a.out / f"{name}.gif", a) for name in names}
         files.commit()
     for f in rep.figures:
         print(f"wrote {f}")
@@ -793,10 +848,10 @@ def program() -> int:
 def main(argv: Sequence[str] | None = None, *, program: bool = False) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); the exit code. Called from Python
     (``program=False``), it leaves the caller's signal handlers as they are."""
-    parser = build_parser()
     command = None
     _PROGRAM.update(ours=program, interrupted=False)
     try:
+        parser = build_parser()                  # (it imports the commands' modules: a Ctrl-C may come here)
         args = list(sys.argv[1:] if argv is None else argv)
         a = parser.parse_args(args)
         command = a.command

@@ -7,6 +7,8 @@ No ``pyplot`` and no ``show()``: every function returns a
 from __future__ import annotations
 
 import io
+import re
+import textwrap
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -40,9 +42,11 @@ def legend_outside(ax, where: str = "right", **kw):
 
 
 def _note(ax, lines: list[str]) -> None:
-    """A boxed text note in the upper-left corner of ``ax`` (what the figure does not show, and why)."""
+    """A boxed text note in the upper-left corner of ``ax`` (what the figure does not show, and why), its
+    lines wrapped to stay within the axes."""
     if lines:
-        ax.text(0.02, 0.98, "\n".join(lines), transform=ax.transAxes, ha="left", va="top", fontsize=8,
+        text = "\n".join(textwrap.fill(line, 64) for line in lines)
+        ax.text(0.02, 0.98, text, transform=ax.transAxes, ha="left", va="top", fontsize=8,
                 bbox=dict(boxstyle="round", fc="white", ec="0.6", alpha=0.9))
 
 
@@ -199,6 +203,13 @@ _OPTION_UNITS = {"u_max": "N", "delta_max": "rad", "tau": "s", "current_x": "m/s
                  "noise_q": "m", "noise_theta": "rad", "noise_v": "m/s", "noise_r": "rad/s", "noise_dt": "s"}
 
 
+def _aggregate_label(agg: str, metric: str) -> str:
+    """A line's y label: ``median of RMS |e1| ... [m]``, or for a fraction ``share of runs converged``."""
+    if agg == "fraction":
+        return f"share of runs {metric.replace('_', ' ')}"
+    return f"{agg} of {study_label(metric)}"
+
+
 def study_label(name: str) -> str:
     """An axis label for a study's column: the metric in words with its unit, or the varied key with what it
     is (``plant.D_r`` is a relative error, ``x0.q1`` an initial position in m)."""
@@ -232,9 +243,12 @@ def _bins(v: np.ndarray, max_levels: int = 256) -> tuple[np.ndarray, np.ndarray]
 
 
 def _ticks(setter, levels: np.ndarray, most: int = 11) -> None:
+    """At most ``most`` tick labels of the levels; a level within rounding of 0 (``4.44e-16`` from a range
+    through 0) reads 0."""
     step = max(1, int(np.ceil(levels.size / most)))
     idx = np.arange(0, levels.size, step)
-    setter(idx, [f"{levels[i]:.3g}" for i in idx])
+    tiny = 1e-9 * float(np.max(np.abs(levels))) if levels.size else 0.0
+    setter(idx, [f"{0.0 if abs(levels[i]) <= tiny else levels[i]:.3g}" for i in idx])
 
 
 def _aggregate(values: np.ndarray, groups: list[np.ndarray], shape: tuple[int, ...], agg: str) -> np.ndarray:
@@ -266,7 +280,7 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
     fig = Figure(figsize=(7, 5), layout="constrained")
     ax = fig.subplots()
     m = study_metric(table, metric)
-    label = study_label(metric) if kind == "histogram" else f"{agg} of {study_label(metric)}"
+    label = study_label(metric) if kind == "histogram" else _aggregate_label(agg, metric)
     if kind == "heatmap":
         ix, xs = _bins(np.asarray(table[plot["x"]], float))
         iy, ys = _bins(np.asarray(table[plot["y"]], float))
@@ -325,7 +339,8 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
         xlabel = study_label(plot["x"])
         if "x_offset" in plot:
             x = np.abs(x - float(plot["x_offset"]))
-            xlabel = f"|{plot['x']} - {float(plot['x_offset']):.6g}| (of {study_label(plot['x'])})"
+            unit = re.search(r"\[([^\]]+)\]$", xlabel)
+            xlabel = f"|{plot['x']} - {float(plot['x_offset']):.6g}|" + (f" [{unit.group(1)}]" if unit else "")
         notes = []
         if plot.get("xlog", False):
             keep = x > 0
@@ -363,6 +378,8 @@ def fig_study(table: dict, plot: dict, title: str = "") -> Figure:
             if "by" in plot and ax.get_legend_handles_labels()[0]:
                 legend_outside(ax, fontsize=8)
             ax.set_ylabel(label)
+            if agg == "fraction":                      # a share: the whole of [0, 1], not a zoom on 1.0
+                ax.set_ylim(-0.02, 1.02)
         if log:
             ax.set_yscale("log")
         ax.set_xlabel(xlabel)

@@ -15,7 +15,7 @@ from ..control.gains import DEFAULT_GAINS, Gains
 from ..control.geometric import GeometricController
 from ..control.terminal import NoTerminal, TerminalHold
 from ..errors import SimulationError
-from ..fileio import OutputSet
+from ..fileio import OutputSet, check_output_dir
 from ..results import SimResult
 from ..solvers.scipy_ivp import ScipyIntegrator
 from ..solvers.simulate import simulate
@@ -107,7 +107,7 @@ def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
     Given ``files``, they are staged there and the caller commits (with its own files, the animations);
     else they are committed here.
     """
-    out = Path(out_dir)
+    out = check_output_dir(out_dir, "reproduce out_dir")      # a file in the way: one line, before any run
     params = params or AUVParams()
     printed = GeometricController(gains, params, NoTerminal())
     hold = GeometricController(gains, params, TerminalHold(tol=hold_tol))
@@ -130,7 +130,6 @@ def reproduce(out_dir: str | Path = "figures", gains: Gains = DEFAULT_GAINS,
         if r.t.size < 2 or not r.ok:
             raise SimulationError(f"the paper's run {name!r} cannot be simulated with these parameters and gains "
                                   f"({r.status.name}: {r.message}); check their magnitudes")
-    out.mkdir(parents=True, exist_ok=True)
     rendered = [(out / fname, png_bytes(fig, dpi=110)) for fig, fname in paper_figures(runs, hold_tol)]
     summary = out / "summary.md"
     with contextlib.ExitStack() as stack:

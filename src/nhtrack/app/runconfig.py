@@ -208,7 +208,7 @@ def effective_config(parser: argparse.ArgumentParser, a: argparse.Namespace, res
 
 
 def provenance(status: str | None = None, rows: int | None = None, t_stop: float | None = None,
-               argv: Sequence[str] | None = None) -> dict:
+               argv: Sequence[str] | None = None, csv_sha256: str | None = None) -> dict:
     """What made a result file: versions, time, the command, and the run's status, rows and ``t_stop`` (an
     interrupted or failed run's CSV ends there, though its configuration runs to ``t_final``)."""
     import numba
@@ -226,6 +226,8 @@ def provenance(status: str | None = None, rows: int | None = None, t_stop: float
         out["t_stop"] = float(t_stop)
     if argv is not None:
         out["command"] = shlex.join(["nhtrack", *argv])
+    if csv_sha256 is not None:
+        out["csv_sha256"] = csv_sha256
     return out
 
 

@@ -39,12 +39,15 @@ from __future__ import annotations
 from math import sqrt
 
 __all__ = ["loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
-           "loop_thrust_limit", "loop_resolved", "EPS", "RESOLUTION_CAP", "SETTLE_RATE"]
+           "loop_thrust_limit", "loop_resolved", "EPS", "RESOLUTION_CAP", "RESOLUTION_CAP_M", "SETTLE_RATE"]
 
 #: the spacing of doubles at 1.0
 EPS = 2.220446049250313e-16
-#: the resolution stop never fires farther from the target than this share of the position's scale
+#: the resolution stop never fires farther from the target than this share of the position's scale, nor
+#: than RESOLUTION_CAP_M [m] (the CLI's tracking tolerance): where rtol |y_r| rules the error control (a
+#: target 1e6 m away), eps |y_r| / atol overstates what the solver cannot resolve
 RESOLUTION_CAP = 1e-3
+RESOLUTION_CAP_M = 1e-2
 #: ... nor while the position moves faster than this rate [1/s] times |e1| (a pass, not an arrival; the
 #: geometric law arrives at k1 |e1|, k1 = 1 by default)
 SETTLE_RATE = 100.0
@@ -103,7 +106,7 @@ def loop_resolved(t, y, cs, a, resolution, atol):
         e1y = m[1] - r[1]
         e = sqrt(e1x * e1x + e1y * e1y)
         scale = max(1.0, max(abs(r[0]), abs(r[1])))
-        if e * atol <= resolution * EPS * scale and e <= RESOLUTION_CAP * scale:
+        if e * atol <= resolution * EPS * scale and e <= min(RESOLUTION_CAP * scale, RESOLUTION_CAP_M):
             d = loop_rhs(t, y, cs, a)
             return sqrt(d[0] * d[0] + d[1] * d[1]) <= SETTLE_RATE * e
     return False

@@ -42,7 +42,7 @@ def run(loop: ClosedLoop, x0: Any, t_final: float | None = None, *, dt_out: floa
     y0 = loop.initial_state(x0)
     if np.max(np.abs(y0)) > divergence_bound:
         raise ParameterError(f"x0 is beyond the divergence bound {divergence_bound:g} (max |x_i| = "
-                             f"{np.max(np.abs(y0)):.3g}); start nearer, or raise divergence_bound")
+                             f"{np.max(np.abs(y0)):.3g}); start nearer (or raise simulate's divergence_bound)")
     is_dae = loop.plant.is_dae
     if integrator is None:
         integrator = IdasIntegrator() if is_dae else ScipyIntegrator()

@@ -103,7 +103,6 @@ import json
 import math
 import os
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -112,7 +111,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, NhtrackError
-from ..fileio import MAX_TOML_BYTES, read_limited
+from ..fileio import MAX_TOML_BYTES, parse_toml, read_limited
 from ..loop.options import PlantOptions
 from ..structs import records
 from ..references.expression import ExpressionReference
@@ -405,13 +404,7 @@ class StudySpec:
     def from_toml(cls, path: str | Path) -> StudySpec:
         """Read a study file (a regular file of at most :data:`~nhtrack.fileio.MAX_TOML_BYTES`)."""
         path = Path(path)
-        raw = read_limited(path, "study file", MAX_TOML_BYTES)
-        try:
-            data = tomllib.loads(raw.decode("utf-8"))
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{path}: not valid TOML ({e})") from None
-        except UnicodeDecodeError:
-            raise ConfigError(f"{path}: not valid TOML (not UTF-8 text); give a study TOML file") from None
+        data = parse_toml(read_limited(path, "study file", MAX_TOML_BYTES), f"study file {str(path)!r}")
         return cls.from_mapping(data, source=str(path))
 
     @classmethod
