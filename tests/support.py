@@ -7,6 +7,7 @@ import resource
 import signal
 from pathlib import Path
 
+import pytest
 
 
 def tiny(**over):
@@ -116,3 +117,8 @@ def main_capped(argv: list[str]) -> tuple[int, str, str]:
             rc = main(list(argv))
         return rc, out.getvalue(), err.getvalue()
     return capped(run)
+
+
+def slow(*values):
+    """A parametrize case that runs with ``pytest -m slow`` only (the default run keeps the others)."""
+    return pytest.param(*values, marks=pytest.mark.slow)

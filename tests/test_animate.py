@@ -293,7 +293,8 @@ def test_a_bad_suffix(run_csv, tmp_path, name):
 def test_too_many_frames():
     with pytest.raises(ParameterError) as e:
         frame_times(0.0, 1e4, fps=20)
-    assert f"more than {MAX_FRAMES}" in one_line(e) and "--speed or --every" in one_line(e)
+    assert f"more than {MAX_FRAMES}" in one_line(e)
+    assert all(o in one_line(e) for o in ("--speed", "--every", "--fps"))
     with pytest.raises(ParameterError):
         frame_times(0.0, 1e4, fps=20, every=10)                                 # 20001 frames
     assert frame_times(0.0, 1e4, fps=20, every=20).size == 10001

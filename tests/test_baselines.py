@@ -19,7 +19,7 @@ from nhtrack.control.baselines import (BacksteppingController, DFLController, Ka
 from nhtrack.registry import CONTROLLERS
 from nhtrack.studies.metrics import fit_exponential_rate
 
-from tests.support import one_line
+from tests.support import one_line, slow
 
 TIGHT = ScipyIntegrator(rtol=1e-12, atol=1e-14)
 FINE = EngineOptions(rtol=1e-12, atol=1e-13)       # dp5, as simulate_fast: the compiled kernels are shared
@@ -143,8 +143,9 @@ def test_every_baseline_on_the_engine_matches_scipy(cls):
         assert np.abs(a.ubar - b.ubar).max() <= 1e-6 * max(1.0, np.abs(a.ubar).max())
 
 
-@pytest.mark.parametrize("cls", BASELINES, ids=lambda c: c.name)
+@pytest.mark.parametrize("cls", [BASELINES[0], *(slow(c) for c in BASELINES[1:])], ids=lambda c: c.name)
 def test_every_baseline_drives_the_auv_plants_with_plant_options(cls):
+    # one composition compiles per law (15-30 s cold): Kanayama on both ODE plants here, the rest with -m slow
     opts = PlantOptions(u_max=150.0, delta_max=1.5, current=(0.05, 0.0))
     plants = (ConstrainedPlant(), UnconstrainedPlant()) if cls is KanayamaController else (ConstrainedPlant(),)
     for plant in plants:

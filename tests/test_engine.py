@@ -9,6 +9,7 @@ from nhtrack import (AUVParams, CallableReference, CircleReference, ConstrainedP
 from nhtrack.errors import ParameterError
 from nhtrack.solvers.compiled import run_compiled
 from nhtrack.solvers.grid import output_grid
+from tests.support import slow
 
 TIGHT = ScipyIntegrator(rtol=1e-12, atol=1e-14)
 
@@ -18,8 +19,13 @@ def _spline():
     return SplineReference(ts, np.c_[4 * np.cos(0.4 * ts) + 0.3 * ts, 3 * np.sin(0.8 * ts)])
 
 
-@pytest.mark.parametrize("plant", [ReducedPlant(), ConstrainedPlant()])
-@pytest.mark.parametrize("ref", [CircleReference(), LemniscateReference(), _spline()])
+#: each pair compiles one loop (12-17 s cold): every plant and every reference kind once by default
+PAIRS = [(ReducedPlant(), CircleReference()), (ConstrainedPlant(), LemniscateReference()), (ReducedPlant(), _spline()),
+         slow(ConstrainedPlant(), CircleReference()), slow(ReducedPlant(), LemniscateReference()),
+         slow(ConstrainedPlant(), _spline())]
+
+
+@pytest.mark.parametrize("plant, ref", PAIRS, ids=lambda x: x.name)
 def test_engine_matches_scipy_path(plant, ref):
     a = simulate_fast(plant, GeometricController(), ref, [0.5, -0.2, 0.3, 0, 0], 15.0, dt_out=0.05,
                       options=EngineOptions(rtol=1e-11, atol=1e-13))

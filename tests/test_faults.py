@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from nhtrack.fileio import JOURNAL_PREFIX, TEMP_PREFIX, OutputSet, recover
+from tests.support import slow
 
 OLD = b"old file of an earlier run\n"
 
@@ -97,9 +98,9 @@ def simulate_files(d):
 
 
 @pytest.mark.parametrize("fault, expect", [
-    ("stage-1:kill", "old"), ("stage-2:kill", "old"), ("stage-4:kill", "old"),     # the first write of each
-    ("journal:kill", "new"), ("rename-2:kill", "new"), ("renamed:kill", "new"),
-    ("stage-3:interrupt", "old"), ("rename-1:interrupt", "new"), ("stage-2:enospc", "old")])
+    ("stage-1:kill", "old"), slow("stage-2:kill", "old"), slow("stage-4:kill", "old"),   # the first write of each
+    ("journal:kill", "new"), slow("rename-2:kill", "new"), slow("renamed:kill", "new"),
+    slow("stage-3:interrupt", "old"), ("rename-1:interrupt", "new"), ("stage-2:enospc", "old")])
 def test_simulate_set_is_all_old_or_all_new(tmp_path, fault, expect):
     files = simulate_files(tmp_path)
     plant_old(files)
@@ -164,8 +165,8 @@ def test_simulate_on_a_full_disk_keeps_the_old_csv_and_its_sidecar(tmp_path):
 COMPARE_FILES = ("compare.md", "compare.csv", "compare_paths.png", "compare_error.png", "compare_thrust.png")
 
 
-@pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), ("rename-3:kill", "new"),
-                                           ("stage-2:interrupt", "old"), ("stage-5:enospc", "old")])
+@pytest.mark.parametrize("fault, expect", [slow("stage-1:kill", "old"), ("rename-3:kill", "new"),
+                                           slow("stage-2:interrupt", "old"), ("stage-5:enospc", "old")])
 def test_compare_set_is_all_old_or_all_new(tmp_path, fault, expect):
     out = tmp_path / "cmp"
     out.mkdir()
@@ -197,8 +198,8 @@ def reproduced(tmp_path_factory):
     return sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
 
 
-@pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), ("rename-4:kill", "new"),
-                                           ("stage-8:enospc", "old")])
+@pytest.mark.parametrize("fault, expect", [slow("stage-1:kill", "old"), ("rename-4:kill", "new"),
+                                           slow("stage-8:enospc", "old")])
 def test_reproduce_set_is_all_old_or_all_new(tmp_path, reproduced, fault, expect):
     out = tmp_path / "figs"
     out.mkdir()
@@ -234,9 +235,9 @@ file = "s_line.png"
 """
 
 
-@pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), ("stage-2:kill", "old"),
-                                           ("rename-2:kill", "new"), ("stage-3:enospc", "old"),
-                                           ("stage-2:interrupt", "old")])
+@pytest.mark.parametrize("fault, expect", [("stage-1:kill", "old"), slow("stage-2:kill", "old"),
+                                           ("rename-2:kill", "new"), slow("stage-3:enospc", "old"),
+                                           slow("stage-2:interrupt", "old")])
 def test_study_results_and_figures_are_one_set(tmp_path, fault, expect):
     spec = tmp_path / "s.toml"
     spec.write_text(STUDY)

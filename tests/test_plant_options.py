@@ -184,6 +184,7 @@ def test_noisy_runs_are_reproducible_and_integrator_independent():
     assert 1e-3 < np.abs(a.q - clean.q).max() < 0.2
 
 
+@pytest.mark.slow                           # a 40 s noisy batch: its compile dominates (35 s cold)
 def test_steady_error_grows_linearly_with_small_noise():
     sig = np.array([0.005, 0.01, 0.02])
     loop = compose(ReducedPlant(), CTRL, CircleReference(), noise=True)

@@ -23,25 +23,23 @@ FILES = {m.group(1): b for lang, b in BLOCKS if lang in ("python", "toml") and (
 SCRIPTS = [b for b in PYTHON if not b.startswith("# file: ")]
 
 
-def _commands() -> list[tuple[list[str], list[list[str]]]]:
-    """Each CLI line of a bash block, with the lines before it in its block (a reader pastes a block:
-    ``nhtrack animate run.csv`` may draw the CSV the line above wrote)."""
+def _blocks() -> list[list[list[str]]]:
+    """The CLI lines of each bash block, in order (a reader pastes a block: ``nhtrack animate run.csv`` may
+    draw the CSV the line above wrote)."""
     out = []
     for lang, block in BLOCKS:
         if lang != "bash":
             continue
-        before: list[list[str]] = []
-        for line in block.replace("\\\n", " ").splitlines():
-            line = line.split("  #")[0].strip()
-            if line.startswith("nhtrack "):
-                argv = shlex.split(line)[1:]
-                out.append((argv, list(before)))
-                before.append(argv)
+        lines = [shlex.split(line)[1:] for line in (raw.split("  #")[0].strip()
+                                                    for raw in block.replace("\\\n", " ").splitlines())
+                 if line.startswith("nhtrack ")]
+        if lines:
+            out.append(lines)
     return out
 
 
-COMMANDS = [argv for argv, _ in _commands()]
-BEFORE = {tuple(argv): before for argv, before in _commands()}
+CLI_BLOCKS = _blocks()
+COMMANDS = [argv for block in CLI_BLOCKS for argv in block]
 #: commands the README shows that need a cluster or a long run; they are parsed, not run
 PARSE_ONLY = ("--scheduler", "--local-cluster", "reproduce", "study")
 
@@ -77,19 +75,17 @@ def test_python_block_runs(block, folder):
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 
-@pytest.mark.parametrize("argv", COMMANDS, ids=[" ".join(c[:3]) for c in COMMANDS])
-def test_cli_line_runs(argv, folder, monkeypatch, capsys):
+@pytest.mark.parametrize("block", CLI_BLOCKS, ids=[" ".join(b[0][:3]) for b in CLI_BLOCKS])
+def test_cli_block_runs(block, folder, monkeypatch, capsys):
+    """Every line of a bash block parses; those that are not parse-only run in order, each with exit 0."""
     from nhtrack.app.cli import build_parser, main
-    build_parser().parse_args(argv)                     # every line parses
-    if _parse_only(argv):                               # the full comparison: tests/test_compare.py runs it small
-        return
+    for argv in block:
+        build_parser().parse_args(argv)
     monkeypatch.chdir(folder)
     monkeypatch.syspath_prepend(str(folder))
-    for earlier in BEFORE[tuple(argv)]:
-        if not _parse_only(earlier):
-            assert main(earlier) == 0, capsys.readouterr().err
-    rc = main(argv)
-    assert rc == 0, capsys.readouterr().err
+    for argv in block:
+        if not _parse_only(argv):                       # the full comparison: tests/test_compare.py runs it small
+            assert main(argv) == 0, (argv, capsys.readouterr().err)
 
 
 def _outputs_of_readme() -> set[str]:

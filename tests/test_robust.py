@@ -110,15 +110,17 @@ def test_sideslip_internal_dynamics_on_a_straight_run(speed):
 @pytest.mark.parametrize("ctrl, plant", [(RobustController(), ConstrainedPlant(TRUE)),
                                          (SideslipController(), UnconstrainedPlant())], ids=["robust", "sideslip"])
 def test_engine_matches_scipy(ctrl, plant):
-    """The compiled engine and SciPy on one run, both at rtol = atol = 1e-12: states within 1e-8."""
+    """The compiled engine and SciPy on one run of 4 s (the transient, where the estimates move most), both at
+    rtol = atol = 1e-12: states within 1e-8."""
     opts = PlantOptions(current=(0.2, -0.1))
-    a = simulate_fast(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 10.0, dt_out=0.1,
+    a = simulate_fast(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 4.0, dt_out=0.1,
                       options=EngineOptions(rtol=1e-12, atol=1e-12), plant_options=opts)
-    b = simulate(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 10.0, dt_out=0.1, plant_options=opts,
+    b = simulate(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 4.0, dt_out=0.1, plant_options=opts,
                  integrator=ScipyIntegrator("DOP853", rtol=1e-12, atol=1e-12))
     assert a.ok and b.ok and np.abs(a.x - b.x).max() < 1e-8
 
 
+@pytest.mark.slow                           # a noisy robust loop compiles for 60-95 s cold
 def test_estimates_stay_bounded_under_noise():
     """Measurement noise as in the plant options (position 1 cm, heading 5 mrad), 6 seeds, 60 s, on the
     engine: the yaw-drag estimate does not drift (its means over [20, 40] and [40, 60] s agree within 0.1/s,
