@@ -29,9 +29,8 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["Plant", "Controller", "StartsFromMeasurement", "Reference", "TerminalPolicy", "VehicleModel", "Integrator",
-           "check",
-           "no_signals", "own_inputs"]
+__all__ = ["Plant", "DAEPlant", "Controller", "StartsFromMeasurement", "Reference", "TerminalPolicy", "VehicleModel",
+           "Integrator", "check", "reference_values", "no_signals", "own_inputs"]
 
 
 def no_signals(diag, u, p):
@@ -48,20 +47,30 @@ def own_inputs(u):
 class Plant(Protocol):
     """What the controller drives.
 
-    Hot interface
-    -------------
-    ``hot_rhs(t, x, u, p) -> tuple``
-        ``x'``, one float per state (``state_names``).
-    ``hot_measure(x, p) -> tuple``
-        What sensors read, in ``measurement_names`` order: the configuration
-        (``q_names``), then the speeds (``v_names``). Unicycle-type plants
-        (``unicycle = True``) read ``(q1, q2, heading, v1, v2, ...)``.
-    ``hot_outputs(x, u, p) -> tuple``
-        Named outputs (``output_names``: a constraint error, a reaction force);
-        ``constraint_output`` names the one that is the constraint error ("" if none).
+    Rules for an implementer:
 
-    ``measures_sway`` says that the seventh measurement is a sway speed
-    (the sensors' noise adds to it); ``is_dae`` that the plant is a DAE (IDAS only).
+    1. ``state_names`` name the state ``x``; ``input_names`` the inputs ``u``
+       (a controller's ``input_names`` must equal them); ``q_names`` and
+       ``v_names`` the configuration and the speeds the sensors read.
+    2. ``hot_rhs(t, x, u, p) -> tuple`` is ``x'``, one float per state, a hot
+       function (the module docstring) of the struct ``p = hot_params()``.
+    3. ``hot_measure(x, p) -> tuple`` is what the sensors read, in
+       ``measurement_names`` order: the configuration, then the speeds. A
+       unicycle-type plant (``unicycle = True``) reads ``(y1, y2, heading, v1,
+       v2, ...)``; ``measures_sway`` says that its sixth measurement is a sway
+       speed (the sensors' noise adds to it).
+    4. ``hot_outputs(x, u, p) -> tuple`` gives the ``output_names`` series (a
+       constraint error, a reaction force); ``constraint_output`` names the one
+       that is the constraint error ("" if none).
+    5. ``initial_state(x0)`` checks a start and returns it as an array of the
+       state's length, with a one-line :class:`~nhtrack.errors.ParameterError`
+       for a bad one.
+    6. Optional: ``vehicle_model``, the :class:`VehicleModel` a controller of
+       this plant uses for its feedback (registered controller factories are
+       offered it as ``vehicle``); ``hot_params_of(params)``, the struct of other
+       parameters of the same kind (what studies perturb).
+    7. A DAE plant (``is_dae = True``) runs on IDAS only and implements
+       :class:`DAEPlant` besides.
     """
 
     name: str
@@ -87,11 +96,41 @@ class Plant(Protocol):
 
 
 @runtime_checkable
+class DAEPlant(Plant, Protocol):
+    """A plant whose model is a DAE: ``x' = f(x, z, u)``, ``0 = g(x, z, u)`` with algebraic ``z`` (IDAS).
+
+    Rules for an implementer, besides :class:`Plant`'s:
+
+    1. ``is_dae = True``; ``n_alg`` is the number of algebraic variables
+       (the multipliers of the constraints, ``lambda``).
+    2. ``casadi_dae(ca, x, z, u, p) -> (ode, alg)`` builds the two residuals
+       as CasADi expressions of the symbols ``x``, ``z`` and the inputs ``u``,
+       with ``p`` the parameter struct.
+    3. ``initial_algebraic(x, u, p) -> array`` is a consistent ``z`` at a state
+       and input: IDAS starts from it.
+    """
+
+    n_alg: int
+
+    def casadi_dae(self, ca: Any, x: Any, z: Any, u: Any, p: Any) -> tuple[Any, Any]: ...
+
+    def initial_algebraic(self, x: Any, u: Any, p: Any) -> np.ndarray: ...
+
+
+@runtime_checkable
 class TerminalPolicy(Protocol):
     """A discrete event of the controller (the terminal hold at a point).
 
-    ``hot_guard(t, m, r, cs, p) -> float``: an event fires where it crosses zero
-    from above; ``hot_jump(t, m, r, cs, p) -> cs``: the discrete state after it.
+    Rules for an implementer:
+
+    1. ``hot_guard(t, m, r, cs, p) -> float``: the event fires where it
+       crosses zero from above (the loop locates it to the solver's tolerance).
+    2. ``hot_jump(t, m, r, cs, p) -> cs``: the controller's discrete state
+       after it, a tuple of its ``n_discrete`` floats.
+    3. ``requires_constant_reference``: it needs a point reference (compose
+       refuses another); ``holds_target`` (optional): it holds the target of a
+       point, so a law singular there runs on without a resolution stop.
+    4. ``hot_params()`` is its struct (the controller's holds it as ``terminal``).
     """
 
     hot_guard: Callable[..., float]
@@ -107,10 +146,15 @@ class TerminalPolicy(Protocol):
 class VehicleModel(Protocol):
     """A controller's model of the vehicle: the feedback that turns a law's ``uhat`` into the plant's inputs.
 
-    ``hot_feedback(m, uh1, uh2, p) -> u`` reads the measurement names in
-    ``requires`` (a prefix of the plant's measurement); ``hot_physical(u) ->
-    tuple`` maps the inputs to the physical actuation reported in results
-    (the AUV's thrust and angle (8); by default the inputs themselves).
+    Rules for an implementer:
+
+    1. ``input_names`` are the plant's inputs it commands.
+    2. ``hot_feedback(m, uh1, uh2, p) -> u`` reads the measurement names in
+       ``requires``, a prefix of the plant's ``measurement_names``.
+    3. ``hot_physical(u) -> tuple`` maps the inputs to the physical actuation
+       reported in results (the AUV's thrust and angle (8); by default the
+       inputs themselves).
+    4. ``hot_params()`` is its struct; a law's struct holds it as ``model``.
     """
 
     name: str
@@ -126,25 +170,39 @@ class VehicleModel(Protocol):
 class Controller(Protocol):
     """A control law.
 
-    Hot interface
-    -------------
-    ``hot_law(t, m, r, xc, cs, p) -> (u, xc', diagnostics)``
-        The plant's inputs, the derivative of the controller's ``n_state``
-        continuous states ``xc``, and ``diag_names`` diagnostics (tuples).
-    ``hot_initial(p) -> cs``
-        The initial discrete state (``n_discrete`` floats).
-    ``hot_signals(diag, u, p) -> tuple``
-        ``signal_names`` series computed from the diagnostics and the
-        commanded inputs, on the stored samples only (never in the
-        right-hand side): a Lyapunov function, the physical thrust.
+    Rules for an implementer (:class:`~nhtrack.control.modelled.ModelledController`
+    gives rules 1 and 2 to a law built on a :class:`VehicleModel`):
 
-    Every diagnostic and signal is a series of the result by its name;
-    ``series`` adds series made of several of them (``{"uhat": ("uhat1",
-    "uhat2")}``). ``terminal`` is its :class:`TerminalPolicy`;
-    ``requires_unicycle`` that it needs a plant with unicycle kinematics;
-    ``compilable`` is False for a law that calls Python objects (NMPC: the
-    SciPy path only); ``preview`` is the reference a predictive law plans
-    against (None for the others), which must be the loop's.
+    1. ``input_names`` are the plant's inputs it commands, in order;
+       ``requires`` the measurement names it reads, a prefix of the plant's.
+    2. ``hot_law(t, m, r, xc, cs, p) -> (u, xc', diag)``: the inputs, the
+       derivative of its ``n_state`` continuous states ``xc`` (a tuple, empty
+       for none) and its ``diag_names`` diagnostics, a hot function of the
+       struct ``p = hot_params()``.
+    3. ``initial_state()`` is ``xc`` at the start (an array of ``n_state``);
+       a law that starts from the first measurement implements
+       :class:`StartsFromMeasurement` besides.
+    4. ``hot_initial(p) -> cs`` is its discrete state at the start, a tuple of
+       ``n_discrete`` floats; ``terminal`` is the :class:`TerminalPolicy` that
+       changes it (:class:`~nhtrack.control.terminal.NoTerminal` for none), and
+       ``p.terminal`` its struct.
+    5. ``hot_signals(diag, u, p) -> tuple`` gives the ``signal_names`` series
+       from the diagnostics and the commanded inputs, on the stored samples
+       only (never in the right-hand side): a Lyapunov function, a thrust.
+       Every diagnostic and signal is a series of the result by its name;
+       ``series`` groups several under one name (``{"uhat": ("uhat1", "uhat2")}``).
+    6. ``requires_unicycle``: it needs unicycle-type kinematics (compose
+       refuses another plant). ``compilable = False``: it calls Python objects
+       (NMPC), so it runs on the SciPy path only. ``preview``: the reference a
+       predictive law plans against (None for the others), which must be the
+       loop's.
+    7. ``singular_at_target`` (optional): the law has no value at the target
+       of a constant reference; a run there under a terminal policy that does
+       not hold the target ends ``REACHED`` at the solver's resolution.
+    8. A registered factory (:mod:`nhtrack.registry`) names the keywords it
+       takes: ``vehicle`` (the plant's :class:`VehicleModel`), ``model`` (the
+       parameters of ``--params``), ``reference``, ``gains``, ``terminal``, and
+       its own options (the ``[controller]`` table).
     """
 
     name: str
@@ -186,8 +244,15 @@ class StartsFromMeasurement(Protocol):
 class Reference(Protocol):
     """An output trajectory with three derivatives.
 
-    ``hot_eval(t, p) -> (y1, y2, y1', y2', y1'', y2'', y1''', y2''')``;
-    ``compilable`` is False for a Python callable (the SciPy path only).
+    Rules for an implementer:
+
+    1. ``hot_eval(t, p) -> (y1, y2, y1', y2', y1'', y2'', y1''', y2''')``, a
+       hot function of ``p = hot_params()``, each pair the derivative of the
+       one before (a law reads up to the third).
+    2. ``is_constant``: a fixed point (a terminal policy needs one).
+    3. ``compilable = False`` for a Python callable: the SciPy path only.
+    4. nhtrack reads its values through :func:`reference_values` and needs
+       nothing else.
     """
 
     name: str
@@ -202,15 +267,25 @@ class Reference(Protocol):
 class Integrator(Protocol):
     """A path that runs a composed loop: SciPy, the compiled engine, IDAS.
 
-    ``integrate(loop, x0, grid, *, divergence_bound, progress, meta)`` returns
-    the run's :class:`~nhtrack.results.SimResult` on the output ``grid``;
-    ``solves_dae`` says whether it takes DAE plants (and only those).
+    Rules for an implementer:
+
+    1. ``integrate(loop, x0, grid, *, divergence_bound, progress, meta)``
+       returns the run's :class:`~nhtrack.results.SimResult` on the output
+       ``grid``, with the rows it computed.
+    2. It never returns NaNs silently: a run that diverges or fails ends with
+       a failure status and its time (:class:`~nhtrack.solvers.status.Status`).
+    3. ``solves_dae`` says whether it takes DAE plants (and only those).
     """
 
     solves_dae: ClassVar[bool]
 
     def integrate(self, loop: Any, x0: Any, grid: np.ndarray, *, divergence_bound: float, progress: bool,
                   meta: dict[str, Any] | None) -> Any: ...
+
+
+def reference_values(ref: Reference, t: float) -> tuple[float, ...]:
+    """The eight values of ``ref`` at ``t`` (:attr:`Reference.hot_eval` on its parameters), as floats."""
+    return tuple(float(v) for v in ref.hot_eval(float(t), ref.hot_params()))
 
 
 def _members(proto: type) -> list[str]:
@@ -223,6 +298,7 @@ def _members(proto: type) -> list[str]:
 _OPTIONAL = frozenset({"singular_at_target", "holds_target"})
 _MEMBERS = {proto: _members(proto) for proto in (Plant, TerminalPolicy, VehicleModel, Controller, Reference,
                                                   Integrator)}
+_MEMBERS[DAEPlant] = list(dict.fromkeys(_MEMBERS[Plant] + _members(DAEPlant)))
 
 
 def check(obj: Any, proto: type, what: str) -> None:

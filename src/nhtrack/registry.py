@@ -1,16 +1,30 @@
-"""Components by name: the plants, controllers and references the CLI and study files can name.
+"""Components by name: the plants, controllers and references of the CLI, run configs, studies and compare.
 
-A registry maps a name to a factory and a one-line summary. User code adds to
-it (:func:`register_plant`, :func:`register_controller`,
-:func:`register_reference`), and the name then works in ``nhtrack simulate
---controller NAME``, ``nhtrack list`` and a study's ``controller = "NAME"``.
+A registry maps a name to a factory, a one-line summary and its origin. User
+code adds to it (:func:`register_plant`, :func:`register_controller`,
+:func:`register_reference`), directly or in a plugin (:mod:`nhtrack.plugins`:
+an entry point, ``--plugin MODULE``, ``plugins = [...]`` in a file,
+``NHTRACK_PLUGINS``), and the name then works in ``nhtrack simulate
+--controller NAME``, ``nhtrack list``, ``compare --controllers`` and a study's
+``controller = "NAME"``. A reference that builds with no field is a scenario
+too (``--scenario NAME``), over the ``t_final`` it was registered with.
 
-Factories are called with the keywords they name (all of them with ``**kwargs``):
+The keyword contract of a factory. It is called with the keywords it names
+(all of them if it takes ``**kwargs``):
 
-* a plant: ``factory(params=AUVParams)``;
-* a controller: ``factory(gains=Gains, model=AUVParams, terminal=TerminalPolicy, reference=Reference)``
-  (a factory that does not name one of these is not given it; any other keyword must be one it names);
+* a plant: ``factory(params=AUVParams)`` (the ``--params`` parameters);
+* a controller: ``vehicle`` (the plant's :class:`~nhtrack.protocols.VehicleModel`,
+  built from the controller's parameters), ``model`` (those parameters, an
+  :class:`~nhtrack.AUVParams` for the built-in plants), ``reference``,
+  ``gains`` and ``terminal`` (``--gains``, ``--terminal``: given to a factory
+  that does not name them, they are refused in one line), and its own options
+  (a ``[controller]`` table), which it must name;
 * a reference: ``factory(**fields)``, the fields of its study table.
+
+Of the context keywords (``offered``), a factory gets those it names, so one
+written for fewer keeps working; a keyword it requires and is not given, or
+a ``TypeError`` it raises on its keywords, is a one-line
+:class:`~nhtrack.errors.ParameterError`.
 
 Examples
 --------
@@ -21,7 +35,7 @@ Examples
 >>> CONTROLLERS.create("pid")
 Traceback (most recent call last):
 ...
-nhtrack.errors.ParameterError: unknown controller 'pid'; registered: backstepping, dfl, geometric, kanayama, nmpc, robust, samson, sideslip
+nhtrack.errors.ParameterError: unknown controller 'pid'; registered: backstepping, dfl, geometric, kanayama, nmpc, robust, samson, sideslip (nhtrack list)
 """
 from __future__ import annotations
 
@@ -39,6 +53,7 @@ from .control.nmpc import NMPCController
 from .control.robust import Adaptation, RobustController
 from .control.sideslip import SideslipController
 from .control.terminal import NoTerminal
+from . import plugins
 from .errors import ParameterError
 from .references.expression import ExpressionReference
 from .references.families import CircleReference, LemniscateReference, PointReference, SquareReference
@@ -50,9 +65,15 @@ __all__ = ["Registry", "PLANTS", "CONTROLLERS", "REFERENCES", "register_plant", 
 
 @dataclass(frozen=True)
 class Entry:
+    """One registered component: its factory, a one-line summary and where it comes from."""
+
     name: str
     factory: Callable[..., Any]
     summary: str
+    #: the plugin that registered it (:func:`nhtrack.plugins.origin`), else its factory's top-level package
+    origin: str = "nhtrack"
+    #: a reference's horizon as a scenario (``--scenario NAME``) [s]
+    t_final: float = 20.0
 
 
 class Registry(Mapping[str, Entry]):
@@ -64,7 +85,8 @@ class Registry(Mapping[str, Entry]):
         self.offered = offered
         self._entries: dict[str, Entry] = {}
 
-    def register(self, name: str, factory: Callable[..., Any], summary: str = "", *, replace: bool = False) -> None:
+    def register(self, name: str, factory: Callable[..., Any], summary: str = "", *, replace: bool = False,
+                 t_final: float = 20.0) -> None:
         """Add ``name``; an existing name needs ``replace=True``."""
         if not (isinstance(name, str) and name.replace("-", "_").isidentifier()):
             raise ParameterError(f"a {self.kind} name must be a word such as 'my_law' (got {name!r})")
@@ -72,33 +94,71 @@ class Registry(Mapping[str, Entry]):
             raise ParameterError(f"the {self.kind} {name!r} needs a callable factory (got {type(factory).__name__})")
         if name in self._entries and not replace:
             raise ParameterError(f"the {self.kind} {name!r} is registered already; pass replace=True to replace it")
+        if not (isinstance(t_final, (int, float)) and 0 < t_final < float("inf")):
+            raise ParameterError(f"the {self.kind} {name!r}: t_final must be a number > 0 (got {t_final!r})")
         line = summary or (factory.__doc__ or "").strip().split("\n")[0]
-        self._entries[name] = Entry(name, factory, line.rstrip("."))
+        origin = plugins.origin() or (getattr(factory, "__module__", None) or "__main__").split(".")[0]
+        self._entries[name] = Entry(name, factory, line.rstrip("."), origin, float(t_final))
 
     def create(self, name: str, **kwargs: Any) -> Any:
         """Build the component ``name``. Of the keywords callers offer every factory (:attr:`offered`), a
         factory gets those it names (all with ``**kwargs``), so one written for fewer keeps working; any
         other keyword goes to it as given (a misspelt field still fails)."""
-        if name not in self._entries:
-            raise ParameterError(f"unknown {self.kind} {name!r}; registered: {', '.join(sorted(self._entries))}")
-        factory = self._entries[name].factory
-        return factory(**_accepted(f"{self.kind} {name!r}", factory, kwargs, self.offered))
+        factory = self.entry(name).factory
+        given = _accepted(f"{self.kind} {name!r}", factory, kwargs, self.offered)
+        try:
+            return factory(**given)
+        except TypeError as exc:          # a factory that passes its keywords on (``**fields``) to one that refuses
+            raise ParameterError(f"the {self.kind} {name!r} refused its keywords "
+                                 f"({', '.join(given) or 'none'}): {' '.join(str(exc).split())}") from None
 
-    def __getitem__(self, name: str) -> Entry:
+    def entry(self, name: str) -> Entry:
+        """The entry ``name``, or a one-line :class:`~nhtrack.errors.ParameterError` listing the names."""
+        if not isinstance(name, str) or name not in self:
+            raise ParameterError(f"unknown {self.kind} {name!r}; registered: {', '.join(sorted(self))} "
+                                 "(nhtrack list)")
         return self._entries[name]
 
+    def takes(self, name: str, keyword: str) -> bool:
+        """Whether the factory of ``name`` names ``keyword`` (or takes ``**kwargs``)."""
+        return _takes(self.entry(name).factory, keyword)
+
+    def __getitem__(self, name: str) -> Entry:
+        plugins.discover()
+        return self._entries[name]
+
+    def __contains__(self, name: object) -> bool:
+        plugins.discover()
+        return name in self._entries
+
     def __iter__(self) -> Iterator[str]:
+        plugins.discover()
         return iter(self._entries)
 
     def __len__(self) -> int:
+        plugins.discover()
         return len(self._entries)
 
 
-def _accepted(what: str, factory: Callable[..., Any], kwargs: dict[str, Any], offered: frozenset[str]) -> dict[str, Any]:
-    """The keywords ``factory`` gets: the offered ones it names, and every other one, which it must name."""
+def _parameters(factory: Callable[..., Any]) -> Mapping[str, inspect.Parameter] | None:
+    """The factory's parameters, or None for a builtin without a signature."""
     try:
-        params = inspect.signature(factory).parameters
-    except (TypeError, ValueError):                # a builtin without a signature: give it everything
+        return inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return None
+
+
+def _takes(factory: Callable[..., Any], keyword: str) -> bool:
+    params = _parameters(factory)
+    return params is None or keyword in params or any(p.kind is inspect.Parameter.VAR_KEYWORD
+                                                      for p in params.values())
+
+
+def _accepted(what: str, factory: Callable[..., Any], kwargs: dict[str, Any], offered: frozenset[str]) -> dict[str, Any]:
+    """The keywords ``factory`` gets: the offered ones it names, and every other one, which it must name; a
+    keyword it requires and is not given is named too."""
+    params = _parameters(factory)
+    if params is None:                             # a builtin without a signature: give it everything
         return kwargs
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
         return kwargs
@@ -106,11 +166,16 @@ def _accepted(what: str, factory: Callable[..., Any], kwargs: dict[str, Any], of
     if unknown:
         raise ParameterError(f"the {what} takes no {', '.join(map(repr, unknown))}; it takes "
                              f"{', '.join(p for p in params if p not in offered) or 'nothing else'}")
-    return {k: v for k, v in kwargs.items() if k in params}
+    out = {k: v for k, v in kwargs.items() if k in params}
+    missing = [n for n, p in params.items() if p.default is inspect.Parameter.empty and n not in out
+               and p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)]
+    if missing:
+        raise ParameterError(f"the {what} needs {', '.join(map(repr, missing))}")
+    return out
 
 
 PLANTS = Registry("plant", frozenset({"params"}))
-CONTROLLERS = Registry("controller", frozenset({"gains", "model", "terminal", "reference"}))
+CONTROLLERS = Registry("controller", frozenset({"gains", "model", "terminal", "reference", "vehicle"}))
 REFERENCES = Registry("reference")
 
 
@@ -126,9 +191,10 @@ def register_controller(name: str, factory: Callable[..., Any], summary: str = "
 
 
 def register_reference(name: str, factory: Callable[..., Any], summary: str = "", *,
-                       replace: bool = False) -> None:
-    """Register a reference factory ``factory(**fields)``."""
-    REFERENCES.register(name, factory, summary, replace=replace)
+                       replace: bool = False, t_final: float = 20.0) -> None:
+    """Register a reference factory ``factory(**fields)``. One that builds with no fields is a scenario too
+    (``--scenario NAME``, ``compare --scenarios``), from rest over ``t_final`` seconds."""
+    REFERENCES.register(name, factory, summary, replace=replace, t_final=t_final)
 
 
 def _plant(cls):
@@ -237,6 +303,6 @@ register_controller("robust", _robust)
 register_controller("sideslip", _sideslip)
 register_reference("point", PointReference, "a constant point, the paper's (5, -5)")
 register_reference("circle", CircleReference, "a circle, the paper's (5 cos t, 5 sin t)")
-register_reference("lemniscate", LemniscateReference, "a figure-eight (lemniscate of Gerono)")
-register_reference("square", SquareReference, "a square with rounded corners (four odd harmonics)")
+register_reference("lemniscate", LemniscateReference, "a figure-eight (lemniscate of Gerono)", t_final=40.0)
+register_reference("square", SquareReference, "a square with rounded corners (four odd harmonics)", t_final=40.0)
 register_reference("expr", _expression, "two formulas X(t), Y(t) in t, differentiated exactly (--reference-expr)")

@@ -10,7 +10,9 @@
    ``PR_SET_PDEATHSIG``), and watch their parent's pid besides (any POSIX
    system), so a parent killed by SIGKILL leaves no idle worker holding its
    pipes;
-3. run numba on one thread each: the pool fills the cores.
+3. run numba on one thread each: the pool fills the cores;
+4. load the plugins their parent loaded (:func:`nhtrack.plugins.loaded`), so
+   that a component named by a plugin builds in them too.
 
 When the block that uses the pool fails or is interrupted, the queued tasks
 are cancelled and the running workers terminated at once, instead of waiting
@@ -28,6 +30,8 @@ import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+
+from . import plugins
 
 __all__ = ["worker_pool", "quiet_spawn", "PARENT_POLL_SECONDS"]
 
@@ -53,11 +57,12 @@ def _die_with(parent: int) -> None:
     threading.Thread(target=watch, name="nhtrack-parent-watch", daemon=True).start()
 
 
-def _init_worker(parent: int) -> None:
+def _init_worker(parent: int, plugin_specs: tuple) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with(parent)
     import numba
     numba.set_num_threads(1)
+    plugins.load_all(plugin_specs)
 
 
 @contextlib.contextmanager
@@ -99,8 +104,8 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     # it cleans the pool's semaphores as it should, without a warning that they "leaked"
     if _TRACKER_QUIET not in sys.warnoptions:
         sys.warnoptions.append(_TRACKER_QUIET)
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(os.getpid(),),
-                               mp_context=context)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                               initargs=(os.getpid(), plugins.loaded()), mp_context=context)
     try:
         yield pool
     except BaseException:

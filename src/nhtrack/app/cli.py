@@ -28,11 +28,12 @@ import sys
 import threading
 import textwrap
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import __version__
+from .. import __version__, plugins
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
 from ..errors import ConfigError, InvalidReferenceError, NhtrackError, OutputError, ParameterError
@@ -52,7 +53,7 @@ from ..validate import parse_floats
 from ..vehicles.auv.params import AUVParams, params_from_table, params_table, read_params_file
 from .runconfig import (ANIMATION, apply_config, config_text, effective_config, given_options, provenance,
                         sidecar_path)
-from .scenarios import SCENARIOS, get_scenario
+from .scenarios import get_scenario, scenario_names
 
 __all__ = ["main", "program", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_SIM_FAILED", "EXIT_INTERRUPTED"]
 
@@ -164,6 +165,8 @@ def _assignment(text: str) -> tuple[str, float]:
 
 _assignment.__name__ = "--reference-param"
 
+#: the paper's gains as ``--gains`` writes them (what a sidecar records when the option is not given)
+DEFAULT_GAINS_TEXT = "1,5,25,10"
 #: the choices of ``simulate --integrator``
 INTEGRATORS = ("scipy", "engine", "idas")
 
@@ -180,7 +183,32 @@ def build_parser() -> argparse.ArgumentParser:
     _add_animate(sub)
     _add_derive(sub)
     _add_list(sub)
+    for command in sub.choices.values():
+        command.add_argument("--plugin", dest="plugins", action="append", default=None, metavar="MODULE",
+                             help="import MODULE (in the current folder or on the path; MODULE:CALLABLE calls "
+                                  "CALLABLE too), which registers controllers, plants or references (repeat for "
+                                  f"more; also {plugins.ENV} and the entry points {plugins.GROUP!r})")
     return p
+
+
+def _early_plugins(args: Sequence[str]) -> None:
+    """Load the installed plugins (one warning line for each that fails) and those of ``--plugin`` before the
+    parser is built, so that its help and checks know their names."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", plugins.PluginWarning)
+        plugins.discover()
+    for w in caught:
+        if issubclass(w.category, plugins.PluginWarning):
+            print(f"nhtrack: warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for i, arg in enumerate(args):
+        if arg == "--":
+            break
+        if arg == "--plugin" and i + 1 < len(args):
+            plugins.load(args[i + 1], where="--plugin")
+        elif arg.startswith("--plugin="):
+            plugins.load(arg.partition("=")[2], where="--plugin")
 
 
 def _add_simulate(sub) -> None:
@@ -196,8 +224,9 @@ def _add_simulate(sub) -> None:
                    help="write the run's effective configuration (every option, the parameters inline): "
                         "--config FILE.toml repeats the run; the CSV's sidecar FILE.csv.toml holds the same")
     src = s.add_mutually_exclusive_group()
-    src.add_argument("--scenario", choices=sorted(SCENARIOS),
-                     help="a built-in reference: point (5, -5), circle (5 cos t, 5 sin t), lemniscate")
+    src.add_argument("--scenario", metavar="NAME",
+                     help=f"a registered reference that builds by name ({', '.join(scenario_names())}; nhtrack "
+                          "list): point (5, -5), circle (5 cos t, 5 sin t), ...")
     src.add_argument("--reference", metavar="MODULE:CALLABLE",
                      help="a callable t -> (y, y', y'', y''') of four length-2 sequences (SciPy path only), or "
                           "t -> (y1, y2) with --differentiate")
@@ -210,13 +239,14 @@ def _add_simulate(sub) -> None:
     s.add_argument("--differentiate", action="store_true",
                    help="the --reference callable gives only y = (y1, y2): differentiate it symbolically (SymPy), "
                         "so it runs on every path")
-    s.add_argument("--controller", choices=sorted(CONTROLLERS), default="geometric", metavar="NAME",
+    s.add_argument("--controller", default="geometric", metavar="NAME",
                    help=f"a registered controller ({', '.join(sorted(CONTROLLERS))}; nhtrack list)")
-    s.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4",
-                   help="outer-loop k1, speed k2 and heading k3, k4 gains of (28), (33), (36)")
+    s.add_argument("--gains", default=None, metavar="k1,k2,k3,k4",
+                   help="outer-loop k1, speed k2 and heading k3, k4 gains of (28), (33), (36) (default 1,5,25,10; "
+                        "laws that take them: geometric, robust)")
     s.add_argument("--x0", default=None, metavar="q1,q2,q3,v1,v2",
-                   help="initial state: position [m], heading [rad], surge speed [m/s], yaw rate [rad/s]; "
-                        "default: the scenario's (all zero)")
+                   help="initial state, one number per state of the plant (the AUV: position [m], heading "
+                        "[rad], surge speed [m/s], yaw rate [rad/s]); default: at rest (all zero)")
     s.add_argument("--t-final", type=_number("--t-final"), default=None, metavar="T",
                    help="horizon [s]; default: 20 for point, circle, --reference and --reference-expr, 40 for "
                         "lemniscate and square")
@@ -224,7 +254,7 @@ def _add_simulate(sub) -> None:
                    help="output spacing [s] (rows of the CSV)")
     s.add_argument("--max-samples", type=_number("--max-samples", integer=True), default=MAX_SAMPLES,
                    metavar="N", help="refuse a run of more than N output rows (T / DT)")
-    s.add_argument("--plant", choices=sorted(PLANTS), default="reduced",
+    s.add_argument("--plant", default="reduced", metavar="NAME",
                    help="reduced: (18), (20); constrained: (6) as an ODE, lambda eliminated; unconstrained: "
                         "sway only damped (no constraint); dae: (6) by IDAS (needs nhtrack[dae]); nhtrack list")
     s.add_argument("--params", type=_path("--params"), default=None, metavar="FILE.toml",
@@ -334,7 +364,7 @@ def _add_reproduce(sub) -> None:
                                          "cold cache, seconds from a warm one)."))
     r.add_argument("--out", type=_path("--out", folder=True), default=Path("figures"), metavar="DIR",
                    help="directory of the figures (created if missing)")
-    r.add_argument("--gains", default="1,5,25,10", metavar="k1,k2,k3,k4", help="controller gains")
+    r.add_argument("--gains", default=None, metavar="k1,k2,k3,k4", help="controller gains (default 1,5,25,10)")
     r.add_argument("--params", type=_path("--params"), default=None, metavar="FILE.toml", help="AUV parameters")
     r.add_argument("--animate", action="store_true",
                    help="also draw the point and circle runs as DIR/point.gif and DIR/circle.gif")
@@ -408,8 +438,10 @@ def _add_derive(sub) -> None:
 def _add_list(sub) -> None:
     sub.add_parser("list", help="print the registered controllers, references and plants, one line each",
                    description=_wrap("Print the names that --controller, --plant, --scenario and study files "
-                                     "take, with a line on each. User code adds to them with "
-                                     "nhtrack.register_controller (and register_plant, register_reference)."))
+                                     "take, with a line on each and, for a plugin's, where it comes from. User "
+                                     "code adds to them with nhtrack.register_controller (and register_plant, "
+                                     "register_reference), in a plugin (--plugin MODULE, NHTRACK_PLUGINS, or the "
+                                     f"entry points {plugins.GROUP!r})."))
 
 
 def _reference_params(items: list[tuple[str, float]] | None) -> dict[str, float]:
@@ -423,7 +455,14 @@ def _reference_params(items: list[tuple[str, float]] | None) -> dict[str, float]
 
 def _horizon(a: argparse.Namespace) -> float:
     """``--t-final``, else the scenario's horizon, else 20 s (formulas and callables)."""
-    return a.t_final or (get_scenario(a.scenario).t_final if a.scenario is not None else 20.0)
+    return a.t_final or (_scenario(a).t_final if a.scenario is not None else 20.0)
+
+
+def _scenario(a: argparse.Namespace):
+    try:
+        return get_scenario(a.scenario)
+    except ParameterError as exc:
+        raise NhtrackError(f"--scenario: {exc}") from None
 
 
 def _reference(a: argparse.Namespace):
@@ -433,7 +472,7 @@ def _reference(a: argparse.Namespace):
     if a.differentiate and a.reference is None:
         raise NhtrackError("--differentiate differentiates a --reference callable: give --reference MODULE:CALLABLE")
     if a.scenario:
-        sc = get_scenario(a.scenario)
+        sc = _scenario(a)
         return sc.reference, sc.x0
     if a.reference_expr is not None:
         return ExpressionReference.parse(a.reference_expr, _reference_params(a.reference_param)), (0.0,) * 5
@@ -538,6 +577,36 @@ def _terminal(a: argparse.Namespace):
     return TERMINAL_POLICIES[a.terminal]()
 
 
+def _gains(a: argparse.Namespace) -> Gains:
+    if a.gains is None:
+        return Gains()
+    with _named_option({k: "--gains" for k in ("k1", "k2", "k3", "k4")}, "Gains"):
+        return Gains.parse(a.gains)
+
+
+def _law_options(a: argparse.Namespace) -> dict:
+    """The geometric family's options for the controller: the gains (default the paper's) and the terminal
+    policy, to a law whose factory takes them; given to one that does not, a one-line refusal."""
+    out = {}
+    for keyword, option, given in (("gains", "--gains", a.gains is not None),
+                                   ("terminal", "--terminal hold", a.terminal != "none")):
+        if CONTROLLERS.takes(a.controller, keyword):
+            out[keyword] = _gains(a) if keyword == "gains" else _terminal(a)
+        elif given:
+            raise NhtrackError(f"{option.split()[0]}: the controller {a.controller!r} takes no {keyword}; drop "
+                               f"{option} (its own options go in the [controller] table of --params)")
+    if "terminal" not in out:
+        _terminal(a)                                 # --terminal-tol alone is still refused
+    return out
+
+
+def _load_plugins(a: argparse.Namespace, folders: Sequence[Path] = ()) -> None:
+    """The plugins of ``--plugin`` (and of a config's ``plugins``), looked for in the current folder and
+    ``folders``."""
+    for spec in a.plugins or ():
+        plugins.load(spec, folders, where="--plugin")
+
+
 _DEFAULT_OPTIONS = ("nhtrack {command} runs each law with its default options; a [controller] table is for "
                     "nhtrack simulate")
 
@@ -615,24 +684,28 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     if a.scenario is None and a.reference is None and a.reference_expr is None:
         raise NhtrackError("give the reference: --scenario, --reference or --reference-expr (or scenario = ... "
                            "in --config)")
+    _load_plugins(a, [a.config.parent] if a.config is not None else [])
     t_final = _horizon(a)
     outs = _outputs(a, t_final)
-    with _named_option({k: "--gains" for k in ("k1", "k2", "k3", "k4")}, "Gains"):
-        gains = Gains.parse(a.gains)
     params, options_table = _read_params(a.params, "--params", a.config)
     plant_params = _params_without_table(a.plant_params, "--plant-params", "a [controller] table belongs in "
                                          "--params (the controller's file), not in the true vehicle's",
                                          a.config) or params
     ref, x0 = _reference(a)
-    x0 = parse_floats(a.x0, 5, "--x0") if a.x0 is not None else tuple(float(v) for v in x0)
-    ctrl = CONTROLLERS.create(a.controller, gains=gains, model=params, terminal=_terminal(a), reference=ref,
-                              **options_table)
     plant = PLANTS.create(a.plant, params=plant_params)
+    n = len(plant.state_names)
+    x0 = parse_floats(a.x0, n, "--x0") if a.x0 is not None else tuple(float(v) for v in (x0 or (0.0,) * n))
+    given = _law_options(a)
+    vehicle = getattr(PLANTS.create(a.plant, params=params), "vehicle_model", None)   # the controller's view
+    context = {"vehicle": vehicle} if vehicle is not None else {}
+    ctrl = CONTROLLERS.create(a.controller, model=params, reference=ref, **context, **given, **options_table)
     options = _plant_options(a)
     if options is not None and plant.is_dae:
         raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
     integrator = _integrator_name(a, plant.is_dae)
     resolved = {"x0": list(x0), "t_final": t_final, "integrator": integrator,
+                "gains": (a.gains or DEFAULT_GAINS_TEXT) if "gains" in given else None,
+                "plugins": list(a.plugins) if a.plugins else None,
                 "params": params_table(params, options_table),
                 "plant_params": params_table(plant_params) if a.plant_params is not None else None}
     try:
@@ -726,7 +799,7 @@ def _draw_into(files: OutputSet, res: SimResult, target: Path, a: argparse.Names
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .animate import check_animation_path
     from .reproduce import reproduce
-    gains = Gains.parse(a.gains)
+    gains = _gains(a)
     params = _params_without_table(a.params, "--params", _DEFAULT_OPTIONS.format(command="reproduce"))
     if not a.animate and any(v is not None for v in (a.fps, a.speed, a.every, a.dpi)):
         raise NhtrackError("--fps, --speed, --every and --dpi set the animations: give --animate too")
@@ -806,8 +879,10 @@ def _cmd_list(a: argparse.Namespace) -> int:
     for title, reg in (("controllers", CONTROLLERS), ("references", REFERENCES), ("plants", PLANTS)):
         print(f"{title}:")
         for name in sorted(reg):
-            print(f"  {name:14s} {reg[name].summary}")
-    print("scenarios (--scenario): " + ", ".join(sorted(SCENARIOS)))
+            entry = reg[name]
+            origin = "" if entry.origin == "nhtrack" else f"  [from {entry.origin}]"
+            print(f"  {name:14s} {entry.summary}{origin}")
+    print("scenarios (--scenario): " + ", ".join(scenario_names()))
     return EXIT_OK
 
 
@@ -851,8 +926,9 @@ def main(argv: Sequence[str] | None = None, *, program: bool = False) -> int:
     command = None
     _PROGRAM.update(ours=program, interrupted=False)
     try:
-        parser = build_parser()                  # (it imports the commands' modules: a Ctrl-C may come here)
         args = list(sys.argv[1:] if argv is None else argv)
+        _early_plugins(args)
+        parser = build_parser()                  # (it imports the commands' modules: a Ctrl-C may come here)
         a = parser.parse_args(args)
         command = a.command
         a.argv = args

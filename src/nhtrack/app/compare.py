@@ -34,6 +34,7 @@ from ..control.nmpc import NMPCController
 from ..control.terminal import NoTerminal, TerminalHold
 from .. import markdown
 from ..errors import ParameterError
+from ..protocols import reference_values
 from ..fileio import OutputSet, check_output_dir
 from ..loop.compose import compose
 from ..loop.options import PlantOptions
@@ -46,7 +47,7 @@ from ..validate import integer_in
 from ..vehicles.auv.params import AUVParams
 from ..workers import quiet_spawn, worker_pool
 from .plots import legend_outside
-from .scenarios import SCENARIOS, get_scenario
+from .scenarios import get_scenario, scenario_names
 
 __all__ = ["CompareSettings", "compare", "CompareReport", "DEFAULT_CONTROLLERS", "DEFAULT_SCENARIOS",
            "PERTURBED_FIELDS", "CSV_COLUMNS"]
@@ -99,8 +100,8 @@ class CompareSettings:
 
     def __post_init__(self) -> None:
         for name, known, registry in (("controllers", CONTROLLERS, "nhtrack list"),
-                                      ("scenarios", SCENARIOS, "nhtrack list"),
-                                      ("mc_scenarios", SCENARIOS, "nhtrack list")):
+                                      ("scenarios", scenario_names(), "nhtrack list"),
+                                      ("mc_scenarios", scenario_names(), "nhtrack list")):
             given = getattr(self, name)
             if isinstance(given, str) or not isinstance(given, (tuple, list)) or not all(
                     isinstance(v, str) for v in given):
@@ -172,10 +173,13 @@ class Case:
 POINT_TERMINAL = {"geometric": TerminalHold}
 
 
-def _controller(name: str, reference, params: AUVParams):
-    """The registered law with the nominal model, and its terminal policy at a point."""
+def _controller(name: str, reference, settings: CompareSettings):
+    """The registered law with the nominal model (the plant's vehicle model), and its terminal policy at a
+    point."""
     terminal = POINT_TERMINAL.get(name, NoTerminal)() if reference.is_constant else NoTerminal()
-    return CONTROLLERS.create(name, model=params, terminal=terminal, reference=reference)
+    vehicle = getattr(PLANTS.create(settings.plant, params=settings.params), "vehicle_model", None)
+    context = {"vehicle": vehicle} if vehicle is not None else {}
+    return CONTROLLERS.create(name, model=settings.params, terminal=terminal, reference=reference, **context)
 
 
 def _variant(case: Case):
@@ -192,11 +196,11 @@ def _variant(case: Case):
 def run_case(case: Case) -> dict[str, Any]:
     """One run on the SciPy path: its status, metrics and (for the nominal variant) the series to plot."""
     sc = get_scenario(case.scenario)
-    ctrl = _controller(case.controller, sc.reference, case.settings.params)
+    ctrl = _controller(case.controller, sc.reference, case.settings)
     plant, options = _variant(case)
     start = time.perf_counter()
-    res = simulate(plant, ctrl, sc.reference, sc.x0, case.settings.horizon(sc), dt_out=case.settings.dt_out,
-                   integrator=INTEGRATOR, plant_options=options)
+    res = simulate(plant, ctrl, sc.reference, sc.start(len(plant.state_names)), case.settings.horizon(sc),
+                   dt_out=case.settings.dt_out, integrator=INTEGRATOR, plant_options=options)
     out: dict[str, Any] = {"case": case, "status": res.status.name, "message": res.message,
                            "seconds": time.perf_counter() - start, "t_stop": res.t_stop}
     out["metrics"] = (res.metrics(case.settings.t_transient, case.settings.tol) if res.t.size
@@ -220,11 +224,12 @@ def _draws(settings: CompareSettings, n: int) -> list[AUVParams]:
 def run_mc_batch(controller: str, scenario: str, settings: CompareSettings) -> dict[str, Any]:
     """The Monte-Carlo of one compilable controller on one scenario: one batch on the compiled engine."""
     sc = get_scenario(scenario)
-    ctrl = _controller(controller, sc.reference, settings.params)
+    ctrl = _controller(controller, sc.reference, settings)
     start = time.perf_counter()
-    loop = compose(PLANTS.create(settings.plant, params=settings.params), ctrl, sc.reference)
+    plant = PLANTS.create(settings.plant, params=settings.params)
+    loop = compose(plant, ctrl, sc.reference)
     rows = [loop.args_for(plant=PLANTS.create(settings.plant, params=p)) for p in _draws(settings, settings.mc_runs)]
-    x0 = np.tile(np.asarray(sc.x0, dtype=float), (len(rows), 1))
+    x0 = np.tile(sc.start(len(plant.state_names)), (len(rows), 1))
     horizon = settings.horizon(sc)
     engine = EngineOptions(max_steps=int(MC_STEPS_PER_SECOND * max(horizon, 1.0)))
     batch = simulate_batch(loop, x0, horizon, args=rows, dt_out=settings.dt_out, options=engine)
@@ -250,7 +255,7 @@ def _tasks(settings: CompareSettings) -> tuple[list[Case], list[tuple[str, str]]
     # every law built once, on the first scenario: a missing extra fails here, and a law that is not compiled
     # (a Python solver) runs a few Monte-Carlo vehicles on the SciPy path instead of a batch
     first = get_scenario(settings.scenarios[0]).reference
-    compiled = {c: _controller(c, first, settings.params).compilable for c in settings.controllers}
+    compiled = {c: _controller(c, first, settings).compilable for c in settings.controllers}
     singles, batches = [], []
     for ctrl in settings.controllers:
         for sc in settings.scenarios:
@@ -456,12 +461,13 @@ def _figures(settings: CompareSettings, results: list[dict]) -> dict[str, bytes]
 def _draw_reference(ax, settings: CompareSettings, scenario) -> None:
     ref = scenario.reference
     t = np.linspace(0, settings.horizon(scenario), 2000)
-    y = np.array([ref.evaluate(ti)[:2] for ti in t])
+    y = np.array([reference_values(ref, ti)[:2] for ti in t])
     if ref.is_constant:
         ax.plot(y[0, 0], y[0, 1], "k*", ms=12, label="target")
     else:
         ax.plot(y[:, 0], y[:, 1], "k--", lw=1, label="reference")
-    ax.plot(scenario.x0[0], scenario.x0[1], "ko", ms=5, mfc="none", label="start")
+    start = scenario.start(2)
+    ax.plot(start[0], start[1], "ko", ms=5, mfc="none", label="start")
     ax.set_aspect("equal", adjustable="datalim")
 
 

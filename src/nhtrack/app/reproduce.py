@@ -59,8 +59,9 @@ def _run(name: str, ctrl: GeometricController, t_final: float | None = None,
     """One scenario; the plant has the controller's model unless ``plant_params`` is given."""
     sc = get_scenario(name)
     t0 = time.perf_counter()
-    res = simulate(ReducedPlant(plant_params or ctrl.model.params), ctrl, sc.reference,
-                   sc.x0 if x0 is None else x0, t_final or sc.t_final, dt_out=0.01,
+    plant = ReducedPlant(plant_params or ctrl.model.params)
+    res = simulate(plant, ctrl, sc.reference, sc.start(len(plant.state_names)) if x0 is None else x0,
+                   t_final or sc.t_final, dt_out=0.01,
                    integrator=integrator)
     return res, time.perf_counter() - t0
 

@@ -6,6 +6,7 @@ long name without its dashes (``t_final`` or ``t-final``), and its value is
 what the option takes, typed as TOML::
 
     # RUN.toml
+    plugins = ["mylaws"]                           # modules that register components (--plugin)
     reference_expr = ["a*sin(t/2)", "3*sin(t)"]   # or scenario = "circle", or reference = "mod:func"
     reference_param = { a = 4.0 }
     controller = "geometric"
@@ -126,6 +127,10 @@ def _value(action: argparse.Action, key: str, value: Any, source: str, base: Pat
         if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
             raise ConfigError(f"{where}: must be a table {{ a = 1.5 }} (got {value!r})")
         return [_convert(action, v, where) for v in value]
+    if action.dest == "plugins":
+        if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+            raise ConfigError(f'{where}: must be a list of module names such as ["mylaws"] (got {value!r})')
+        return list(value)
     if action.dest == "reference_expr" and isinstance(value, list):
         if not (len(value) == 2 and all(isinstance(v, str) for v in value)):
             raise ConfigError(f'{where}: must be two formulas ["X(t)", "Y(t)"] (got {value!r})')
@@ -166,6 +171,8 @@ def apply_config(parser: argparse.ArgumentParser, a: argparse.Namespace, path: P
     elif "reference_param" in given and "reference_param" in values:  # the file's parameters, some replaced
         mine = {k for k, _ in a.reference_param}
         a.reference_param = [(k, v) for k, v in values.pop("reference_param") if k not in mine] + a.reference_param
+    if "plugins" in given and "plugins" in values:                  # the file's plugins, and the command line's
+        a.plugins = list(dict.fromkeys(values.pop("plugins") + a.plugins))
     for dest, value in values.items():
         if dest not in given:
             setattr(a, dest, value)

@@ -1,40 +1,66 @@
-"""The paper's scenarios (Section 6), a lemniscate and a rounded square, by name."""
+"""Scenarios: a registered reference that builds with no fields, from rest, over its registered horizon.
+
+There is no table of scenarios apart from the references: ``register_reference(name, factory, t_final=...)``
+makes ``name`` a scenario of ``--scenario``, ``compare --scenarios`` and study files when ``factory()``
+needs no field. The paper's (Section 6) are the point (5, -5) and the circle (5 cos t, 5 sin t), from
+q(0) = 0, v(0) = 0 over 20 s; the lemniscate and the rounded square run 40 s.
+"""
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
-from ..references.families import CircleReference, LemniscateReference, PointReference, Reference, SquareReference
+import numpy as np
 
-__all__ = ["Scenario", "SCENARIOS", "get_scenario"]
+from ..errors import ParameterError
+from ..protocols import Reference
+from ..registry import REFERENCES
+
+__all__ = ["Scenario", "get_scenario", "scenario_names"]
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A reference with the paper's initial condition and a horizon."""
+    """A reference with a start and a horizon."""
 
     name: str
     reference: Reference
-    x0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)   # q(0) = 0, v(0) = 0 (Section 6)
     t_final: float = 20.0
+    #: the start; None: the plant at rest (every state 0, the paper's q(0) = 0, v(0) = 0)
+    x0: tuple[float, ...] | None = None
+
+    def start(self, n_state: int) -> np.ndarray:
+        """The start of a plant of ``n_state`` states."""
+        return np.zeros(n_state) if self.x0 is None else np.asarray(self.x0, dtype=float)
 
 
-SCENARIOS: dict[str, Scenario] = {
-    "point": Scenario("point", PointReference((5.0, -5.0))),        # y_r = (5, -5)
-    "circle": Scenario("circle", CircleReference()),                # y_r = (5 cos t, 5 sin t)
-    "lemniscate": Scenario("lemniscate", LemniscateReference(), t_final=40.0),
-    "square": Scenario("square", SquareReference(), t_final=40.0),
-}
+def _builds_bare(factory) -> bool:
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):
+        return True
+    return all(p.default is not inspect.Parameter.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+               for p in params)
+
+
+def scenario_names() -> list[str]:
+    """The registered references that are scenarios (they build with no field), sorted."""
+    return sorted(n for n in REFERENCES if _builds_bare(REFERENCES[n].factory))
 
 
 def get_scenario(name: str) -> Scenario:
-    """Look up a scenario; unknown names raise a ``ValueError`` listing the choices.
+    """The scenario ``name``; an unknown name, or a reference that needs fields, is a one-line
+    :class:`~nhtrack.errors.ParameterError`.
 
     Examples
     --------
     >>> get_scenario("circle").reference.radius
     5.0
+    >>> get_scenario("square").t_final
+    40.0
     """
-    try:
-        return SCENARIOS[name]
-    except KeyError:
-        raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}") from None
+    entry = REFERENCES.entry(name)
+    if not _builds_bare(entry.factory):
+        raise ParameterError(f"the reference {name!r} needs fields, so it is not a scenario; scenarios: "
+                             f"{', '.join(scenario_names())}")
+    return Scenario(name, REFERENCES.create(name), entry.t_final)

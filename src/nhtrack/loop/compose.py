@@ -39,7 +39,7 @@ import numpy as np
 
 from ..backend import bind_used, digest, jit, rebind
 from ..errors import ParameterError
-from ..protocols import Controller, Plant, Reference, StartsFromMeasurement, TerminalPolicy, check
+from ..protocols import Controller, DAEPlant, Plant, Reference, StartsFromMeasurement, TerminalPolicy, check
 from ..solvers.status import RESOLUTION
 from ..structs import compound, records
 from . import actuators, hot
@@ -127,7 +127,7 @@ class ClosedLoop:
 
     def __post_init__(self) -> None:
         p, c, r = self.plant, self.controller, self.reference
-        check(p, Plant, "plant")
+        check(p, DAEPlant if getattr(p, "is_dae", False) else Plant, "plant")
         check(c, Controller, "controller")
         check(r, Reference, "reference")
         check(c.terminal, TerminalPolicy, "terminal policy")

@@ -24,6 +24,7 @@ import numpy as np
 from scipy import integrate, optimize
 
 from ..errors import InvalidReferenceError, ParameterError
+from ..protocols import reference_values
 from ..results import SimResult, status_message
 from ..validate import integer, is_real
 from .status import RESOLUTION, Status
@@ -271,7 +272,7 @@ def _start_failure(loop, y: np.ndarray, exc: BaseException) -> str:
     """Why the law cannot be evaluated at the start, with the fix when it is the known case."""
     ref = loop.reference
     if ref.is_constant:
-        r = ref.evaluate(0.0)
+        r = reference_values(ref, 0.0)
         m = loop.plant.hot_measure(list(y), loop.args.plant)
         if m[0] == r[0] and m[1] == r[1]:
             return ("the law as printed is undefined at the start: the vehicle starts on the target of a "

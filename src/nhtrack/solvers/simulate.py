@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ParameterError, SimulationError
 from ..loop.compose import ClosedLoop, compose
-from ..protocols import Integrator
+from ..protocols import Integrator, reference_values
 from ..references.user import as_reference
 from ..results import SimResult
 from .dae import IdasIntegrator
@@ -69,7 +69,7 @@ def _reference_trouble(reference: Any, t_stop: float, grid: np.ndarray, bound: f
     t_next = float(after[0]) if after.size else t_stop
     for t in np.linspace(t_stop, max(t_next, t_stop), 101):
         try:
-            values = reference.evaluate(float(t))
+            values = reference_values(reference, t)
         except (ValueError, ZeroDivisionError, OverflowError, ArithmeticError):
             values = (float("nan"),)
         if not all(math.isfinite(v) and abs(v) <= bound for v in values):

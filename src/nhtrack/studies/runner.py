@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import plugins
 from ..errors import ConfigError, NhtrackError
 from ..fileio import TEMP_PREFIX, OutputSet, atomic_write, check_output_dir, check_output_path
 from ..solvers.status import Status
@@ -348,9 +349,18 @@ def _clear(out: Path, parts: Path) -> None:
 
 # -- execution -------------------------------------------------------------------------------------
 def _client(scheduler: Any, n_workers: int | None, stack: contextlib.ExitStack):
+    """A Dask client for an address, ``"local"`` or a given ``Client``, its workers given this process's
+    plugins (:func:`nhtrack.plugins.loaded`); what we open, ``stack`` closes."""
+    client = _connect(scheduler, n_workers, stack)
+    specs = plugins.loaded()
+    if specs:
+        client.run(plugins.load_all, specs)
+    return client
+
+
+def _connect(scheduler: Any, n_workers: int | None, stack: contextlib.ExitStack):
     if n_workers is not None and (isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1):
         raise ConfigError(f"n_workers must be an integer >= 1 (got {n_workers!r})")
-    """A Dask client for an address, ``"local"`` or a given ``Client``; what we open, ``stack`` closes."""
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:

@@ -99,6 +99,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import json
 import math
 import os
@@ -110,12 +111,15 @@ from typing import Any
 
 import numpy as np
 
+from .. import plugins
 from ..errors import ConfigError, NhtrackError
 from ..fileio import MAX_TOML_BYTES, parse_toml, read_limited
 from ..loop.options import PlantOptions
+from ..protocols import reference_values
 from ..structs import records
 from ..references.expression import ExpressionReference
-from ..references.families import CircleReference, LemniscateReference, PointReference, Reference, SquareReference
+from ..references.families import Reference
+from ..registry import CONTROLLERS, PLANTS, REFERENCES
 from ..vehicles.auv.params import AUVParams
 
 __all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS", "MAX_RUNS", "BLOCK",
@@ -143,14 +147,10 @@ DIM_GROUPS = {"x0": X0_KEYS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "pl
               "options": tuple(OPTION_COLUMNS)}
 _INFINITE_OK = ("options.u_max",)    # no thrust limit
 
-_SECTIONS = ("study", "scenario", "controller", "engine", "model", "base", "vary", "plot")
+_SECTIONS = ("plugins", "study", "scenario", "controller", "engine", "model", "base", "vary", "plot")
 _STUDY_KEYS = {"name": str, "description": str, "design": str, "n": int, "seed": int, "chunk": int,
                "t_final": float, "dt_out": float, "t_transient": float, "tol": float, "max_runs": int}
 _NOT_IN_DIGEST = ("description", "max_runs")     # they do not change any run
-_REFS = {"point": (PointReference, ("point",)), "circle": (CircleReference, ("center", "radius", "omega", "phase")),
-         "lemniscate": (LemniscateReference, ("center", "a", "omega", "phase")),
-         "square": (SquareReference, ("center", "h", "omega", "phase"))}
-_PLANTS = ("reduced", "constrained", "unconstrained")
 _ENGINE_KEYS = ("method", "rtol", "atol", "h", "max_steps", "bound")
 _PLOT_TYPES = ("heatmap", "histogram", "line", "scatter")
 _AGGS = ("median", "mean", "max", "min", "fraction")
@@ -192,9 +192,42 @@ def _unknown(source: str, where: str, given, allowed) -> None:
             raise _err(source, where, f"unknown key {k!r}; valid keys are {', '.join(allowed)}")
 
 
+def _load_plugins(source: str, names: Any) -> None:
+    """``plugins = ["mylaws"]``: import them (in the current folder, the study file's, or on the path)."""
+    if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        raise _err(source, "plugins", f'must be a list of module names such as ["mylaws"] (got {names!r})')
+    folders = [Path(source).parent] if Path(source).is_file() else []
+    for name in names:
+        try:
+            plugins.load(name, folders, where=f"{source}: plugins")
+        except plugins.PluginError as e:
+            raise ConfigError(str(e)) from None
+
+
+def _fields(factory) -> tuple[str, ...] | None:
+    """The keywords a reference factory takes (None: any, ``**fields``)."""
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):
+        return None
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return None
+    return tuple(p.name for p in params if p.kind is not inspect.Parameter.VAR_POSITIONAL)
+
+
+def _plant_name(source: str, plant: Any) -> str:
+    """A registered plant that is an ODE (a study runs on the batch engine)."""
+    if not isinstance(plant, str) or plant not in PLANTS:
+        raise _err(source, "[scenario] plant", f"must be a registered plant, one of {', '.join(sorted(PLANTS))} "
+                   f"(nhtrack list) (got {plant!r})")
+    if getattr(PLANTS.create(plant), "is_dae", False):
+        raise _err(source, "[scenario] plant", f"{plant!r} is a DAE, which runs on IDAS; a study runs on the batch "
+                   "engine: choose an ODE plant (constrained is the same model with lambda eliminated)")
+    return plant
+
+
 def _formula_reference(source: str, table: Mapping[str, Any]):
     """``reference = { expr = ["X(t)", "Y(t)"], params = { a = 1.5 } }``: a factory of the formula reference."""
-    from ..registry import REFERENCES
     where = "[scenario] reference"
     _unknown(source, where, table, ("expr", "params"))
     if "expr" not in table:
@@ -412,6 +445,7 @@ class StudySpec:
         if not isinstance(data, Mapping):
             raise _err(source, "top level", f"must be a table of sections such as [study] (got {type(data).__name__})")
         _unknown(source, "top level", data, _SECTIONS)
+        _load_plugins(source, data.get("plugins", []))
         st = _table(source, data, "study")
         _unknown(source, "[study]", st, tuple(_STUDY_KEYS))
         for k, typ in _STUDY_KEYS.items():
@@ -486,7 +520,7 @@ class StudySpec:
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
             raise _err(source, "[scenario] terminal_tol", "needs a point reference")
-        ctl_options = _controller_options(source, data, controller, ref, model)
+        ctl_options = _controller_options(source, data, controller, ref, model, plant)
         if any(d.group == "gains" for d in dims) and not ctl_options[1]:
             raise _err(source, "[vary] gains.*", f"the gains k1..k4 are the geometric law's; controller "
                                                  f"{controller!r} has its own ([controller] table)")
@@ -524,16 +558,14 @@ class StudySpec:
     def _scenario(source: str, sc: dict[str, Any]):
         name = sc.pop("reference", "circle")
         if isinstance(name, Mapping):
-            cls_, fields = _formula_reference(source, name), ()
-        elif not isinstance(name, str) or name not in _REFS:
-            raise _err(source, "[scenario] reference", f"must be one of {', '.join(_REFS)} or a table of formulas "
+            make, fields = _formula_reference(source, name), ()
+        elif not isinstance(name, str) or name not in REFERENCES:
+            raise _err(source, "[scenario] reference", f"must be a registered reference, one of "
+                       f"{', '.join(sorted(REFERENCES))} (nhtrack list), or a table of formulas "
                        f"{{ expr = [\"X(t)\", \"Y(t)\"], params = {{ ... }} }} (got {name!r})")
         else:
-            cls_, fields = _REFS[name]
-        plant = sc.pop("plant", "reduced")
-        if not isinstance(plant, str) or plant not in _PLANTS:
-            raise _err(source, "[scenario] plant", f"must be one of {', '.join(_PLANTS)} (got {plant!r})")
-        from ..registry import CONTROLLERS
+            make, fields = (lambda **kw: REFERENCES.create(name, **kw)), _fields(REFERENCES[name].factory)
+        plant = _plant_name(source, sc.pop("plant", "reduced"))
         controller = sc.pop("controller", "geometric")
         if not isinstance(controller, str) or controller not in CONTROLLERS:
             raise _err(source, "[scenario] controller",
@@ -544,23 +576,24 @@ class StudySpec:
             raise _err(source, "[scenario] terminal_tol", f"must be >= 0 (got {tt}); 0 disables the terminal hold")
         if rel <= 1:
             raise _err(source, "[scenario] release", f"must be > 1 (got {rel})")
-        _unknown(source, f"[scenario] ({name if isinstance(name, str) else 'expr'})", sc, ("reference", "plant", "controller", "terminal_tol", "release")
-                 + fields)
+        if fields is not None:
+            _unknown(source, f"[scenario] ({name if isinstance(name, str) else 'expr'})", sc,
+                     ("reference", "plant", "controller", "terminal_tol", "release") + fields)
         kw: dict[str, Any] = {}
         for k, v in sc.items():
             where = f"[scenario] {k}"
-            if k in ("center", "point"):
-                if not (isinstance(v, list) and len(v) == 2):
+            if isinstance(v, list):
+                if not (k not in ("center", "point") or len(v) == 2):
                     raise _err(source, where, f"must be [x, y], two finite numbers (got {v!r})")
                 kw[k] = tuple(_number(source, where, x) for x in v)
             else:
                 kw[k] = _number(source, where, v)
         try:
-            ref = cls_(**kw)
+            ref = make(**kw)
         except (TypeError, ValueError) as e:
-            k = _blame(e, cls_.__name__, fields)
+            k = next((k for k in kw if re.search(rf"\b{k}\b", str(e))), None)
             raise _err(source, f"[scenario] {k}" if k else "[scenario]", str(e)) from None
-        if not CONTROLLERS.create(controller, reference=ref).compilable:
+        if not _create_controller(controller, plant, AUVParams(), reference=ref).compilable:
             raise _err(source, "[scenario] controller", f"{controller!r} runs on the SciPy path only (it calls a "
                        "Python solver), and a study runs on the batch engine; choose a compiled controller")
         return ref, plant, controller, tt, rel
@@ -784,21 +817,27 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
         raise _err(f"study {spec.name!r}", e.keys, f"{e.what}, in runs {start}..{stop - 1}") from None
 
 
+def _create_controller(name: str, plant: str, model: AUVParams, **kwargs: Any):
+    """The controller ``name`` for ``plant``: offered the model's parameters and the plant's vehicle model."""
+    vehicle = getattr(PLANTS.create(plant, params=model), "vehicle_model", None)
+    context = {"vehicle": vehicle} if vehicle is not None else {}
+    return CONTROLLERS.create(name, model=model, **context, **kwargs)
+
+
 def _controller_options(source: str, data: Mapping[str, Any], controller: str, ref: Any,
-                        model: AUVParams) -> tuple[dict[str, Any], bool]:
+                        model: AUVParams, plant: str) -> tuple[dict[str, Any], bool]:
     """The ``[controller]`` table, checked by building the controller; and whether the controller takes the
     study's gains k1..k4: its factory is given other gains and they reach its parameters (the geometric law
     and the laws built on it; not a law that fixes its own)."""
     from ..control.gains import Gains, GainsHot
-    from ..registry import CONTROLLERS
     table = _table(source, data, "controller")
     probe = Gains(1.5, 6.0, 26.0, 11.0)
     try:
-        CONTROLLERS.create(controller, model=model, reference=ref, **table)
+        _create_controller(controller, plant, model, reference=ref, **table)
     except NhtrackError as e:
         raise _err(source, "[controller]", str(e)) from None
     try:
-        params = CONTROLLERS.create(controller, gains=probe, model=model, reference=ref, **table).hot_params()
+        params = _create_controller(controller, plant, model, gains=probe, reference=ref, **table).hot_params()
     except NhtrackError:                           # a law with gains of its own refuses k1..k4
         return dict(table), False
     fields = type(params).dtype.fields or {}
@@ -812,10 +851,9 @@ def loop_of(spec: StudySpec):
     from ..control.gains import Gains
     from ..control.terminal import NoTerminal, TerminalHold
     from ..loop.compose import compose
-    from ..registry import CONTROLLERS, PLANTS
     terminal = TerminalHold(spec.terminal_tol, spec.release) if spec.terminal_tol > 0 else NoTerminal()
-    controller = CONTROLLERS.create(spec.controller, gains=Gains(*spec.gains), model=spec.model, terminal=terminal,
-                                    reference=spec.reference, **spec.controller_options)
+    controller = _create_controller(spec.controller, spec.plant, spec.model, gains=Gains(*spec.gains),
+                                    terminal=terminal, reference=spec.reference, **spec.controller_options)
     plant = PLANTS.create(spec.plant, params=spec.model)
     varied = {d.field: d for d in spec.dims if d.group == "options"}
 
@@ -901,7 +939,7 @@ def _reference_starts(ref: Reference, records: np.ndarray, keys: list[str]) -> n
     """``(y1, y2, y1', y2')`` of each run's reference at t = 0, shape (N, 4): the study's reference with each
     run's parameters (``records``, varied by ``keys``), every value and derivative checked finite there."""
     if not keys:
-        return np.tile(np.asarray(ref.evaluate(0.0)[:4], float), (len(records), 1))
+        return np.tile(np.asarray(reference_values(ref, 0.0)[:4], float), (len(records), 1))
     Params = type(ref.hot_params())
     out = np.empty((len(records), 4))
     for i, rec in enumerate(records):

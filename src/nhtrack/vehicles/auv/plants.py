@@ -96,6 +96,11 @@ class _AUVPlant(Plant):
     def n_state(self) -> int:
         return len(self.state_names)  # type: ignore[attr-defined]
 
+    @property
+    def vehicle_model(self) -> AUVModel:
+        """The model a controller of this plant uses for its feedback (22), from the plant's parameters."""
+        return AUVModel(self.params)
+
     def hot_params(self):
         return self.params.hot()
 

@@ -51,6 +51,11 @@ class SymbolicPlant(Plant):
         object.__setattr__(self, "p", self.model.bind(self.params).p)
 
     @property
+    def vehicle_model(self):
+        """The model a controller of this plant uses for its feedback: the generated model, these parameters."""
+        return self.model.bind(self.params)
+
+    @property
     def state_names(self) -> tuple[str, ...]:
         return self.model.q_names + self.model.v_names
 
