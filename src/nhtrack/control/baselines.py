@@ -32,11 +32,19 @@ import numpy as np
 
 from ..backend import bind, dsinc, fmax, sinc  # noqa: F401  (hot math names)
 from ..errors import ParameterError
+from ..slots import Slot
 from ..structs import compound, struct
 from ..validate import finite, positive
 from ..vehicles.auv.params import AUVParams
 from .modelled import ModelledController
 from .terminal import NoTerminal, TerminalHot
+
+# -- slots (nhtrack.slots): the vehicle model's feedback and actuation, a subclass's law; bound in
+#    LiftedController.__post_init__ --
+law: Any = Slot("law")
+model_feedback: Any = Slot("model_feedback")
+model_physical: Any = Slot("model_physical")
+
 
 __all__ = ["KanayamaController", "SamsonController", "DFLController", "BacksteppingController",
            "reference_motion", "posture_error", "BASELINE_DIAG_NAMES"]

@@ -33,11 +33,18 @@ import numpy as np
 from ..backend import bind
 from ..errors import ParameterError
 from ..protocols import TerminalPolicy
+from ..slots import Slot
 from ..structs import compound
 from ..vehicles.auv.params import AUVParams
 from .gains import DEFAULT_GAINS, Gains, GainsHot
 from .modelled import ModelledController
 from .terminal import MODE_HOLD, NoTerminal, TerminalHot
+
+# -- slots (nhtrack.slots): the vehicle model's feedback and actuation; bound in
+#    GeometricController.__post_init__ --
+model_feedback: Any = Slot("model_feedback")
+model_physical: Any = Slot("model_physical")
+
 
 __all__ = ["geometric_law", "geometric_signals", "lyapunov_V", "lyapunov_W", "GeometricController", "DIAG_NAMES",
            "SIGNAL_NAMES"]

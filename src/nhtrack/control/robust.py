@@ -41,6 +41,7 @@ import numpy as np
 from ..backend import bind
 from ..errors import ParameterError
 from ..protocols import StartsFromMeasurement, TerminalPolicy
+from ..slots import Slot
 from ..structs import compound, struct
 from ..validate import finite, positive
 from ..vehicles.auv.params import AUVParams
@@ -49,6 +50,10 @@ from .gains import DEFAULT_GAINS, Gains, GainsHot
 from .geometric import DIAG_NAMES, SIGNAL_NAMES, geometric_law, geometric_signals
 from .modelled import ModelledController
 from .terminal import MODE_HOLD, NoTerminal, TerminalHot
+
+# -- slots (nhtrack.slots): the vehicle model's feedback; bound in RobustController.__post_init__ --
+model_feedback: Any = Slot("model_feedback")
+
 
 __all__ = ["RobustController", "Adaptation", "robust_law", "ROBUST_DIAG_NAMES", "ESTIMATES", "STATE_NAMES"]
 

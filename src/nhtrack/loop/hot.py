@@ -37,6 +37,33 @@ compiled, the engine's.
 from __future__ import annotations
 
 from math import sqrt
+from typing import Any
+
+from ..slots import Slot
+
+# -- slots (nhtrack.slots): the components' hot functions, the loop's sensor and actuator models;
+#    ClosedLoop binds them --
+NA: Any = Slot("NA")
+NC: Any = Slot("NC")
+ND: Any = Slot("ND")
+NM: Any = Slot("NM")
+NP: Any = Slot("NP")
+NPO: Any = Slot("NPO")
+NS: Any = Slot("NS")
+NU: Any = Slot("NU")
+RESOLVES: Any = Slot("RESOLVES")
+actuate: Any = Slot("actuate")
+controller_initial: Any = Slot("controller_initial")
+controller_law: Any = Slot("controller_law")
+controller_signals: Any = Slot("controller_signals")
+plant_measure: Any = Slot("plant_measure")
+plant_outputs: Any = Slot("plant_outputs")
+plant_rhs: Any = Slot("plant_rhs")
+reference_eval: Any = Slot("reference_eval")
+sense: Any = Slot("sense")
+terminal_guard: Any = Slot("terminal_guard")
+terminal_jump: Any = Slot("terminal_jump")
+
 
 __all__ = ["loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
            "loop_thrust_limit", "loop_resolved", "EPS", "RESOLUTION_CAP", "RESOLUTION_CAP_M", "SETTLE_RATE"]

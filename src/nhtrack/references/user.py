@@ -30,9 +30,14 @@ import numpy as np
 from ..backend import bind
 from ..errors import InvalidReferenceError, ParameterError
 from ..protocols import Reference as ReferenceProtocol, check
+from ..slots import Slot
 from ..structs import struct
 from ..validate import finite
 from .families import Reference
+
+# -- slots (nhtrack.slots): the user's function; bound by NumbaReference --
+user_reference: Any = Slot("user_reference")
+
 
 __all__ = ["NumbaReference", "CallableReference", "as_reference"]
 

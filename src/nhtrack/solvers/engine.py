@@ -32,12 +32,50 @@ number of threads, and each run is bitwise the single run.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import prange
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from ..slots import Slot
 from .status import DIVERGED, FAILED, MAX_STEPS, OK, REACHED, SINGULAR
+
+# -- slots (nhtrack.slots): the loop's sizes, the method's tableau, the loop's hot functions;
+#    ClosedLoop.kernels binds them --
+ADAPTIVE: Any = Slot("ADAPTIVE")
+COS_THETA: Any = Slot("COS_THETA")
+ERR_EXP: Any = Slot("ERR_EXP")
+ERR_ORDER: Any = Slot("ERR_ORDER")
+NCS: Any = Slot("NCS")
+NK: Any = Slot("NK")
+NOUT: Any = Slot("NOUT")
+NU: Any = Slot("NU")
+NY: Any = Slot("NY")
+N_DENSE: Any = Slot("N_DENSE")
+N_EXTRA: Any = Slot("N_EXTRA")
+RESOLUTION: Any = Slot("RESOLUTION")
+RESOLVES: Any = Slot("RESOLVES")
+STAGES: Any = Slot("STAGES")
+TAB_A: Any = Slot("TAB_A")
+TAB_AX: Any = Slot("TAB_AX")
+TAB_B: Any = Slot("TAB_B")
+TAB_C: Any = Slot("TAB_C")
+TAB_CX: Any = Slot("TAB_CX")
+TAB_E: Any = Slot("TAB_E")
+TAB_E3: Any = Slot("TAB_E3")
+TAB_P: Any = Slot("TAB_P")
+USE_E3: Any = Slot("USE_E3")
+loop_error_states: Any = Slot("loop_error_states")
+loop_guard: Any = Slot("loop_guard")
+loop_initial_cs: Any = Slot("loop_initial_cs")
+loop_jump: Any = Slot("loop_jump")
+loop_outputs: Any = Slot("loop_outputs")
+loop_resolved: Any = Slot("loop_resolved")
+loop_rhs: Any = Slot("loop_rhs")
+loop_thrust_limit: Any = Slot("loop_thrust_limit")
+loop_unpack: Any = Slot("loop_unpack")
+
 
 __all__ = ["integrate", "integrate_batch", "outputs", "INFO_FIELDS", "METRIC_COLUMNS", "COS_NEAR_PI",
            "metrics_batch"]

@@ -916,8 +916,10 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
             ab.update({k.split(".", 1)[1]: float(D[k][i]) for k in abs_keys})
             plants.append(loop.plant.hot_params_of(_plant(spec, rel, ab, keys)))
         A["plant"] = records(plants, type(loop.args.plant))
-    else:
+    elif hasattr(loop.plant, "hot_params_of"):          # a plant of AUVParams: the study's model, perturbed
         A["plant"] = loop.plant.hot_params_of(_plant(spec, spec.plant_rel, spec.plant_abs, ["[base] plant"]))
+    elif spec.plant_rel or spec.plant_abs:
+        raise _BadRows("[base] plant", f"plant {loop.plant.name!r} takes no AUV parameters to perturb")
     return dict(loop=loop, x0=X0, args=A, t_final=spec.t_final, dt_out=spec.dt_out, options=spec.engine)
 
 
