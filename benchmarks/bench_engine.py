@@ -34,6 +34,7 @@ from scipy.integrate import solve_ivp
 
 from nhtrack import (CircleReference, EngineOptions, GeometricController, ReducedPlant, ScipyIntegrator, compose,
                      simulate, simulate_batch, simulate_fast)
+from nhtrack.solvers.compiled import kernels
 from nhtrack.solvers.grid import output_grid
 
 T, DT = 20.0, 0.01
@@ -163,7 +164,7 @@ def single_runs(a) -> None:
         tm, r = median_time(lambda: simulate_fast(pl, ctrl, rf, [0] * 5, T, dt_out=dt, options=opt), n)
         rows.append((f"nhtrack simulate_fast, end to end, result built ({label})", "nhtrack", tm,
                      err(r.q, int(round(dt / DT)))))
-    k = loop.kernels("dp5")
+    k = kernels(loop, "dp5")
     rec, y0, grid = loop.records()[0], loop.initial_state([0] * 5), output_grid(T, DT)
     X, CS, info = np.empty((grid.size, 5)), np.zeros((grid.size, 2)), np.zeros(6)
     tm, _ = median_time(lambda: k.integrate(y0, rec, grid, RTOL, ATOL, np.inf, 10**6, 1e6, X, CS, info), n)

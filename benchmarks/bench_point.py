@@ -1,6 +1,6 @@
 """Where the point under the law as printed stops being resolvable, and what the resolution stop costs.
 
-The constants of :data:`nhtrack.solvers.status.RESOLUTION` come from this script. Part 1 runs the paper's
+The constants of :data:`nhtrack.status.RESOLUTION` come from this script. Part 1 runs the paper's
 point, without the resolution stop (a step budget instead), and prints the |e1| the budget reaches,
 as ``|e1| atol / (eps |y_r|)``: constant over the tolerances, so the stall is at a fixed multiple of
 ``eps |y_r| / atol``. Part 2 runs it with the stop at the CLI's defaults on every path and prints the stop

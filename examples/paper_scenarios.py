@@ -4,7 +4,7 @@
 """
 from nhtrack import (CircleReference, ConstrainedPlant, GeometricController, PointReference, ScipyIntegrator,
                      TerminalHold, simulate)
-from nhtrack.studies.metrics import fit_exponential_rate
+from nhtrack.metrics import fit_exponential_rate
 
 integ = ScipyIntegrator("DOP853", rtol=1e-10, atol=1e-9)
 for name, ref, ctrl, T in [("circle", CircleReference(), GeometricController(), 20.0),

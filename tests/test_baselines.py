@@ -17,7 +17,7 @@ from nhtrack import (CircleReference, ConstrainedPlant, DAEPlant, EngineOptions,
 from nhtrack.control.baselines import (BacksteppingController, DFLController, KanayamaController, SamsonController,
                                        reference_motion)
 from nhtrack.registry import CONTROLLERS
-from nhtrack.studies.metrics import fit_exponential_rate
+from nhtrack.metrics import fit_exponential_rate
 
 from tests.support import one_line, slow
 

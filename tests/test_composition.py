@@ -24,8 +24,12 @@ from nhtrack.solvers.grid import output_grid
 from nhtrack.structs import compound, struct
 from nhtrack.vehicles.auv.plants import AUVModel
 from nhtrack.vehicles.symbolic.codegen import compiled_example
+from nhtrack.slots import Slot
 from nhtrack.vehicles.symbolic.plants import SymbolicPlant
 
+# the vehicle model's hot functions, bound per controller in __post_init__ (nhtrack.backend.bind)
+model_feedback = Slot("model_feedback")
+model_physical = Slot("model_physical")
 PHot = struct("ProportionalHot", ("kw", "kv", "ki", "kh", "kd"))
 TIGHT = ScipyIntegrator(rtol=1e-11, atol=1e-13)
 FINE = EngineOptions(rtol=1e-11, atol=1e-13)

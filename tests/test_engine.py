@@ -153,7 +153,7 @@ def test_engine_input_validation():
 
 
 def test_batch_metrics_match_the_single_run_series():
-    from nhtrack.studies.metrics import settling_time
+    from nhtrack.metrics import settling_time
     rng = np.random.default_rng(3)
     N = 6
     x0 = np.zeros((N, 5))

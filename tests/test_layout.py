@@ -78,3 +78,43 @@ def test_the_hand_written_auv_and_the_toolkit_are_apart():
     sym = [m for m in graph if m.startswith("nhtrack.vehicles.symbolic")]
     assert not any(d.startswith("nhtrack.vehicles.symbolic") for m in auv for d in graph[m])
     assert not any(d.startswith("nhtrack.vehicles.auv.model") for m in sym for d in graph[m])
+
+
+def _unit(module: str) -> str:
+    """The package-level unit of a module: ``nhtrack.loop.compose`` -> ``nhtrack.loop``; a root module is its own."""
+    return ".".join(module.split(".")[:2])
+
+
+def _all_imports() -> dict[str, set[str]]:
+    """Every import of an nhtrack module by an nhtrack module, counting those inside functions, by unit."""
+    graph: dict[str, set[str]] = {}
+    for f in PKG.rglob("*.py"):
+        mod = _module_name(f)
+        pkg = mod if f.name == "__init__.py" else mod.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = pkg.split(".")[:len(pkg.split(".")) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else [])) if node.level else node.module
+                targets = [f"{target}.{a.name}" for a in node.names] if node.module is None else [target]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                continue
+            for t in targets:
+                if t and t.startswith("nhtrack.") and _unit(t) != _unit(mod) and mod != "nhtrack":
+                    graph.setdefault(_unit(mod), set()).add(_unit(t))
+    return graph
+
+
+def test_no_package_level_cycle_counting_imports_inside_functions():
+    """The units (sub-packages and root modules) import each other in one direction only, lazy imports too."""
+    graph = _all_imports()
+
+    def reaches(a: str, b: str, seen: set[str]) -> bool:
+        return a == b or (a not in seen and not seen.add(a) and any(reaches(n, b, seen) for n in graph.get(a, ())))
+
+    cycles = sorted((u, t) for u in graph for t in graph[u] if reaches(t, u, set()))
+    assert not cycles, cycles
+    # the leaves several packages need sit at the root, and import no sub-package
+    for leaf in ("nhtrack.status", "nhtrack.metrics", "nhtrack.slots", "nhtrack.errors", "nhtrack.plugins"):
+        assert not {t for t in graph.get(leaf, ()) if t.count(".") == 1 and (PKG / t.split(".")[1]).is_dir()}, leaf

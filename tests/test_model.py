@@ -6,7 +6,8 @@ from hypothesis import given, settings, strategies as st
 
 from nhtrack import AUVParams
 from nhtrack.backend import rebind
-from nhtrack.vehicles.auv import frames as se2, model as auv
+from nhtrack.vehicles.auv import model as auv
+from tests import auv_frames as se2
 from nhtrack.vehicles.auv.params import AUVHot
 
 q1, q2, q3 = sp.symbols("q1 q2 q3", real=True)

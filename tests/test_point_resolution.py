@@ -10,7 +10,7 @@ import pytest
 from nhtrack import (CircleReference, DAEPlant, EngineOptions, GeometricController, IdasIntegrator, PointReference,
                      ReducedPlant, ScipyIntegrator, TerminalHold, compose, simulate, simulate_batch)
 from nhtrack.loop.hot import EPS
-from nhtrack.solvers.status import RESOLUTION, Status
+from nhtrack.status import RESOLUTION, Status
 from tests.support import main_capped
 
 TARGET = (5.0, -5.0)

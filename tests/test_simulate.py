@@ -9,8 +9,8 @@ from nhtrack import (CircleReference, GeometricController, NoTerminal, PointRefe
                      ReducedPlant, ScipyIntegrator, SimulationError, Status, TerminalHold, simulate)
 from nhtrack.errors import ParameterError
 from nhtrack.results import CSV_COLUMNS
-from nhtrack.studies.metrics import fit_exponential_rate
-from nhtrack.vehicles.auv.frames import constraint_form, rotation
+from nhtrack.metrics import fit_exponential_rate
+from tests.auv_frames import constraint_form, rotation
 from tests.conftest import TIGHT
 
 

@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ParameterError
+
 __all__ = ["bind", "bind_used", "rebind", "namespace", "BACKENDS", "MATH_NAMES", "jit", "digest", "FASTMATH", "fmax",
            "sinc", "dsinc"]
 
@@ -330,3 +332,12 @@ def jit(func: Callable[..., Any], parallel: bool = False, inline: bool = False) 
                      inline="always" if inline else "never")(new)
     _JIT[key] = out
     return out
+
+
+def require_casadi(what: str = "the DAE path"):
+    """Import CasADi or fail with the install hint, naming ``what`` needs it."""
+    try:
+        import casadi
+    except ImportError:  # pragma: no cover - exercised only without the extra
+        raise ParameterError(f"{what} needs CasADi: pip install 'nhtrack[dae]'") from None
+    return casadi

@@ -273,7 +273,7 @@ class Integrator(Protocol):
        returns the run's :class:`~nhtrack.results.SimResult` on the output
        ``grid``, with the rows it computed.
     2. It never returns NaNs silently: a run that diverges or fails ends with
-       a failure status and its time (:class:`~nhtrack.solvers.status.Status`).
+       a failure status and its time (:class:`~nhtrack.status.Status`).
     3. ``solves_dae`` says whether it takes DAE plants (and only those).
     """
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .fileio import atomic_path
-from .solvers.status import STATUS_TEXT, SUCCESS, Status
+from .status import STATUS_TEXT, SUCCESS, Status
 from .validate import finite, is_real, positive
 
 __all__ = ["Status", "SimResult", "BatchResult", "Series", "CSV_COLUMNS", "TrackingVerdict", "DEFAULT_TRACKING_TOL"]
@@ -137,7 +137,7 @@ def _tracking_metrics(t: np.ndarray, e: np.ndarray, ok: bool, t_transient: float
                       reached: bool = False) -> dict[str, float]:
     """``final_e1``, ``rms_e1``, ``max_e1``, ``settling_time`` and ``converged`` of |e1| samples ``e``; a run
     that ended REACHED before ``t_transient`` has its last |e1| for the window (it stays within the resolution)."""
-    from .studies.metrics import settling_time
+    from .metrics import settling_time
     late = e[t >= t_transient]
     if reached and not late.size and e.size:
         late = e[-1:]
@@ -252,7 +252,7 @@ class SimResult:
         """
         if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
             raise ParameterError(f"tracking tol must be a positive length in m (got {tol!r})")
-        from .studies.metrics import settling_time
+        from .metrics import settling_time
         e = self.e1_norm
         if e.size == 0:
             return TrackingVerdict(False, float("nan"), float(tol), float("nan"))
@@ -302,7 +302,7 @@ class SimResult:
         """
         t_transient, tol = _metric_args("SimResult.metrics", t_transient, tol)
         u_max = self._thrust_limit(u_max)
-        from .solvers.engine import METRIC_COLUMNS
+        from .metrics import METRIC_COLUMNS
         t = np.asarray(self.t, dtype=float)
         e = self.e1_norm
         cmd = np.asarray(self.ubar, dtype=float).reshape(t.size, -1)
@@ -330,7 +330,7 @@ class SimResult:
 
     def _visited_pi(self) -> float:
         """1.0 if the controller's ``cos_th`` went below ``cos(pi - 0.1)``, else 0.0 (also without ``cos_th``)."""
-        from .solvers.engine import COS_NEAR_PI
+        from .metrics import COS_NEAR_PI
         cos_th = self.signals.get("out:cos_th", self.signals.get("cos_th"))
         return 1.0 if cos_th is not None and bool(np.any(np.asarray(cos_th) < COS_NEAR_PI)) else 0.0
 
@@ -438,6 +438,8 @@ class BatchResult:
     loop: Any
     args: np.ndarray
     method: str = "dp5"
+    #: the compiled engine that ran them (:func:`nhtrack.solvers.compiled.kernels`): its outputs and metrics
+    kernels: Any = None
 
     @property
     def N(self) -> int:
@@ -472,7 +474,7 @@ class BatchResult:
         """Run ``i``'s output rows (:attr:`ClosedLoop.output_names`), from the compiled outputs kernel."""
         n = int(self.n_done[i])
         OUT = np.empty((n, len(self.loop.output_names)))
-        self.loop.kernels(self.method).outputs(self.X[i], self.CS[i], self.t, n, self.args[i], OUT)
+        self.kernels.outputs(self.X[i], self.CS[i], self.t, n, self.args[i], OUT)
         return OUT
 
     def e1_norm(self) -> np.ndarray:
@@ -489,10 +491,10 @@ class BatchResult:
         Each run's are those of :meth:`SimResult.metrics` of :meth:`run` (which defines them). Adds
         ``status``, ``t_stop`` and ``t_event``; ``converged`` and ``visited_pi`` are bool arrays.
         """
-        from .solvers.engine import METRIC_COLUMNS
+        from .metrics import METRIC_COLUMNS
         t_transient, tol = _metric_args("BatchResult.metrics", t_transient, tol)
         OUT = np.empty((self.N, len(METRIC_COLUMNS)))
-        self.loop.kernels(self.method).metrics_batch(self.X, self.CS, self.n_done, self.status, self.t, self.args,
+        self.kernels.metrics_batch(self.X, self.CS, self.n_done, self.status, self.t, self.args,
                                                      t_transient, tol, OUT)
         out = {name: OUT[:, j].copy() for j, name in enumerate(METRIC_COLUMNS)}
         out["converged"] = out["converged"] > 0.5

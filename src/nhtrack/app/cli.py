@@ -48,7 +48,7 @@ from ..solvers.dae import IdasIntegrator
 from ..solvers.grid import MAX_SAMPLES
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
 from ..solvers.simulate import simulate
-from ..solvers.status import Status
+from ..status import Status
 from ..validate import parse_floats
 from ..vehicles.auv.params import AUVParams, params_from_table, params_table, read_params_file
 from .runconfig import (ANIMATION, apply_config, config_text, effective_config, given_options, provenance,
@@ -600,6 +600,15 @@ def _law_options(a: argparse.Namespace) -> dict:
     return out
 
 
+def _registered(a: argparse.Namespace) -> None:
+    """``--controller`` and ``--plant`` name registered components (one line listing them, not a traceback)."""
+    for option, registry, name in (("--controller", CONTROLLERS, a.controller), ("--plant", PLANTS, a.plant)):
+        if name not in registry:
+            raise NhtrackError(f"{option}: unknown {registry.kind} {name!r}; choose from "
+                               f"{', '.join(map(repr, sorted(registry)))} (nhtrack list; a plugin adds more: "
+                               "--plugin MODULE)")
+
+
 def _load_plugins(a: argparse.Namespace, folders: Sequence[Path] = ()) -> None:
     """The plugins of ``--plugin`` (and of a config's ``plugins``), looked for in the current folder and
     ``folders``."""
@@ -685,6 +694,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
         raise NhtrackError("give the reference: --scenario, --reference or --reference-expr (or scenario = ... "
                            "in --config)")
     _load_plugins(a, [a.config.parent] if a.config is not None else [])
+    _registered(a)
     t_final = _horizon(a)
     outs = _outputs(a, t_final)
     params, options_table = _read_params(a.params, "--params", a.config)

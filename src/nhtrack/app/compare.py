@@ -42,11 +42,11 @@ from ..registry import CONTROLLERS, PLANTS
 from ..solvers.compiled import EngineOptions, simulate_batch
 from ..solvers.scipy_ivp import ScipyIntegrator
 from ..solvers.simulate import simulate
-from ..solvers.status import SUCCESS, Status
+from ..status import SUCCESS, Status
 from ..validate import integer_in
 from ..vehicles.auv.params import AUVParams
 from ..workers import quiet_spawn, worker_pool
-from .plots import legend_outside
+from ..plots import legend_outside
 from .scenarios import get_scenario, scenario_names
 
 __all__ = ["CompareSettings", "compare", "CompareReport", "DEFAULT_CONTROLLERS", "DEFAULT_SCENARIOS",

@@ -19,10 +19,10 @@ from ..fileio import OutputSet, check_output_dir
 from ..results import SimResult
 from ..solvers.scipy_ivp import ScipyIntegrator
 from ..solvers.simulate import simulate
-from ..studies.metrics import fit_exponential_rate
+from ..metrics import fit_exponential_rate
 from ..vehicles.auv.params import AUVParams
 from ..vehicles.auv.plants import ReducedPlant
-from .plots import U2_MASK_BELOW, fig_configuration, fig_control, fig_output_error, png_bytes
+from ..plots import U2_MASK_BELOW, fig_configuration, fig_control, fig_output_error, png_bytes
 from .scenarios import get_scenario
 
 __all__ = ["reproduce", "paper_figures", "ReproduceReport", "REPRO_INTEGRATOR", "MISMATCH",

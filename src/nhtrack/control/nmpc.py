@@ -160,7 +160,7 @@ class NMPCController(ModelledController):
             raise ParameterError(f"NMPCController.sample_time must be in [0.001, 10] s (got {self.sample_time:g})")
         for f, lo, hi in (("horizon", 1, 500), ("substeps", 1, 100), ("max_iter", 1, 10_000)):
             object.__setattr__(self, f, integer("NMPCController", f, getattr(self, f), lo, hi))
-        from ..solvers.dae import require_casadi
+        from ..backend import require_casadi
         require_casadi("the nmpc controller")              # refused now, not at the first sample
         self._check_limits()
         object.__setattr__(self, "terminal", NMPCSampler(self))
@@ -256,7 +256,7 @@ class NMPCController(ModelledController):
         return ca.Function("f", [x, ubar], [rhs, acc])
 
     def _build(self):
-        from ..solvers.dae import require_casadi
+        from ..backend import require_casadi
         ca = require_casadi()
         f = self._dynamics(ca)
         N = self.horizon

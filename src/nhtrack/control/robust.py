@@ -54,13 +54,10 @@ from .terminal import MODE_HOLD, NoTerminal, TerminalHot
 # -- slots (nhtrack.slots): the vehicle model's feedback; bound in RobustController.__post_init__ --
 model_feedback: Any = Slot("model_feedback")
 
-
-__all__ = ["RobustController", "Adaptation", "robust_law", "ROBUST_DIAG_NAMES", "ESTIMATES", "STATE_NAMES"]
+__all__ = ["RobustController", "Adaptation", "robust_law", "ROBUST_DIAG_NAMES", "ESTIMATES"]
 
 #: the controller's states, in order: the current estimate, then (kappa, rho) of surge and of yaw
 ESTIMATES = ("c1_hat", "c2_hat", "kappa1", "rho1", "kappa2", "rho2")
-#: the controller's states: the current observer's position, then the estimates
-STATE_NAMES = ("q1_hat", "q2_hat") + ESTIMATES
 #: the geometric law's diagnostics, then the estimates and the inner-loop errors z1 and s
 ROBUST_DIAG_NAMES = DIAG_NAMES + ESTIMATES + ("z1", "s_theta")
 

@@ -10,8 +10,9 @@ once in :mod:`nhtrack.loop.hot` to their hot functions. The result exposes
 * ``args``: the parameters of every component, one nested named struct
   (``args.plant.d_r``, ``args.controller.gains.k3``), and ``records`` for the
   compiled engine, one record per run;
-* ``kernels(method)``: the engine compiled for this loop and an explicit RK
-  method (:mod:`nhtrack.solvers.engine`), cached on disk under the loop's digest;
+* ``kernel_names()``: what the engine's kernels read that the loop binds
+  (:func:`nhtrack.solvers.compiled.kernels` compiles them per method, cached on
+  disk under the loop's digest);
 * ``result(...)``: a :class:`~nhtrack.results.SimResult` with named series.
 
 Nothing in the engine names a vehicle, a law or a reference: a new component
@@ -40,28 +41,18 @@ import numpy as np
 from ..backend import bind_used, digest, jit, rebind
 from ..errors import ParameterError
 from ..protocols import Controller, DAEPlant, Plant, Reference, StartsFromMeasurement, TerminalPolicy, check
-from ..solvers.status import RESOLUTION
+from ..status import RESOLUTION
 from ..structs import compound, records
 from . import actuators, hot
 from .options import PlantOptions
 
-__all__ = ["ClosedLoop", "compose", "Kernels"]
+__all__ = ["ClosedLoop", "compose"]
 
 _AUV_INPUTS = ("ubar1", "ubar2")
 #: the loop's hot functions (nhtrack.loop.hot), bound per composition
 _LOOP_FUNCTIONS = ("loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
                    "loop_thrust_limit", "loop_resolved")
 _UNICYCLE5 = 5
-
-
-@dataclass(frozen=True)
-class Kernels:
-    """The engine compiled for one loop and one method."""
-
-    integrate: Any
-    integrate_batch: Any
-    outputs: Any
-    metrics_batch: Any
 
 
 def _sense(plant, noise: bool):
@@ -318,10 +309,9 @@ class ClosedLoop:
         return np.concatenate([x, xc, np.zeros(self.sizes["NA"])])
 
     # -- the compiled engine ----------------------------------------------------------------------
-    def kernels(self, method: str = "dp5") -> Kernels:
-        """The engine for this loop and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`)."""
-        from ..solvers import engine
-        from ..solvers.tableaux import TABLEAUX
+    def kernel_names(self) -> dict[str, Any]:
+        """The names the engine's kernels read that this loop binds (:mod:`nhtrack.slots`): its sizes and its
+        hot functions; :func:`nhtrack.solvers.compiled.kernels` adds the method's."""
         if self.plant.is_dae:
             raise ParameterError(f"the compiled engine integrates ODEs; plant {self.plant.name!r} is a DAE: run it "
                                  "with simulate(..., integrator=IdasIntegrator()), or use ConstrainedPlant (the "
@@ -334,25 +324,12 @@ class ClosedLoop:
                                  "callable cannot be compiled; give a closed-form family, formulas (ExpressionReference, "
                                  "--reference-expr; or nhtrack.differentiate(func), --differentiate, for a callable "
                                  "that gives y), a SplineReference or a NumbaReference, or use the SciPy path")
-        cache = self.__dict__.setdefault("_kernels", {})
-        if method not in cache:
-            if method not in TABLEAUX:
-                raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(TABLEAUX)}")
-            s = self.sizes
-            names = dict(TABLEAUX[method].constants(), NY=self.n_state, NCS=self.n_discrete,
-                         NOUT=len(self.output_names), NU=s["NU"], COS_THETA=self._cos_theta(),
-                         loop_unpack=self.Args.unpack, loop_rhs=self._loop_rhs, loop_guard=self._loop_guard, loop_jump=self._loop_jump,
-                         loop_outputs=self._loop_outputs, loop_initial_cs=self._loop_initial_cs,
-                         loop_error_states=self._loop_error_states, loop_thrust_limit=self._loop_thrust_limit,
-                         loop_resolved=self._loop_resolved,
-                         RESOLVES=self.resolves and TABLEAUX[method].adaptive,      # a fixed step does not collapse
-                         RESOLUTION=RESOLUTION["explicit"])
-            cache[method] = Kernels(
-                jit(bind_used(engine.integrate, names)),
-                jit(bind_used(engine.integrate_batch, names), parallel=True),
-                jit(bind_used(engine.outputs, names)),
-                jit(bind_used(engine.metrics_batch, names), parallel=True))
-        return cache[method]
+        return dict(NY=self.n_state, NCS=self.n_discrete, NOUT=len(self.output_names), NU=self.sizes["NU"],
+                    COS_THETA=self._cos_theta(), loop_unpack=self.Args.unpack, loop_rhs=self._loop_rhs,
+                    loop_guard=self._loop_guard, loop_jump=self._loop_jump, loop_outputs=self._loop_outputs,
+                    loop_initial_cs=self._loop_initial_cs, loop_error_states=self._loop_error_states,
+                    loop_thrust_limit=self._loop_thrust_limit, loop_resolved=self._loop_resolved,
+                    RESOLUTION=RESOLUTION["explicit"])
 
     def _cos_theta(self) -> int:
         names = self.output_names

@@ -22,7 +22,7 @@ name                                        the component's hot function
 
 and ``RESOLVES``, whether the loop's law has no value at its target (a constant reference, a law singular
 there, a terminal policy that does not hold it: :func:`loop_resolved`), with the integrator's
-``RESOLUTION`` (:data:`nhtrack.solvers.status.RESOLUTION`).
+``RESOLUTION`` (:data:`nhtrack.status.RESOLUTION`).
 
 and the sizes ``NP``, ``NC``, ``NA`` (plant, controller and actuator states;
 ``NM`` the measurement's;
@@ -124,7 +124,7 @@ def loop_resolved(t, y, cs, a, resolution, atol):
     There the rounding of ``e1 = q - y_r`` (``EPS |y_r|``) is a share of ``|e1|`` that makes the
     geometric law's heading reference angle(w) noise, and an adaptive solver that holds the yaw rate to
     ``atol`` takes steps that shrink with ``|e1| atol``. ``resolution`` is the solver's constant (measured;
-    nhtrack.solvers.status.RESOLUTION). A pass through the target at speed is no arrival: the law meets
+    nhtrack.status.RESOLUTION). A pass through the target at speed is no arrival: the law meets
     ``w = 0`` there, and the run goes on to whatever the solver makes of it."""
     if RESOLVES:
         m = plant_measure(y, a.plant)

@@ -113,11 +113,6 @@ class PlantOptions:
         return OptionsHot(self.u_max, self.delta_max, self.tau, self.current[0], self.current[1], self.noise_q,
                           self.noise_theta, self.noise_v, self.noise_r, self.noise_dt, float(self.seed))
 
-    @property
-    def shapes_actuators(self) -> bool:
-        """Limits or a lag: the applied input differs from the command."""
-        return self.tau > 0 or self.u_max < math.inf or self.delta_max < math.pi
-
     def replace(self, **changes: Any) -> PlantOptions:
         return dataclasses.replace(self, **changes)
 

@@ -57,7 +57,6 @@ MAX_LENGTH = 2000
 #: the deepest nesting of function calls and powers accepted: the third derivative of 20 nested functions
 #: takes SymPy about 2 s, of 20 nested roots about 4 s, of 60 nested functions two minutes
 MAX_NESTING = 20
-_COMPONENTS = ("y1", "y2", "y1'", "y2'", "y1''", "y2''", "y1'''", "y2'''")
 _AXES = ("X(t)", "Y(t)")
 
 

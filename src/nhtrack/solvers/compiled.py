@@ -17,17 +17,19 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..backend import bind_used, jit
 from ..errors import ParameterError
 from ..loop.compose import ClosedLoop, compose
 from ..loop.options import MAX_SEED
 from ..results import BatchResult, SimResult, status_message
 from ..validate import integer, is_real
+from . import engine
 from .engine import INFO_FIELDS
+from ..status import Status
 from .grid import check_grid, output_grid
-from .status import Status
 from .tableaux import TABLEAUX
 
-__all__ = ["EngineOptions", "simulate_fast", "run_compiled", "simulate_batch", "MAX_BATCH_BYTES"]
+__all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "simulate_batch", "MAX_BATCH_BYTES"]
 
 #: default largest memory of a batch's stored samples (states and discrete states) [bytes]
 MAX_BATCH_BYTES = 4 * 2**30
@@ -107,10 +109,37 @@ def _grid(t_final, dt_out, t_eval) -> np.ndarray:
     return _cached_grid(real_number("t_final", t_final), real_number("dt_out", dt_out))
 
 
+@dataclass(frozen=True)
+class Kernels:
+    """The engine compiled for one loop and one method."""
+
+    integrate: Any
+    integrate_batch: Any
+    outputs: Any
+    metrics_batch: Any
+
+
+def kernels(loop: ClosedLoop, method: str = "dp5") -> Kernels:
+    """The engine for ``loop`` and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`): the
+    kernels of :mod:`nhtrack.solvers.engine` with the loop's names (:meth:`ClosedLoop.kernel_names`) and the
+    method's tableau bound, compiled once per process and cached on disk."""
+    cache = loop.__dict__.setdefault("_kernels", {})
+    if method not in cache:
+        if method not in TABLEAUX:
+            raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(TABLEAUX)}")
+        names = dict(loop.kernel_names(), **TABLEAUX[method].constants(),
+                     RESOLVES=loop.resolves and TABLEAUX[method].adaptive)     # a fixed step does not collapse
+        cache[method] = Kernels(jit(bind_used(engine.integrate, names)),
+                                jit(bind_used(engine.integrate_batch, names), parallel=True),
+                                jit(bind_used(engine.outputs, names)),
+                                jit(bind_used(engine.metrics_batch, names), parallel=True))
+    return cache[method]
+
+
 def run_compiled(loop: ClosedLoop, x0, grid: np.ndarray, options: EngineOptions = EngineOptions(),
                  a: Any = None) -> SimResult:
     """One run of ``loop`` on the compiled engine, as a :class:`SimResult`."""
-    k = loop.kernels(options.method)
+    k = kernels(loop, options.method)
     y0 = loop.initial_state(x0)
     M = grid.size
     X = np.empty((M, y0.size))
@@ -233,11 +262,11 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     if grid is None:
         raise ParameterError("simulate_batch needs t_final (or t_eval)")
     _check_size(N, grid.size, Y0.shape[1], loop.n_discrete, max_bytes)
-    k = loop.kernels(options.method)
+    k = kernels(loop, options.method)
     X = np.zeros((N, grid.size, Y0.shape[1]))
     CS = np.zeros((N, grid.size, loop.n_discrete))
     INFO = np.zeros((N, len(INFO_FIELDS)))
     NDONE = np.zeros(N, np.int64)
     k.integrate_batch(Y0, A, grid, options.rtol, options.atol, options.h_max, int(options.max_steps),
                       options.bound, X, CS, INFO, NDONE)
-    return BatchResult(grid, X, CS, INFO, NDONE, loop, A, options.method)
+    return BatchResult(grid, X, CS, INFO, NDONE, loop, A, options.method, k)

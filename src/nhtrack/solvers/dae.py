@@ -26,22 +26,14 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy import optimize
 
+from ..backend import require_casadi
 from ..errors import ParameterError, SimulationError
 from ..loop.options import PlantOptions
 from ..results import SimResult, status_message
 from ..validate import is_real
-from .status import RESOLUTION, Status
+from ..status import RESOLUTION, Status
 
-__all__ = ["IdasIntegrator", "run_dae", "require_casadi"]
-
-
-def require_casadi(what: str = "the DAE path"):
-    """Import CasADi or fail with the install hint, naming ``what`` needs it."""
-    try:
-        import casadi
-    except ImportError:  # pragma: no cover - exercised only without the extra
-        raise ParameterError(f"{what} needs CasADi: pip install 'nhtrack[dae]'") from None
-    return casadi
+__all__ = ["IdasIntegrator", "run_dae"]
 
 
 @dataclass(frozen=True)
@@ -71,7 +63,7 @@ class IdasIntegrator:
                 raise ParameterError(f"IdasIntegrator.{k} must be > 0 (got {v!r})")
 
     solves_dae: ClassVar[bool] = True
-    #: the constant of the resolution stop (:data:`nhtrack.solvers.status.RESOLUTION`)
+    #: the constant of the resolution stop (:data:`nhtrack.status.RESOLUTION`)
     resolution: ClassVar[float] = RESOLUTION["implicit"]
 
     def integrate(self, loop, x0, grid: np.ndarray, *, divergence_bound: float = 1e6, progress: bool = False,

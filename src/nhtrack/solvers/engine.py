@@ -24,7 +24,7 @@ error norm, step-size factor), so ``dp5`` and ``dop853`` are RK45 and DOP853.
 A fixed-step method takes steps of at most ``h_max`` that land on every
 output time. Both store the output grid from the dense output and locate
 terminal events by bisection on it (to 1e-13 s). A run never raises: it ends
-with a status (:class:`nhtrack.solvers.status.Status`) and ``t_stop``.
+with a status (:class:`nhtrack.status.Status`) and ``t_stop``.
 
 Runs share nothing: a batch (``prange`` over runs) is bitwise the same on any
 number of threads, and each run is bitwise the single run.
@@ -38,8 +38,9 @@ import numpy as np
 from numba import prange
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from ..metrics import COS_NEAR_PI, METRIC_COLUMNS
 from ..slots import Slot
-from .status import DIVERGED, FAILED, MAX_STEPS, OK, REACHED, SINGULAR
+from ..status import DIVERGED, FAILED, MAX_STEPS, OK, REACHED, SINGULAR
 
 # -- slots (nhtrack.slots): the loop's sizes, the method's tableau, the loop's hot functions;
 #    ClosedLoop.kernels binds them --
@@ -423,12 +424,6 @@ def outputs(X, CS, grid, n, rec, OUT):
             OUT[k, j] = row[j]
 
 
-#: columns of :func:`metrics_batch` (and :meth:`nhtrack.results.SimResult.metrics`, its Python twin)
-METRIC_COLUMNS = ("final_e1", "rms_e1", "max_e1", "max_u1", "max_u1_cmd", "sat_fraction", "visited_pi",
-                  "settling_time", "converged", "iae", "ise", "itae", "control_energy", "tv_u")
-
-#: ``cos(pi - 0.1)``: a heading error whose cosine is below this came within 0.1 rad of pi
-COS_NEAR_PI = -0.9950041652780258
 
 
 def trapezoid_step(dt, f0, f1):

@@ -27,7 +27,7 @@ from ..errors import InvalidReferenceError, ParameterError
 from ..protocols import reference_values
 from ..results import SimResult, status_message
 from ..validate import integer, is_real
-from .status import RESOLUTION, Status
+from ..status import RESOLUTION, Status
 
 __all__ = ["ScipyIntegrator", "run_scipy", "SimulationInterrupted", "DEFAULT_MAX_STEPS", "PROGRESS_DELAY"]
 
@@ -86,7 +86,7 @@ class ScipyIntegrator:
 
     @property
     def resolution(self) -> float | None:
-        """The constant of the resolution stop (:data:`nhtrack.solvers.status.RESOLUTION`) of this method;
+        """The constant of the resolution stop (:data:`nhtrack.status.RESOLUTION`) of this method;
         None (no stop) for the methods where it was not measured: RK23, Radau, BDF, LSODA."""
         return RESOLUTION["explicit"] if self.method in _MEASURED else None
 

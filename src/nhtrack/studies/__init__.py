@@ -1,5 +1,5 @@
 """Robustness and Monte-Carlo studies on the batch engine: specs, runner, metrics."""
-from .metrics import fit_exponential_rate, settling_time
+from ..metrics import fit_exponential_rate, settling_time
 from .runner import StudyConflictError, StudyResult, load_study, run_study, save_study_figures
 from .spec import StudySpec, load_spec
 

@@ -56,7 +56,7 @@ import numpy as np
 from .. import plugins
 from ..errors import ConfigError, NhtrackError
 from ..fileio import TEMP_PREFIX, OutputSet, atomic_write, check_output_dir, check_output_path
-from ..solvers.status import Status
+from ..status import Status
 from ..workers import quiet_spawn
 from .spec import StudySpec, design, load_spec, run_inputs
 
@@ -645,7 +645,7 @@ def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi:
 
 def _stage_figures(res: StudyResult, out_dir: Path, files: OutputSet, dpi: int = 120) -> list[Path]:
     """Render the study's figures and stage them in ``files``; their paths."""
-    from ..app.plots import fig_study
+    from ..plots import fig_study
     paths = []
     for i, p in enumerate(res.spec.plots):
         name = p.get("file") or f"{res.spec.name}_{i + 1}_{p['type']}.png"

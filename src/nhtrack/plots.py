@@ -13,8 +13,8 @@ import textwrap
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..results import SimResult
-from ..solvers.status import SUCCESS
+from .results import SimResult
+from .status import SUCCESS
 
 __all__ = ["fig_configuration", "fig_output_error", "fig_control", "fig_study", "study_metric", "study_label", "png_bytes", "legend_outside",
            "U2_MASK_BELOW"]

@@ -1,9 +1,17 @@
-"""Metrics of a run: fitted convergence rates, settling times."""
+"""Metrics of a run: their names, fitted convergence rates, settling times (what results, solvers and studies share)."""
 from __future__ import annotations
 
 from typing import NamedTuple
 
 import numpy as np
+
+#: columns of :func:`nhtrack.solvers.engine.metrics_batch` and of its Python twin
+#: :meth:`nhtrack.results.SimResult.metrics`
+METRIC_COLUMNS = ("final_e1", "rms_e1", "max_e1", "max_u1", "max_u1_cmd", "sat_fraction", "visited_pi",
+                  "settling_time", "converged", "iae", "ise", "itae", "control_energy", "tv_u")
+
+#: ``cos(pi - 0.1)``: a heading error whose cosine is below this came within 0.1 rad of pi
+COS_NEAR_PI = -0.9950041652780258
 
 __all__ = ["RateFit", "fit_exponential_rate", "settling_time"]
 

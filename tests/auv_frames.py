@@ -1,4 +1,4 @@
-"""The AUV's matrices (7), (10), (14), (16), and angle wrapping.
+"""The AUV's matrices (7), (10), (14), (16), and angle wrapping: the paper's forms the tests check the model against.
 
 The matrix functions return nested tuples built from the module-level ``sin``
 and ``cos``, so :func:`nhtrack.backend.rebind` evaluates them on SymPy symbols
