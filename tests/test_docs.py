@@ -52,7 +52,7 @@ CHANGES = ROOT / "docs" / "changes-0.2.md"
 
 
 def _expand(name: str) -> list[str]:
-    """``nhtrack.app.{cli, plots}`` -> ``nhtrack.app.cli``, ``nhtrack.plots``."""
+    """``nhtrack.app.{cli, plots}`` -> ``nhtrack.app.cli``, ``nhtrack.app.plots``."""
     m = re.fullmatch(r"(.*)\{([^}]*)\}(.*)", name)
     if not m:
         return [name]

@@ -198,6 +198,7 @@ def test_a_callable_that_cannot_be_traced_says_how():
         CallableReference(lambda t: (t, 0.0)).evaluate(0.0)
 
 
+@pytest.mark.slow                           # compiles a loop of its own (20-50 s cold): with -m slow
 def test_the_registry_and_a_study_table_build_it(tmp_path):
     ref = REFERENCES.create("expr", expr=["a*cos(w*t) + t/10", "a*sin(w*t)*cos(t/3)"], params=PARAMS)
     assert ref == REFERENCES.create("expr", expr="a*cos(w*t) + t/10; a*sin(w*t)*cos(t/3)", params=PARAMS)

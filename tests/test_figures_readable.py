@@ -9,7 +9,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from nhtrack import CircleReference, GeometricController, PointReference, ReducedPlant, ScipyIntegrator, simulate
 from nhtrack.app import compare as cmp
-from nhtrack.plots import fig_configuration, fig_control, fig_output_error, fig_study
+from nhtrack.figures import fig_configuration, fig_control, fig_output_error, fig_study
 from nhtrack.markdown import cells
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,7 +115,7 @@ def test_study_figures_label_their_axes_with_units_and_keep_legends_clear(plot):
 
 
 def test_failed_counts_reached_as_a_success():
-    from nhtrack.plots import study_metric
+    from nhtrack.figures import study_metric
     assert study_metric(_study_table(), "failed").tolist()[-2:] == [1.0, 0.0]
 
 

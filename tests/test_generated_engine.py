@@ -8,6 +8,7 @@ from nhtrack import (AUVParams, CircleReference, EngineOptions, GeometricControl
 from nhtrack.solvers.compiled import run_compiled
 from nhtrack.solvers.grid import output_grid
 from nhtrack.vehicles.symbolic.plants import SymbolicConstrainedPlant, SymbolicPlant
+from tests.support import slow
 
 TIGHT = ScipyIntegrator(rtol=1e-12, atol=1e-14)
 FINE = EngineOptions(rtol=1e-12, atol=1e-14)
@@ -24,7 +25,7 @@ def _cases(compiled):
     }
 
 
-@pytest.mark.parametrize("name", ["unicycle", "knife edge (constrained, q and q')", "auv (generated)"])
+@pytest.mark.parametrize("name", ["unicycle", slow("knife edge (constrained, q and q')"), "auv (generated)"])
 def test_generated_models_on_the_engine_match_scipy(compiled, name):
     plant, model = _cases(compiled)[name]
     ctrl = GeometricController(model=model)

@@ -17,6 +17,7 @@ from nhtrack.loop import noise
 from nhtrack.structs import struct
 from nhtrack.vehicles.auv.model import reduced_rhs, saturate_thrust, unconstrained_rhs
 from nhtrack.vehicles.auv.params import AUVHot
+from tests.support import slow
 
 TIGHT = EngineOptions(rtol=1e-10, atol=1e-12)
 SCIPY = ScipyIntegrator("DOP853", rtol=1e-10, atol=1e-12)
@@ -73,6 +74,7 @@ class CurrentUnconstrainedPlant(UnconstrainedPlant):
         return OwnHot(*self.params.hot(), 0.0, *self.current, self.u_max, self.delta_max)
 
 
+@pytest.mark.slow                           # compiles a loop of its own (20-50 s cold): with -m slow
 def test_unconstrained_plant_with_current_and_limits_matches_scipy():
     plant = UnconstrainedPlant(AUVParams(D_v=-19.9 * 100))
     po = PlantOptions(current=(0.2, -0.1), u_max=20.0, delta_max=1.2)
@@ -137,6 +139,7 @@ def test_default_options_leave_the_ideal_plant_bitwise():
     assert np.array_equal(a.X[0], b.X[0, :, :6]), np.abs(a.X[0] - b.X[0, :, :6]).max()
 
 
+@pytest.mark.slow                           # compiles a loop of its own (20-50 s cold): with -m slow
 def test_current_on_the_constrained_plant_is_a_drift_of_the_inertial_position():
     """A vehicle at rest with zero thrust in a current drifts with it (lambda holds sway relative to the water)."""
     plant = ConstrainedPlant()
@@ -166,6 +169,7 @@ def test_noise6_interpolates_linearly_between_knots():
     assert np.allclose(mid, 0.5 * (a + b), atol=1e-12)
 
 
+@pytest.mark.slow                           # compiles a loop of its own (20-50 s cold): with -m slow
 def test_noisy_runs_are_reproducible_and_integrator_independent():
     po = PlantOptions(noise_q=0.02, noise_theta=0.01, noise_v=0.02, noise_r=0.02, noise_dt=0.05, seed=42)
     kw = dict(dt_out=0.05, plant_options=po)
@@ -208,6 +212,7 @@ def test_batch_row_equals_single_run_with_options():
     assert np.array_equal(b.run(1).q, single.q) and np.array_equal(b.run(0).ubar, single.ubar)
 
 
+@pytest.mark.slow                           # compiles a loop of its own (20-50 s cold): with -m slow
 def test_saturation_metrics():
     loop = compose(ReducedPlant(), CTRL, CircleReference(), limits=True)
     b = simulate_batch(loop, np.zeros((2, 5)), 20.0, dt_out=0.05,
@@ -254,7 +259,7 @@ def test_record_options_the_loop_is_not_built_for_are_refused(field, value, flag
         simulate_batch(loop, np.zeros((3, 5)), 1.0, args=A)
 
 
-@pytest.mark.parametrize("base", [ReducedPlant(), ConstrainedPlant(), UnconstrainedPlant(AUVParams(D_v=-1990.0))],
+@pytest.mark.parametrize("base", [ReducedPlant(), slow(ConstrainedPlant()), slow(UnconstrainedPlant(AUVParams(D_v=-1990.0)))],
                          ids=["reduced", "constrained", "unconstrained"])
 def test_scipy_path_with_plant_options_matches_the_engine_with_every_option(base):
     """Two paths for the same options: SciPy DOP853 on the loop's Python functions, and the numba kernels."""
@@ -289,6 +294,7 @@ def test_plant_options_validate():
         compose(ReducedPlant(), CTRL, CircleReference()).args_for(options=PlantOptions(tau=0.1))
 
 
+@pytest.mark.slow                           # compiles a loop of its own (20-50 s cold): with -m slow
 def test_terminal_hold_switches_on_the_measurement_on_both_paths():
     """With sensor noise the hold engages when the *measured* |e1| reaches tol, on SciPy and on the engine."""
     po = PlantOptions(noise_q=2e-3, noise_theta=1e-3, noise_dt=0.05, seed=4)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from nhtrack import DEFAULT_GAINS, AUVParams, GeometricController, NoTerminal, TerminalHold
-from nhtrack.plots import U2_MASK_BELOW
+from nhtrack.figures import U2_MASK_BELOW
 from nhtrack.app.reproduce import MISMATCH, _run, paper_figures
 
 

@@ -6,12 +6,12 @@ import warnings
 import numpy as np
 import pytest
 
-from nhtrack.plots import fig_study
+from nhtrack.figures import fig_study
 
 
 def test_study_figures_are_written_as_one_set(tmp_path, monkeypatch):
     """A failure while the second figure renders leaves the old figures as they were and no temporary."""
-    import nhtrack.plots as plots
+    import nhtrack.figures as plots
     import nhtrack.studies.runner as study
     n = 12
     res = types.SimpleNamespace(

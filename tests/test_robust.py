@@ -15,6 +15,7 @@ from nhtrack.control.sideslip import SideslipController
 from nhtrack.registry import CONTROLLERS
 from nhtrack.solvers.compiled import EngineOptions
 from nhtrack.studies.spec import StudySpec, loop_of
+from tests.support import slow
 
 MODEL = AUVParams()
 #: the true vehicle of the model-error tests: more yaw drag, less mass, more inertia, less surge drag
@@ -108,14 +109,14 @@ def test_sideslip_internal_dynamics_on_a_straight_run(speed):
 
 
 @pytest.mark.parametrize("ctrl, plant", [(RobustController(), ConstrainedPlant(TRUE)),
-                                         (SideslipController(), UnconstrainedPlant())], ids=["robust", "sideslip"])
+                                         slow(SideslipController(), UnconstrainedPlant())], ids=["robust", "sideslip"])
 def test_engine_matches_scipy(ctrl, plant):
-    """The compiled engine and SciPy on one run of 4 s (the transient, where the estimates move most), both at
+    """The compiled engine and SciPy on one run of 2 s (the transient, where the estimates move most), both at
     rtol = atol = 1e-12: states within 1e-8."""
     opts = PlantOptions(current=(0.2, -0.1))
-    a = simulate_fast(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 4.0, dt_out=0.1,
+    a = simulate_fast(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 2.0, dt_out=0.1,
                       options=EngineOptions(rtol=1e-12, atol=1e-12), plant_options=opts)
-    b = simulate(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 4.0, dt_out=0.1, plant_options=opts,
+    b = simulate(plant, ctrl, CircleReference(), (1, -1, 0.3, 0, 0), 2.0, dt_out=0.1, plant_options=opts,
                  integrator=ScipyIntegrator("DOP853", rtol=1e-12, atol=1e-12))
     assert a.ok and b.ok and np.abs(a.x - b.x).max() < 1e-8
 

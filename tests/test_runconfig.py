@@ -71,7 +71,7 @@ def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, varian
         from nhtrack.app.runconfig import ANIMATION, CONFIG_FREE, _actions
         from nhtrack.app.cli import build_parser
         sub = build_parser()._subparsers._group_actions[0].choices["simulate"]      # noqa: SLF001
-        other_sources = {"scenario", "reference", "differentiate", "terminal_tol"}
+        other_sources = {"scenario", "reference", "differentiate", "terminal_tol", "plugins"}
         assert set(saved) - {"provenance"} == set(_actions(sub)) - set(CONFIG_FREE) - other_sources - set(ANIMATION)
         assert saved["dt_out"] == 0.02 and saved["noise_dt"] == 0.02 and saved["delta_max"] == 1.4
     assert "params" in saved and saved["params"]["l"] == nhtrack.AUVParams().l      # the parameters inline
@@ -139,7 +139,7 @@ def test_the_command_line_overrides_the_file(tmp_path, capsys):
     ('gains = [1, true, 2, 3]', "run.toml: gains: must be a string, a number or a list of numbers"),
     ('t_final = -1.0', "run.toml: t_final: must be > 0"),
     ('t_final = 1.0\nt-final = 2.0', "given twice"),
-    ('plant = "submarine"', "run.toml: plant: must be one of"),
+    ('plant = "submarine"', "--plant: unknown plant 'submarine'"),
     ('scenario = "circle"', "scenario and reference_expr are both given"),
     ('differentiate = 1', "run.toml: differentiate: must be true or false"),
     ('reference_param = 3', "run.toml: reference_param: must be a table"),

@@ -13,7 +13,7 @@ pytest.importorskip("pyarrow", reason="studies need the optional extra nhtrack[s
 
 from nhtrack import simulate_batch  # noqa: E402
 from nhtrack.app.cli import main  # noqa: E402
-from nhtrack.plots import _aggregate  # noqa: E402
+from nhtrack.figures import _aggregate  # noqa: E402
 from nhtrack.errors import ConfigError  # noqa: E402
 from nhtrack.studies.runner import StudyConflictError, load_study, run_chunk, run_study  # noqa: E402
 from nhtrack.studies.spec import StudySpec, design, run_inputs  # noqa: E402

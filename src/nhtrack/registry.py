@@ -220,7 +220,7 @@ def _refuse_geometric_options(cls, gains, terminal) -> None:
 
 
 def _baseline(cls):
-    def factory(gains=None, model=None, terminal=None, reference=None, **fields):
+    def factory(gains=None, model=None, terminal=None, reference=None, vehicle=None, **fields):
         _refuse_geometric_options(cls, gains, terminal)
         _known_fields(cls, fields, cls.gain_names())
         return cls(**fields) if model is None else cls(model=model, **fields)
@@ -256,7 +256,7 @@ def _robust(gains=None, model=None, terminal=None, observer=None, adaptation=Non
                             adaptation=_part(Adaptation, adaptation, "[controller.adaptation]"), c0=c0, **kw)
 
 
-def _sideslip(gains=None, model=None, terminal=None, reference=None, observer=None, **fields):
+def _sideslip(gains=None, model=None, terminal=None, reference=None, vehicle=None, observer=None, **fields):
     """Hand-position feedback linearization of the AUV with sway (docs/robust.md)."""
     _refuse_geometric_options(SideslipController, gains, terminal)
     _known_fields(SideslipController, fields, ("eps", "p1", "p2", "observer"))
@@ -279,7 +279,7 @@ def _expression(expr, params=None):
 NMPC_OPTIONS = tuple(f.name for f in dataclasses.fields(NMPCController) if f.name not in ("reference", "model"))
 
 
-def _nmpc(gains=None, model=None, terminal=None, reference=None, **fields):
+def _nmpc(gains=None, model=None, terminal=None, reference=None, vehicle=None, **fields):
     """NMPC on the reduced model (CasADi Opti + IPOPT; the SciPy path)."""
     if reference is None:
         raise ParameterError("the nmpc controller plans against the loop's reference: pass reference=...")

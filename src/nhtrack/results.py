@@ -25,6 +25,9 @@ __all__ = ["Status", "SimResult", "BatchResult", "Series", "CSV_COLUMNS", "Track
 CSV_COLUMNS = ("t", "q1", "q2", "q3", "v1", "v2", "eta2", "e1x", "e1y", "uhat1", "uhat2",
                "ubar1", "ubar2", "u1", "u2", "lambda", "theta", "V")
 
+#: the AUV's configuration: a run of a law of the geometric family on it writes :data:`CSV_COLUMNS`
+AUV_CONFIGURATION = ("q1", "q2", "q3")
+
 #: |e1| [m] below which a run that reached its horizon counts as tracking (:meth:`SimResult.tracking`)
 DEFAULT_TRACKING_TOL = 1e-2
 
@@ -346,10 +349,11 @@ class SimResult:
         return np.hypot(self.e1[:, 0], self.e1[:, 1])
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The CSV columns as a dict: :data:`CSV_COLUMNS` for the geometric law on the AUV, else
-        ``t``, the states and every loop output."""
+        """The CSV columns as a dict: :data:`CSV_COLUMNS` for a law of the geometric family on the AUV
+        (:data:`AUV_CONFIGURATION`), else ``t``, the states and every loop output, by their own names."""
         s = self.signals
-        if {"uhat", "u", "theta", "V"} <= s.keys() and s["q"].shape[1] == 3 and s["v"].shape[1] == 2:
+        if {"uhat", "u", "theta", "V"} <= s.keys() and tuple(self.state_names[:3]) == AUV_CONFIGURATION \
+                and s["v"].shape[1] == 2:
             return {
                 "t": self.t, "q1": s["q"][:, 0], "q2": s["q"][:, 1], "q3": s["q"][:, 2],
                 "v1": s["v"][:, 0], "v2": s["v"][:, 1], "eta2": s["eta2"],

@@ -703,7 +703,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
                                          a.config) or params
     ref, x0 = _reference(a)
     plant = PLANTS.create(a.plant, params=plant_params)
-    n = len(plant.state_names)
+    n = len(plant.q_names) + len(plant.v_names)              # a start is (q, v), whatever the plant integrates
     x0 = parse_floats(a.x0, n, "--x0") if a.x0 is not None else tuple(float(v) for v in (x0 or (0.0,) * n))
     given = _law_options(a)
     vehicle = getattr(PLANTS.create(a.plant, params=params), "vehicle_model", None)   # the controller's view

@@ -46,7 +46,7 @@ from ..status import SUCCESS, Status
 from ..validate import integer_in
 from ..vehicles.auv.params import AUVParams
 from ..workers import quiet_spawn, worker_pool
-from ..plots import legend_outside
+from ..figures import legend_outside
 from .scenarios import get_scenario, scenario_names
 
 __all__ = ["CompareSettings", "compare", "CompareReport", "DEFAULT_CONTROLLERS", "DEFAULT_SCENARIOS",
@@ -199,7 +199,7 @@ def run_case(case: Case) -> dict[str, Any]:
     ctrl = _controller(case.controller, sc.reference, case.settings)
     plant, options = _variant(case)
     start = time.perf_counter()
-    res = simulate(plant, ctrl, sc.reference, sc.start(len(plant.state_names)), case.settings.horizon(sc),
+    res = simulate(plant, ctrl, sc.reference, sc.start(len(plant.q_names) + len(plant.v_names)), case.settings.horizon(sc),
                    dt_out=case.settings.dt_out, integrator=INTEGRATOR, plant_options=options)
     out: dict[str, Any] = {"case": case, "status": res.status.name, "message": res.message,
                            "seconds": time.perf_counter() - start, "t_stop": res.t_stop}
@@ -229,7 +229,7 @@ def run_mc_batch(controller: str, scenario: str, settings: CompareSettings) -> d
     plant = PLANTS.create(settings.plant, params=settings.params)
     loop = compose(plant, ctrl, sc.reference)
     rows = [loop.args_for(plant=PLANTS.create(settings.plant, params=p)) for p in _draws(settings, settings.mc_runs)]
-    x0 = np.tile(sc.start(len(plant.state_names)), (len(rows), 1))
+    x0 = np.tile(sc.start(len(plant.q_names) + len(plant.v_names)), (len(rows), 1))
     horizon = settings.horizon(sc)
     engine = EngineOptions(max_steps=int(MC_STEPS_PER_SECOND * max(horizon, 1.0)))
     batch = simulate_batch(loop, x0, horizon, args=rows, dt_out=settings.dt_out, options=engine)

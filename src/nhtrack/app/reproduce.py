@@ -22,7 +22,7 @@ from ..solvers.simulate import simulate
 from ..metrics import fit_exponential_rate
 from ..vehicles.auv.params import AUVParams
 from ..vehicles.auv.plants import ReducedPlant
-from ..plots import U2_MASK_BELOW, fig_configuration, fig_control, fig_output_error, png_bytes
+from ..figures import U2_MASK_BELOW, fig_configuration, fig_control, fig_output_error, png_bytes
 from .scenarios import get_scenario
 
 __all__ = ["reproduce", "paper_figures", "ReproduceReport", "REPRO_INTEGRATOR", "MISMATCH",
@@ -60,7 +60,7 @@ def _run(name: str, ctrl: GeometricController, t_final: float | None = None,
     sc = get_scenario(name)
     t0 = time.perf_counter()
     plant = ReducedPlant(plant_params or ctrl.model.params)
-    res = simulate(plant, ctrl, sc.reference, sc.start(len(plant.state_names)) if x0 is None else x0,
+    res = simulate(plant, ctrl, sc.reference, sc.start(len(plant.q_names) + len(plant.v_names)) if x0 is None else x0,
                    t_final or sc.t_final, dt_out=0.01,
                    integrator=integrator)
     return res, time.perf_counter() - t0

@@ -29,9 +29,9 @@ class Scenario:
     #: the start; None: the plant at rest (every state 0, the paper's q(0) = 0, v(0) = 0)
     x0: tuple[float, ...] | None = None
 
-    def start(self, n_state: int) -> np.ndarray:
-        """The start of a plant of ``n_state`` states."""
-        return np.zeros(n_state) if self.x0 is None else np.asarray(self.x0, dtype=float)
+    def start(self, n: int) -> np.ndarray:
+        """The start ``(q, v)`` of a plant with ``n`` coordinates and speeds."""
+        return np.zeros(n) if self.x0 is None else np.asarray(self.x0, dtype=float)
 
 
 def _builds_bare(factory) -> bool:

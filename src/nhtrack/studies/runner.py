@@ -645,7 +645,7 @@ def save_study_figures(res: StudyResult, out_dir: str | Path | None = None, dpi:
 
 def _stage_figures(res: StudyResult, out_dir: Path, files: OutputSet, dpi: int = 120) -> list[Path]:
     """Render the study's figures and stage them in ``files``; their paths."""
-    from ..plots import fig_study
+    from ..figures import fig_study
     paths = []
     for i, p in enumerate(res.spec.plots):
         name = p.get("file") or f"{res.spec.name}_{i + 1}_{p['type']}.png"
