@@ -31,7 +31,7 @@ from .solvers.scipy_ivp import ScipyIntegrator, SimulationInterrupted
 from .solvers.simulate import run, simulate
 from .vehicles.auv import AUVParams, ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
 
-__version__ = "0.4.1"
+__version__ = "0.5.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal", "TerminalHold",
            "KanayamaController", "SamsonController", "DFLController", "BacksteppingController", "NMPCController",
