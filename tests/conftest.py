@@ -13,7 +13,7 @@ def circle_runs():
     ctrl = GeometricController()
     out = {}
     for plant in (ReducedPlant(), ConstrainedPlant()):
-        out[plant.name] = simulate(plant, ctrl, sc.reference, sc.x0, 20.0, dt_out=0.01,
+        out[plant.name] = simulate(plant, ctrl, sc.reference, sc.start(5), 20.0, dt_out=0.01,
                                    integrator=TIGHT)
     return out
 

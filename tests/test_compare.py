@@ -38,8 +38,8 @@ def test_compare_writes_the_table_the_csv_and_three_figures(table):
 def test_the_nominal_metrics_are_those_of_a_plain_run(table):
     _, rows = table
     sc = get_scenario("circle")
-    res = simulate(ReducedPlant(), _controller("kanayama", sc.reference, ReducedPlant().params), sc.reference,
-                   sc.x0, 4.0, dt_out=0.05, integrator=ScipyIntegrator("DOP853", rtol=1e-9, atol=1e-12))
+    res = simulate(ReducedPlant(), _controller("kanayama", sc.reference, CompareSettings()), sc.reference,
+                   sc.start(5), 4.0, dt_out=0.05, integrator=ScipyIntegrator("DOP853", rtol=1e-9, atol=1e-12))
     m = res.metrics(2.0, 1e-2)
     row = rows[0]
     for k in ("final_e1", "rms_e1", "iae", "itae", "control_energy", "tv_u", "max_u1"):
@@ -51,7 +51,7 @@ def test_the_monte_carlo_median_is_that_of_the_same_vehicles_on_scipy(table):
     settings = CompareSettings(controllers=("kanayama",), scenarios=("circle",), mc_runs=3, t_final=4.0,
                                t_transient=2.0)
     sc = get_scenario("circle")
-    rms = [simulate(ReducedPlant(p), _controller("kanayama", sc.reference, settings.params), sc.reference, sc.x0,
+    rms = [simulate(ReducedPlant(p), _controller("kanayama", sc.reference, settings), sc.reference, sc.start(5),
                     4.0, dt_out=0.05, integrator=ScipyIntegrator(rtol=1e-11, atol=1e-13)).metrics(2.0, 1e-2)["rms_e1"]
            for p in _draws(settings, 3)]
     assert int(rows[0]["mc_runs"]) == 3 and int(rows[0]["mc_failed"]) == 0

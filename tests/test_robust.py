@@ -108,8 +108,8 @@ def test_sideslip_internal_dynamics_on_a_straight_run(speed):
     assert res.ok and abs(abs(res.beta[-1]) - expected) < 2e-3
 
 
-@pytest.mark.parametrize("ctrl, plant", [(RobustController(), ConstrainedPlant(TRUE)),
-                                         slow(SideslipController(), UnconstrainedPlant())], ids=["robust", "sideslip"])
+@pytest.mark.parametrize("ctrl, plant", [slow(RobustController(), ConstrainedPlant(TRUE)),   # 50-60 s to compile
+                                         (SideslipController(), UnconstrainedPlant())], ids=["robust", "sideslip"])
 def test_engine_matches_scipy(ctrl, plant):
     """The compiled engine and SciPy on one run of 2 s (the transient, where the estimates move most), both at
     rtol = atol = 1e-12: states within 1e-8."""

@@ -11,6 +11,7 @@ import pytest
 
 import nhtrack
 from nhtrack.app.cli import main
+from tests.support import slow
 
 ROBUST_PARAMS = """\
 D_r = -1.6
@@ -54,7 +55,7 @@ EVERY_OPTION = ["--reference-expr", "a*sin(t/2); 3*sin(t)", "--reference-param",
 VARIANTS["every_option"] = EVERY_OPTION
 
 
-@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize("variant", [slow(v) if v == "point_hold_model_error_engine" else v for v in sorted(VARIANTS)])
 def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, variant):
     argv = [a.format(dir=files) for a in VARIANTS[variant]]
     first, cfg = files / "a.csv", files / "cfg" / "run.toml"
