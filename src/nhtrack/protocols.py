@@ -67,8 +67,11 @@ class Plant(Protocol):
        for a bad one.
     6. Optional: ``vehicle_model``, the :class:`VehicleModel` a controller of
        this plant uses for its feedback (registered controller factories are
-       offered it as ``vehicle``); ``hot_params_of(params)``, the struct of other
-       parameters of the same kind (what studies perturb).
+       offered it as ``vehicle``); ``hot_limit(u1, u2, u_max, delta_max) -> u``,
+       the actuator limit of a two-input plant that the loop options'
+       ``u_max`` and ``delta_max`` set (the AUV's thrust and deflection (8); a
+       plant without it takes no limits or lag); ``hot_params_of(params)``, the
+       struct of other parameters of the same kind (what studies perturb).
     7. A DAE plant (``is_dae = True``) runs on IDAS only and implements
        :class:`DAEPlant` besides.
     """

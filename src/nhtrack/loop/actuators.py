@@ -1,7 +1,8 @@
 """The loop options' hot functions: sensors (seeded noise) and actuators (limits of (8), first-order lag).
 
 :class:`nhtrack.loop.compose.ClosedLoop` binds one ``sense_*`` and one
-``actuate_*`` function, by the plant's measurement and inputs; whether noise,
+``actuate_*`` function, by the plant's measurement and its declared actuator
+limit (``Plant.hot_limit``); whether noise,
 limits and lag are on is read from the run's options ``p`` at run time, so a
 batch may mix runs with and without them. Defaults leave the loop bitwise
 unchanged: no noise adds nothing, no limit clips nothing.
@@ -9,9 +10,13 @@ unchanged: no noise adds nothing, no limit clips nothing.
 from __future__ import annotations
 
 from math import inf, pi
+from typing import Any
 
-from ..vehicles.auv.model import saturate_thrust
+from ..slots import Slot
 from .noise import noise6
+
+# -- slots (nhtrack.slots): the plant's actuator limit, Plant.hot_limit; bound by compose --
+plant_limit: Any = Slot("plant_limit")
 
 __all__ = ["sense_none", "sense5", "sense6_sway", "sense6_no_sway", "actuate_none", "actuate_thrust",
            "actuate_thrust_lag"]
@@ -54,9 +59,10 @@ def sense6_no_sway(t, m, p):
 
 
 def limit(u, p):
-    """Thrust and deflection limits on the commanded ubar (8); untouched when there are none."""
+    """The plant's limits (``Plant.hot_limit``: the AUV's thrust and deflection (8)) on the command, with the
+    options' ``u_max`` and ``delta_max``; untouched when there are none."""
     if p.u_max < inf or p.delta_max < pi:
-        return saturate_thrust(u[0], u[1], p.u_max, p.delta_max)
+        return plant_limit(u[0], u[1], p.u_max, p.delta_max)
     return u[0], u[1]
 
 

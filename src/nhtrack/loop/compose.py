@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..backend import bind_used, digest, jit, rebind
+from ..backend import bind, bind_used, digest, jit, rebind
 from ..errors import ParameterError
 from ..protocols import Controller, DAEPlant, Plant, Reference, StartsFromMeasurement, TerminalPolicy, check
 from ..status import RESOLUTION
@@ -48,7 +48,7 @@ from .options import PlantOptions
 
 __all__ = ["ClosedLoop", "compose"]
 
-_AUV_INPUTS = ("ubar1", "ubar2")
+
 #: the loop's hot functions (nhtrack.loop.hot), bound per composition
 _LOOP_FUNCTIONS = ("loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
                    "loop_thrust_limit", "loop_resolved")
@@ -69,15 +69,16 @@ def _sense(plant, noise: bool):
 
 
 def _actuate(plant, lag: bool, limits: bool):
-    """The actuators: the command as it is, limited (8), or limited and lagged."""
-    if tuple(plant.input_names) != _AUV_INPUTS:
-        if limits or lag:
-            raise ParameterError(f"thrust limits and lag act on the thrust (8) of ubar = (ubar1, ubar2); plant "
-                                 f"{plant.name!r} takes {tuple(plant.input_names)}")
+    """The actuators: the command as it is, limited by the plant's declared limit (the AUV's (8)), or limited
+    and lagged."""
+    if not (limits or lag):
         return actuators.actuate_none
-    if lag:
-        return actuators.actuate_thrust_lag
-    return actuators.actuate_thrust if limits else actuators.actuate_none
+    hot_limit = getattr(plant, "hot_limit", None)
+    if hot_limit is None or len(plant.input_names) != 2:
+        raise ParameterError(f"actuator limits and lag act on a plant's two inputs through its declared limit "
+                             f"hot_limit(u1, u2, u_max, delta_max) (nhtrack.protocols.Plant, rule 6); plant "
+                             f"{plant.name!r} declares none")
+    return bind(actuators.actuate_thrust_lag if lag else actuators.actuate_thrust, plant_limit=hot_limit)
 
 
 def _brief(obj: Any, width: int = 60) -> str:

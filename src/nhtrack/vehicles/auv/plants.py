@@ -96,6 +96,9 @@ class _AUVPlant(Plant):
     def n_state(self) -> int:
         return len(self.state_names)  # type: ignore[attr-defined]
 
+    #: the actuator limit of the loop options (Plant rule 6): the thrust and deflection limits of (8)
+    hot_limit = staticmethod(model.saturate_thrust)
+
     @property
     def vehicle_model(self) -> AUVModel:
         """The model a controller of this plant uses for its feedback (22), from the plant's parameters."""
