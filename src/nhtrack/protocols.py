@@ -202,7 +202,10 @@ class Controller(Protocol):
     7. ``singular_at_target`` (optional): the law has no value at the target
        of a constant reference; a run there under a terminal policy that does
        not hold the target ends ``REACHED`` at the solver's resolution.
-    8. A registered factory (:mod:`nhtrack.registry`) names the keywords it
+    8. ``heading_cosine`` (optional): the diagnostic that is the cosine of the
+       heading error (the geometric law's ``cos_th``); the metric ``visited_pi``
+       reads it, and is 0 for a law without one.
+    9. A registered factory (:mod:`nhtrack.registry`) names the keywords it
        takes: ``vehicle`` (the plant's :class:`VehicleModel`), ``model`` (the
        parameters of ``--params``), ``reference``, ``gains``, ``terminal``, and
        its own options (the ``[controller]`` table).
@@ -226,6 +229,7 @@ class Controller(Protocol):
     #: the law has no value at the target of a constant reference (the geometric law's angle(w)): a run there,
     #: under a terminal policy that does not hold the target, ends ``REACHED`` at the solver's resolution
     singular_at_target: ClassVar[bool] = False
+    heading_cosine: ClassVar[str] = ""
 
     def hot_params(self) -> Any: ...
 
@@ -298,7 +302,7 @@ def _members(proto: type) -> list[str]:
 
 
 #: members whose default the loop reads itself (``getattr``): a class need not have them
-_OPTIONAL = frozenset({"singular_at_target", "holds_target"})
+_OPTIONAL = frozenset({"singular_at_target", "holds_target", "heading_cosine"})
 _MEMBERS = {proto: _members(proto) for proto in (Plant, TerminalPolicy, VehicleModel, Controller, Reference,
                                                   Integrator)}
 _MEMBERS[DAEPlant] = list(dict.fromkeys(_MEMBERS[Plant] + _members(DAEPlant)))

@@ -332,9 +332,11 @@ class SimResult:
         return float(u_max)
 
     def _visited_pi(self) -> float:
-        """1.0 if the controller's ``cos_th`` went below ``cos(pi - 0.1)``, else 0.0 (also without ``cos_th``)."""
+        """1.0 if the controller's declared heading cosine (``meta["heading_cosine"]``,
+        ``Controller.heading_cosine``) went below ``cos(pi - 0.1)``, else 0.0 (also for a law without one)."""
         from .metrics import COS_NEAR_PI
-        cos_th = self.signals.get("out:cos_th", self.signals.get("cos_th"))
+        name = self.meta.get("heading_cosine", "")
+        cos_th = self.signals.get(f"out:{name}", self.signals.get(name)) if name else None
         return 1.0 if cos_th is not None and bool(np.any(np.asarray(cos_th) < COS_NEAR_PI)) else 0.0
 
     @property

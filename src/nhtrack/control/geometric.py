@@ -188,6 +188,7 @@ class GeometricController(ModelledController):
     series: ClassVar[dict[str, tuple[str, ...]]] = {"uhat": ("uhat1", "uhat2"), "u": ("u1", "u2")}
     requires_unicycle: ClassVar[bool] = True
     singular_at_target: ClassVar[bool] = True          # q3r = angle(w), w = -K1 e1 at a point
+    heading_cosine: ClassVar[str] = "cos_th"           # cos(q3 - q3r): the metric visited_pi reads it
     hot_initial = staticmethod(geometric_initial)
 
     def __post_init__(self) -> None:

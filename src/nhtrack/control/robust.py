@@ -210,6 +210,7 @@ class RobustController(ModelledController, StartsFromMeasurement):
     series: ClassVar[dict[str, tuple[str, ...]]] = {"uhat": ("uhat1", "uhat2"), "u": ("u1", "u2"),
                                                     "c_hat": ("c1_hat", "c2_hat")}
     requires_unicycle: ClassVar[bool] = True
+    heading_cosine: ClassVar[str] = "cos_th"           # the geometric law's cos(q3 - q3r), for visited_pi
     hot_initial = staticmethod(robust_initial)
 
     def __post_init__(self) -> None:

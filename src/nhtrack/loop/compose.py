@@ -333,8 +333,9 @@ class ClosedLoop:
                     RESOLUTION=RESOLUTION["explicit"])
 
     def _cos_theta(self) -> int:
-        names = self.output_names
-        return names.index("cos_th") if "cos_th" in names else -1
+        """The output column of the controller's declared heading cosine (``Controller.heading_cosine``), or -1."""
+        name = getattr(self.controller, "heading_cosine", "")
+        return self.output_names.index(name) if name and name in self.output_names else -1
 
     # -- results ----------------------------------------------------------------------------------
     def result(self, t, X, CS, OUT, **run) -> Any:
@@ -347,6 +348,7 @@ class ClosedLoop:
         from ..results import SimResult
         run["meta"] = dict(run.get("meta") or {})
         run["meta"].setdefault("u_max", float(self.options.u_max))     # what sat_fraction counts above
+        run["meta"].setdefault("heading_cosine", getattr(self.controller, "heading_cosine", ""))  # visited_pi
         return SimResult.finite(t=t, x=X, signals=self.signals(X, CS, OUT), state_names=self.state_names,
                                 sources={"x": X, "out": OUT}, source_columns={"out": self.output_names}, **run)
 
