@@ -261,6 +261,7 @@ def test_cli_differentiates_a_callable_on_request(tmp_path, capsys, monkeypatch)
     assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
 
 
+@pytest.mark.slow                           # compiles a batch loop of its own (25-45 s cold): with -m slow
 def test_a_study_varies_a_formula_parameter_per_run(tmp_path):
     """``"reference.a"`` in [vary]: each run's record carries its a, and its start heading (x0.theta0) is
     taken from its own reference; the study's runs equal single engine runs of ``with_params(a=...)``."""

@@ -25,7 +25,7 @@ def _cases(compiled):
     }
 
 
-@pytest.mark.parametrize("name", ["unicycle", slow("knife edge (constrained, q and q')"), "auv (generated)"])
+@pytest.mark.parametrize("name", ["unicycle", slow("knife edge (constrained, q and q')"), slow("auv (generated)")])
 def test_generated_models_on_the_engine_match_scipy(compiled, name):
     plant, model = _cases(compiled)[name]
     ctrl = GeometricController(model=model)

@@ -266,6 +266,7 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
         run_study(small(), tmp_path / "x.parquet", scheduler="tcp://127.0.0.1:1")
 
 
+@pytest.mark.slow                           # compiles a batch loop of its own (25-45 s cold): with -m slow
 def test_noisy_study_is_seeded_per_run_and_chunk_independent(tmp_path):
     spec = {"study": {"name": "noisy", "design": "random", "n": 6, "seed": 11, "t_final": 20.0, "dt_out": 0.1,
                       "t_transient": 10.0, "chunk": 2},
