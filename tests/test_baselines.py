@@ -131,7 +131,8 @@ def test_backstepping_lyapunov_function_decreases_at_the_rate_of_its_proof(ref):
     assert np.max(np.abs(V - V[0] + lost)) <= 1e-6 * V[0]
 
 
-@pytest.mark.parametrize("cls", [c if c is not SamsonController else slow(c) for c in BASELINES], ids=lambda c: c.name)
+@pytest.mark.parametrize("cls", [slow(c) if c in (SamsonController, BacksteppingController) else c for c in BASELINES],
+                         ids=lambda c: c.name)
 def test_every_baseline_on_the_engine_matches_scipy(cls):
     # each composition compiles once (6-9 s on a fresh machine): the lemniscate for the richest law only
     refs = (CircleReference(), LemniscateReference()) if cls is BacksteppingController else (CircleReference(),)

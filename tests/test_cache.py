@@ -14,6 +14,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 from nhtrack.backend import digest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
@@ -47,6 +49,7 @@ def test_the_digest_follows_callees_and_constants(tmp_path):
     assert digests[0] == digests[1] != digests[2]        # a constant the callee reads changes the key
 
 
+@pytest.mark.slow                           # three cold processes on a copy of the package (25-35 s)
 def test_an_edited_nhtrack_module_is_recompiled(tmp_path):
     """Copy the package, run the engine, edit hold_guard in the copy, run again: the edit takes effect."""
     pkg = tmp_path / "src" / "nhtrack"
