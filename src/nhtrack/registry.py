@@ -60,7 +60,7 @@ from .references.families import CircleReference, LemniscateReference, PointRefe
 from .vehicles.auv.plants import ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
 
 __all__ = ["Registry", "PLANTS", "CONTROLLERS", "REFERENCES", "register_plant", "register_controller",
-           "register_reference"]
+           "register_reference", "create_controller"]
 
 
 @dataclass(frozen=True)
@@ -177,6 +177,14 @@ def _accepted(what: str, factory: Callable[..., Any], kwargs: dict[str, Any], of
 PLANTS = Registry("plant", frozenset({"params"}))
 CONTROLLERS = Registry("controller", frozenset({"gains", "model", "terminal", "reference", "vehicle"}))
 REFERENCES = Registry("reference")
+
+
+def create_controller(name: str, plant: str, model: Any, **kwargs: Any) -> Any:
+    """The controller ``name`` for the plant ``plant``: offered ``model`` (the controller's parameters) and,
+    if the plant declares one, its ``vehicle_model`` built from those parameters, as ``vehicle``."""
+    vehicle = getattr(PLANTS.create(plant, params=model), "vehicle_model", None)
+    context = {"vehicle": vehicle} if vehicle is not None else {}
+    return CONTROLLERS.create(name, model=model, **context, **kwargs)
 
 
 def register_plant(name: str, factory: Callable[..., Any], summary: str = "", *, replace: bool = False) -> None:

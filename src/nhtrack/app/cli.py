@@ -41,7 +41,7 @@ from ..fileio import OutputSet, check_output_path, output_dir
 from ..loop.options import PlantOptions
 from ..references.expression import ExpressionReference, differentiate
 from ..references.user import CallableReference
-from ..registry import CONTROLLERS, PLANTS, REFERENCES
+from ..registry import CONTROLLERS, PLANTS, REFERENCES, create_controller
 from ..results import DEFAULT_TRACKING_TOL, SimResult
 from ..solvers.compiled import EngineOptions
 from ..solvers.dae import IdasIntegrator
@@ -706,9 +706,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     n = len(plant.q_names) + len(plant.v_names)              # a start is (q, v), whatever the plant integrates
     x0 = parse_floats(a.x0, n, "--x0") if a.x0 is not None else tuple(float(v) for v in (x0 or (0.0,) * n))
     given = _law_options(a)
-    vehicle = getattr(PLANTS.create(a.plant, params=params), "vehicle_model", None)   # the controller's view
-    context = {"vehicle": vehicle} if vehicle is not None else {}
-    ctrl = CONTROLLERS.create(a.controller, model=params, reference=ref, **context, **given, **options_table)
+    ctrl = create_controller(a.controller, a.plant, params, reference=ref, **given, **options_table)
     options = _plant_options(a)
     if options is not None and plant.is_dae:
         raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")

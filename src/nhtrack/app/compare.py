@@ -38,7 +38,7 @@ from ..protocols import reference_values
 from ..fileio import OutputSet, check_output_dir
 from ..loop.compose import compose
 from ..loop.options import PlantOptions
-from ..registry import CONTROLLERS, PLANTS
+from ..registry import CONTROLLERS, PLANTS, create_controller
 from ..solvers.compiled import EngineOptions, simulate_batch
 from ..solvers.scipy_ivp import ScipyIntegrator
 from ..solvers.simulate import simulate
@@ -177,9 +177,7 @@ def _controller(name: str, reference, settings: CompareSettings):
     """The registered law with the nominal model (the plant's vehicle model), and its terminal policy at a
     point."""
     terminal = POINT_TERMINAL.get(name, NoTerminal)() if reference.is_constant else NoTerminal()
-    vehicle = getattr(PLANTS.create(settings.plant, params=settings.params), "vehicle_model", None)
-    context = {"vehicle": vehicle} if vehicle is not None else {}
-    return CONTROLLERS.create(name, model=settings.params, terminal=terminal, reference=reference, **context)
+    return create_controller(name, settings.plant, settings.params, terminal=terminal, reference=reference)
 
 
 def _variant(case: Case):

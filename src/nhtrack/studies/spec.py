@@ -119,7 +119,7 @@ from ..protocols import reference_values
 from ..structs import records
 from ..references.expression import ExpressionReference
 from ..references.families import Reference
-from ..registry import CONTROLLERS, PLANTS, REFERENCES
+from ..registry import CONTROLLERS, PLANTS, REFERENCES, create_controller
 from ..vehicles.auv.params import AUVParams
 
 __all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS", "MAX_RUNS", "BLOCK",
@@ -593,7 +593,7 @@ class StudySpec:
         except (TypeError, ValueError) as e:
             k = next((k for k in kw if re.search(rf"\b{k}\b", str(e))), None)
             raise _err(source, f"[scenario] {k}" if k else "[scenario]", str(e)) from None
-        if not _create_controller(controller, plant, AUVParams(), reference=ref).compilable:
+        if not create_controller(controller, plant, AUVParams(), reference=ref).compilable:
             raise _err(source, "[scenario] controller", f"{controller!r} runs on the SciPy path only (it calls a "
                        "Python solver), and a study runs on the batch engine; choose a compiled controller")
         return ref, plant, controller, tt, rel
@@ -817,13 +817,6 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
         raise _err(f"study {spec.name!r}", e.keys, f"{e.what}, in runs {start}..{stop - 1}") from None
 
 
-def _create_controller(name: str, plant: str, model: AUVParams, **kwargs: Any):
-    """The controller ``name`` for ``plant``: offered the model's parameters and the plant's vehicle model."""
-    vehicle = getattr(PLANTS.create(plant, params=model), "vehicle_model", None)
-    context = {"vehicle": vehicle} if vehicle is not None else {}
-    return CONTROLLERS.create(name, model=model, **context, **kwargs)
-
-
 def _controller_options(source: str, data: Mapping[str, Any], controller: str, ref: Any,
                         model: AUVParams, plant: str) -> tuple[dict[str, Any], bool]:
     """The ``[controller]`` table, checked by building the controller; and whether the controller takes the
@@ -833,11 +826,11 @@ def _controller_options(source: str, data: Mapping[str, Any], controller: str, r
     table = _table(source, data, "controller")
     probe = Gains(1.5, 6.0, 26.0, 11.0)
     try:
-        _create_controller(controller, plant, model, reference=ref, **table)
+        create_controller(controller, plant, model, reference=ref, **table)
     except NhtrackError as e:
         raise _err(source, "[controller]", str(e)) from None
     try:
-        params = _create_controller(controller, plant, model, gains=probe, reference=ref, **table).hot_params()
+        params = create_controller(controller, plant, model, gains=probe, reference=ref, **table).hot_params()
     except NhtrackError:                           # a law with gains of its own refuses k1..k4
         return dict(table), False
     fields = type(params).dtype.fields or {}
@@ -852,7 +845,7 @@ def loop_of(spec: StudySpec):
     from ..control.terminal import NoTerminal, TerminalHold
     from ..loop.compose import compose
     terminal = TerminalHold(spec.terminal_tol, spec.release) if spec.terminal_tol > 0 else NoTerminal()
-    controller = _create_controller(spec.controller, spec.plant, spec.model, gains=Gains(*spec.gains),
+    controller = create_controller(spec.controller, spec.plant, spec.model, gains=Gains(*spec.gains),
                                     terminal=terminal, reference=spec.reference, **spec.controller_options)
     plant = PLANTS.create(spec.plant, params=spec.model)
     varied = {d.field: d for d in spec.dims if d.group == "options"}
