@@ -16,7 +16,10 @@ unicycle) on the engine against the same model on SciPy at equal error; the comp
 default AUV loop and for a new composition.
 
     pip install -e ".[bench]"
-    python benchmarks/bench_engine.py [--repeat 7] [--quick]
+    python benchmarks/bench_engine.py [--repeat 7] [--quick] [--kernels]
+
+``--kernels`` prints only the kernel's table (single runs on dp5, dop853, rk4 and a run with terminal
+events, and 1000-run batches), to compare the stepper before and after a change in alternating processes.
 """
 from __future__ import annotations
 
@@ -245,14 +248,48 @@ def compile_times() -> None:
                 print(f"| {label}, {tag} | {r['compose_s']:.2f} | {r['single_s']:.2f} | {r['batch_s']:.2f} |")
 
 
+def kernel_cases():
+    """(label, loop, method, options, x0, horizon): the kernel's paths, events included."""
+    from nhtrack import PointReference, TerminalHold
+    circle = compose(ReducedPlant(), GeometricController(), CircleReference())
+    point = compose(ReducedPlant(), GeometricController(terminal=TerminalHold(0.05)), PointReference((5.0, -5.0)))
+    return (("circle, dp5", circle, EngineOptions(rtol=RTOL, atol=ATOL), [0] * 5, T),
+            ("circle, dop853", circle, EngineOptions("dop853", rtol=RTOL, atol=ATOL), [0] * 5, T),
+            ("circle, rk4 h=0.01", circle, EngineOptions("rk4", h=0.01), [0] * 5, T),
+            ("point with the hold (events), dp5", point, EngineOptions(rtol=RTOL, atol=ATOL), [0] * 5, T))
+
+
+def kernel_rows(a) -> None:
+    """The kernel alone (no result built), single runs and a 1000-run batch: median time and ns per
+    evaluation. Run it before and after a change to the stepper, in alternating processes."""
+    print("| case | single run [us] | RHS evaluations | ns per evaluation | 1000-run batch [ms] |")
+    print("|---|---|---|---|---|")
+    for label, loop, opt, x0, horizon in kernel_cases():
+        k = kernels(loop, opt.method)
+        rec, y0, grid = loop.records()[0], loop.initial_state(x0), output_grid(horizon, 0.1)
+        X, CS, info = np.empty((grid.size, y0.size)), np.zeros((grid.size, 2)), np.zeros(6)
+        h = opt.h if opt.method == "rk4" else np.inf
+        call = lambda: k.integrate(y0, rec, grid, opt.rtol, opt.atol, h, 10**6, 1e6, X, CS, info)  # noqa: E731
+        call()
+        tm, _ = median_time(call, a.repeat * 50)
+        x0s, A = perturbed(loop, 1000) if "circle" in label else (np.tile(x0, (1000, 1)), loop.records(n=1000))
+        simulate_batch(loop, x0s[:2], horizon, args=A[:2], dt_out=0.1, options=opt)
+        tb, _ = median_time(lambda: simulate_batch(loop, x0s, horizon, args=A, dt_out=0.1, options=opt), a.repeat)
+        print(f"| {label} | {tm * 1e6:.1f} | {int(info[3])} | {tm / info[3] * 1e9:.1f} | {tb * 1e3:.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--quick", action="store_true", help="smaller scaling sweeps")
+    ap.add_argument("--kernels", action="store_true", help="only the kernel table (before/after a stepper change)")
     ap.add_argument("--child", default=None)
     a = ap.parse_args()
     if a.child:
         print(json.dumps(child(a.child)))
+        return
+    if a.kernels:
+        kernel_rows(a)
         return
     single_runs(a)
     batches(a)

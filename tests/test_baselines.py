@@ -144,16 +144,16 @@ def test_every_baseline_on_the_engine_matches_scipy(cls):
         assert np.abs(a.ubar - b.ubar).max() <= 1e-6 * max(1.0, np.abs(a.ubar).max())
 
 
-@pytest.mark.parametrize("cls", [BASELINES[0], *(slow(c) for c in BASELINES[1:])], ids=lambda c: c.name)
-def test_every_baseline_drives_the_auv_plants_with_plant_options(cls):
-    # one composition compiles per law (15-30 s cold): Kanayama on both ODE plants here, the rest with -m slow
+@pytest.mark.parametrize("cls, plant", [(BASELINES[0], ConstrainedPlant()), slow(BASELINES[0], UnconstrainedPlant()),
+                                        *(slow(c, ConstrainedPlant()) for c in BASELINES[1:])],
+                         ids=lambda v: getattr(v, "name", None))
+def test_every_baseline_drives_the_auv_plants_with_plant_options(cls, plant):
+    # one composition compiles per law and plant (15-30 s cold): Kanayama on the constrained plant here, the
+    # unconstrained plant and the other laws with -m slow
     opts = PlantOptions(u_max=150.0, delta_max=1.5, current=(0.05, 0.0))
-    plants = (ConstrainedPlant(), UnconstrainedPlant()) if cls is KanayamaController else (ConstrainedPlant(),)
-    for plant in plants:
-        res = simulate_fast(plant, cls(), CircleReference(), [0, 0, 0, 0, 0], 25.0, dt_out=0.05,
-                            plant_options=opts)
-        applied = np.hypot(*res.ubar_applied.T)
-        assert res.ok and np.all(applied <= 150.0 * (1 + 1e-12)) and res.u1.max() > 150.0
+    res = simulate_fast(plant, cls(), CircleReference(), [0, 0, 0, 0, 0], 25.0, dt_out=0.05, plant_options=opts)
+    applied = np.hypot(*res.ubar_applied.T)
+    assert res.ok and np.all(applied <= 150.0 * (1 + 1e-12)) and res.u1.max() > 150.0
 
 
 def test_a_baseline_on_the_constrained_plant_with_a_current_engine_matches_scipy():

@@ -12,7 +12,7 @@ PAPER_NOTES = ROOT / "docs" / "paper-notes.md"
 SECTION = re.compile(r"^## §(\d+)\. \S.*$", flags=re.M)
 N_SECTIONS = 16
 # build output and caches, not the project's files (pip writes a copy of the README into egg-info)
-SKIP_DIRS = {"__pycache__", ".pytest_cache", ".hypothesis"}
+SKIP_DIRS = {"__pycache__", ".pytest_cache", ".hypothesis", "_build"}
 
 
 def _project_files():

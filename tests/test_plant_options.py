@@ -121,22 +121,26 @@ def test_lag_error_is_first_order_in_tau():
     assert 0.9 < slope < 1.1
 
 
-def test_default_options_leave_the_ideal_plant_bitwise():
+# every test of this file on the reduced plant with lag, noise and limits shares one compiled loop (a loop of
+# its own costs 20-50 s cold); the other plants' with -m slow
+@pytest.mark.parametrize("plant", [ReducedPlant(), slow(ConstrainedPlant())], ids=lambda p: p.name)
+def test_default_options_leave_the_ideal_plant_bitwise(plant):
     x0 = np.array([[0, 0, 0, 0, 0], [1, -1, 2, 0.3, 0]], float)
-    ideal = compose(ConstrainedPlant(), CTRL, CircleReference())
+    n = len(plant.state_names)
+    ideal = compose(plant, CTRL, CircleReference())
     a = simulate_batch(ideal, x0, 5.0)
-    shaped = compose(ConstrainedPlant(), CTRL, CircleReference(), lag=True, noise=True, limits=True)
+    shaped = compose(plant, CTRL, CircleReference(), lag=True, noise=True, limits=True)
     b = simulate_batch(shaped, x0, 5.0, args=[shaped.args_for(options=PlantOptions()),
                                               shaped.args_for(options=PlantOptions(tau=0.1))])
-    assert b.X.shape[2] == 8
-    assert np.all(b.X[0, :, 6:] == 0)
-    assert not np.array_equal(a.X[1], b.X[1, :, :6])
+    assert b.X.shape[2] == n + 2
+    assert np.all(b.X[0, :, n:] == 0)
+    assert not np.array_equal(a.X[1], b.X[1, :, :n])
     # the row with default options in the loop with every option's structure is the ideal plant's run
     # (within one compiled loop, the other row's lag states and options leave it alone, bitwise)
     c = simulate_batch(shaped, x0, 5.0, args=[shaped.args_for(options=PlantOptions())] * 2)
     assert np.array_equal(c.X[0], b.X[0])
     # and, compiled in IEEE arithmetic (backend.FASTMATH), the ideal loop's run bit for bit
-    assert np.array_equal(a.X[0], b.X[0, :, :6]), np.abs(a.X[0] - b.X[0, :, :6]).max()
+    assert np.array_equal(a.X[0], b.X[0, :, :n]), np.abs(a.X[0] - b.X[0, :, :n]).max()
 
 
 @pytest.mark.slow                           # compiles a loop of its own (20-50 s cold): with -m slow
@@ -200,14 +204,14 @@ def test_steady_error_grows_linearly_with_small_noise():
     assert np.allclose(rms / sig, rms[0] / sig[0], rtol=0.03)                   # same seed: linear response
 
 
-def test_batch_row_equals_single_run_with_options():
+@pytest.mark.parametrize("plant", [ReducedPlant, slow(UnconstrainedPlant)], ids=lambda p: p.name)
+def test_batch_row_equals_single_run_with_options(plant):
     po = PlantOptions(tau=0.1, u_max=30.0, noise_q=0.01, seed=5, current=(0.1, 0.0))
-    single = simulate_fast(UnconstrainedPlant(AUVParams(D_v=-1990)), CTRL, CircleReference(), [0] * 5, 8.0,
-                           dt_out=0.05, plant_options=po)
+    params = AUVParams(D_v=-1990, D_u=0.2)
+    single = simulate_fast(plant(params), CTRL, CircleReference(), [0] * 5, 8.0, dt_out=0.05, plant_options=po)
     # the batch's loop has the paper's plant and no options; each row brings its plant, controller and options
-    loop = compose(UnconstrainedPlant(), CTRL, CircleReference(), lag=True, noise=True, limits=True)
-    row = loop.args_for(plant=UnconstrainedPlant(AUVParams(D_v=-1990)), controller=GeometricController(),
-                        options=po)
+    loop = compose(plant(), CTRL, CircleReference(), lag=True, noise=True, limits=True)
+    row = loop.args_for(plant=plant(params), controller=GeometricController(), options=po)
     b = simulate_batch(loop, np.zeros((2, 5)), 8.0, args=[row, row], dt_out=0.05)
     assert np.array_equal(b.run(1).q, single.q) and np.array_equal(b.run(0).ubar, single.ubar)
 

@@ -100,8 +100,10 @@ reference = "wave"
 a = 1.5
 controller = "pursuit"
 plant = "diffdrive"
+[base]
+plant_scale = { m = 1.2 }
 [vary]
-"x0.theta0" = { values = [-1.0, 0.0, 1.0] }
+"x0.theta" = { values = [-1.0, 0.0, 1.0] }
 """
 
 
@@ -117,6 +119,7 @@ def test_a_study_names_the_plugin_and_a_local_dask_cluster_gives_the_same_rows(t
     import pyarrow.parquet as pq                       # (load_study would import the plugin here: not in this process)
     a, b = pq.read_table(tmp_path / "local.parquet"), pq.read_table(tmp_path / "dask.parquet")
     assert a.num_rows == 3 and a.column_names == b.column_names and a["status"].to_pylist() == ["OK"] * 3
+    assert a["x0.theta"].to_pylist() == [-1.0, 0.0, 1.0]             # the robot's own name for its heading
     for k in a.column_names:
         x, y = a[k].to_numpy(zero_copy_only=False), b[k].to_numpy(zero_copy_only=False)
         assert np.array_equal(x, y) if x.dtype == object else np.array_equal(x, y, equal_nan=True), k

@@ -236,6 +236,8 @@ def test_sigkill_mid_study_then_resume_loses_and_duplicates_nothing(tmp_path):
         assert np.array_equal(partial["final_e1"][partial["run"] // 8 == i], res["final_e1"][8 * i:8 * i + 8])
 
 
+@pytest.mark.slow        # a local cluster of two processes (50-70 s under load): with -m slow; by default the
+                         # plugin study on a local cluster (tests/test_plugins.py) checks its rows equal the local run
 def test_dask_local_cluster_equals_local_run_bitwise(tmp_path, monkeypatch):
     distributed = pytest.importorskip("dask.distributed", reason="needs the optional extra nhtrack[dask]")
     import nhtrack.studies.runner as study_mod

@@ -63,13 +63,16 @@ def test_one_chunk_of_a_1e8_random_study_costs_its_own_size_only():
     spec = big_random(dims=4)
     start = 7 * 10**7 + 123                                    # anywhere in the study
     tracemalloc.start()
-    t0 = time.perf_counter()
     kw = run_inputs(spec, start, start + spec.chunk)
-    wall = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    assert kw["x0"].shape == (1000, 5)
-    assert peak < 8e6 and wall < 2.0, (peak, wall)             # was 800 MB and ~1 s per dimension
+    t0 = time.perf_counter()                                    # timed apart: tracemalloc slows allocation 10x
+    again = run_inputs(spec, start, start + spec.chunk)
+    wall = time.perf_counter() - t0
+    assert kw["x0"].shape == (1000, 5) and np.array_equal(kw["x0"], again["x0"])
+    # was 800 MB and ~1 s per dimension; now 2-3 MB, and 0.5 s on a quiet machine, most of it building each
+    # run's controller with its gains (gains.k2) and the law's start heading (x0.theta0)
+    assert peak < 8e6 and wall < 2.0, (peak, wall)
 
 
 def test_random_design_is_drawn_in_seeded_blocks_independent_of_chunking():

@@ -30,7 +30,7 @@ import numpy as np
 from .errors import ParameterError
 
 __all__ = ["Plant", "DAEPlant", "Controller", "StartsFromMeasurement", "Reference", "TerminalPolicy", "VehicleModel",
-           "Integrator", "check", "reference_values", "no_signals", "own_inputs"]
+           "Integrator", "check", "reference_values", "plant_parameters", "plant_params_with", "no_signals", "own_inputs"]
 
 
 def no_signals(diag, u, p):
@@ -70,8 +70,12 @@ class Plant(Protocol):
        offered it as ``vehicle``); ``hot_limit(u1, u2, u_max, delta_max) -> u``,
        the actuator limit of a two-input plant that the loop options'
        ``u_max`` and ``delta_max`` set (the AUV's thrust and deflection (8); a
-       plant without it takes no limits or lag); ``hot_params_of(params)``, the
-       struct of other parameters of the same kind (what studies perturb).
+       plant without it takes no limits or lag); ``parameters()``, its named
+       numeric parameters as a mapping (what studies perturb by name), with
+       ``hot_params_with(values)``, the struct with some of them replaced
+       (a one-line :class:`~nhtrack.errors.ParameterError` for values that
+       make no vehicle). Without them, the named parameters are the scalar
+       fields of ``hot_params()`` (:func:`plant_parameters`).
     7. A DAE plant (``is_dae = True``) runs on IDAS only and implements
        :class:`DAEPlant` besides.
     """
@@ -205,10 +209,14 @@ class Controller(Protocol):
     8. ``heading_cosine`` (optional): the diagnostic that is the cosine of the
        heading error (the geometric law's ``cos_th``); the metric ``visited_pi``
        reads it, and is 0 for a law without one.
-    9. A registered factory (:mod:`nhtrack.registry`) names the keywords it
-       takes: ``vehicle`` (the plant's :class:`VehicleModel`), ``model`` (the
-       parameters of ``--params``), ``reference``, ``gains``, ``terminal``, and
-       its own options (the ``[controller]`` table).
+    9. ``heading_reference`` (optional): the two diagnostics ``(cos, sin)``
+       of the heading the law steers a unicycle-type plant to (the geometric
+       law's ``("c3r", "s3r")``, q3r of (30)); a study's ``x0.theta0`` sets
+       the start heading against it, and is refused for a law without one.
+    10. A registered factory (:mod:`nhtrack.registry`) names the keywords it
+        takes: ``vehicle`` (the plant's :class:`VehicleModel`), ``model`` (the
+        parameters of ``--params``), ``reference``, ``gains``, ``terminal``, and
+        its own options (the ``[controller]`` table).
     """
 
     name: str
@@ -230,6 +238,7 @@ class Controller(Protocol):
     #: under a terminal policy that does not hold the target, ends ``REACHED`` at the solver's resolution
     singular_at_target: ClassVar[bool] = False
     heading_cosine: ClassVar[str] = ""
+    heading_reference: ClassVar[tuple[str, ...]] = ()
 
     def hot_params(self) -> Any: ...
 
@@ -290,6 +299,22 @@ class Integrator(Protocol):
                   meta: dict[str, Any] | None) -> Any: ...
 
 
+def plant_parameters(plant: Plant) -> dict[str, float]:
+    """The plant's named numeric parameters (:class:`Plant` rule 6): its ``parameters()``, or else the scalar
+    fields of its struct."""
+    own = getattr(plant, "parameters", None)
+    if own is not None:
+        return {k: float(v) for k, v in own().items()}
+    p = plant.hot_params()
+    return {f: float(v) for f, v in zip(p._fields, p) if isinstance(v, (int, float))}
+
+
+def plant_params_with(plant: Plant, values: Mapping[str, float]) -> Any:
+    """The plant's struct with the named parameters ``values`` (keys of :func:`plant_parameters`)."""
+    own = getattr(plant, "hot_params_with", None)
+    return own(values) if own is not None else plant.hot_params()._replace(**values)
+
+
 def reference_values(ref: Reference, t: float) -> tuple[float, ...]:
     """The eight values of ``ref`` at ``t`` (:attr:`Reference.hot_eval` on its parameters), as floats."""
     return tuple(float(v) for v in ref.hot_eval(float(t), ref.hot_params()))
@@ -302,7 +327,7 @@ def _members(proto: type) -> list[str]:
 
 
 #: members whose default the loop reads itself (``getattr``): a class need not have them
-_OPTIONAL = frozenset({"singular_at_target", "holds_target", "heading_cosine"})
+_OPTIONAL = frozenset({"singular_at_target", "holds_target", "heading_cosine", "heading_reference"})
 _MEMBERS = {proto: _members(proto) for proto in (Plant, TerminalPolicy, VehicleModel, Controller, Reference,
                                                   Integrator)}
 _MEMBERS[DAEPlant] = list(dict.fromkeys(_MEMBERS[Plant] + _members(DAEPlant)))

@@ -40,6 +40,7 @@ nhtrack.errors.ParameterError: unknown controller 'pid'; registered: backsteppin
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
@@ -123,6 +124,19 @@ class Registry(Mapping[str, Entry]):
         """Whether the factory of ``name`` names ``keyword`` (or takes ``**kwargs``)."""
         return _takes(self.entry(name).factory, keyword)
 
+    def keywords(self, name: str) -> tuple[str, ...] | None:
+        """The keywords the factory of ``name`` names (None: any, it takes ``**kwargs``)."""
+        params = _parameters(self.entry(name).factory)
+        if params is None or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            return None
+        return tuple(n for n, p in params.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL)
+
+    def builds_bare(self, name: str) -> bool:
+        """Whether the factory of ``name`` needs no keyword (every parameter has a default)."""
+        params = _parameters(self.entry(name).factory)
+        return params is None or all(p.default is not inspect.Parameter.empty or
+                                     p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in params.values())
+
     def __getitem__(self, name: str) -> Entry:
         plugins.discover()
         return self._entries[name]
@@ -140,12 +154,25 @@ class Registry(Mapping[str, Entry]):
         return len(self._entries)
 
 
+_SIGNATURES: dict[Any, Mapping[str, inspect.Parameter] | None] = {}
+
+
 def _parameters(factory: Callable[..., Any]) -> Mapping[str, inspect.Parameter] | None:
-    """The factory's parameters, or None for a builtin without a signature."""
+    """The factory's parameters, or None for a builtin without a signature (read once per factory: a study
+    builds a controller per run)."""
     try:
-        return inspect.signature(factory).parameters
+        return _SIGNATURES[factory]
+    except (KeyError, TypeError):
+        pass
+    try:
+        params: Mapping[str, inspect.Parameter] | None = inspect.signature(factory).parameters
     except (TypeError, ValueError):
-        return None
+        params = None
+    try:
+        _SIGNATURES[factory] = params
+    except TypeError:                              # an unhashable callable: read each time
+        pass
+    return params
 
 
 def _takes(factory: Callable[..., Any], keyword: str) -> bool:
@@ -182,9 +209,15 @@ REFERENCES = Registry("reference")
 def create_controller(name: str, plant: str, model: Any, **kwargs: Any) -> Any:
     """The controller ``name`` for the plant ``plant``: offered ``model`` (the controller's parameters) and,
     if the plant declares one, its ``vehicle_model`` built from those parameters, as ``vehicle``."""
+    return controller_factory(name, plant, model, **kwargs)()
+
+
+def controller_factory(name: str, plant: str, model: Any, **kwargs: Any) -> Callable[..., Any]:
+    """``make(**more)``: :func:`create_controller` with these arguments and ``more`` (a study's per-run gains),
+    the plant's vehicle model built once."""
     vehicle = getattr(PLANTS.create(plant, params=model), "vehicle_model", None)
     context = {"vehicle": vehicle} if vehicle is not None else {}
-    return CONTROLLERS.create(name, model=model, **context, **kwargs)
+    return functools.partial(CONTROLLERS.create, name, model=model, **context, **kwargs)
 
 
 def register_plant(name: str, factory: Callable[..., Any], summary: str = "", *, replace: bool = False) -> None:

@@ -28,7 +28,7 @@ CSV_COLUMNS = ("t", "q1", "q2", "q3", "v1", "v2", "eta2", "e1x", "e1y", "uhat1",
 #: the AUV's configuration: a run of a law of the geometric family on it writes :data:`CSV_COLUMNS`
 AUV_CONFIGURATION = ("q1", "q2", "q3")
 
-#: |e1| [m] below which a run that reached its horizon counts as tracking (:meth:`SimResult.tracking`)
+#: ``|e1|`` [m] below which a run that reached its horizon counts as tracking (:meth:`SimResult.tracking`)
 DEFAULT_TRACKING_TOL = 1e-2
 
 
@@ -283,7 +283,7 @@ class SimResult:
         * ``converged``: 1.0 if the run ended as it should (:attr:`ok`: the horizon reached, or the target
           reached to the solver's resolution) and settled, else 0.0;
         * ``iae`` = int e dt [m s], ``ise`` = int e^2 dt [m^2 s], ``itae`` = int t e dt [m s^2],
-          ``control_energy`` = int |ubar|^2 dt [N^2 s]: trapezoid rule over the samples;
+          ``control_energy`` = ``int |ubar|^2 dt`` [N^2 s]: trapezoid rule over the samples;
         * ``tv_u`` [N]: total variation of the command, ``sum_k |ubar(t_k+1) - ubar(t_k)|``.
 
         ``u_max`` [N] is the thrust limit that ``sat_fraction`` counts commands above; by default the
@@ -406,7 +406,7 @@ class SimResult:
         return df
 
     def summary(self) -> str:
-        """One line: status, horizon and final |e1|."""
+        """One line: status, horizon and final ``|e1|``."""
         e = self.e1_norm
         fin = f"{e[-1]:.3e}" if e.size else "n/a"
         return f"{self.status.name} t_end={self.t[-1] if self.t.size else 0:.3f} |e1|_final={fin} {self.message}".strip()

@@ -33,7 +33,7 @@ STATUS_TEXT = {Status.DIVERGED: "state diverged", Status.SINGULAR: "control law 
 #: no value at the target of a point (the geometric law as printed) ends with ``REACHED`` once
 #: ``|e1| <= c eps max(1, |y_r|) / atol``. Measured by benchmarks/bench_point.py on the points (5, -5) and
 #: (50, 20), gains (1, 5, 25, 10) and (2, 8, 40, 14), rtol 1e-6 and 1e-9, atol 1e-12 to 1e-6: 3,000 steps of
-#: the explicit Runge-Kutta methods reach 0.002-0.0045 of that unit (the steps shrink with |e1|), 5,000 IDAS
+#: the explicit Runge-Kutta methods reach 0.002-0.0045 of that unit (the steps shrink with ``|e1|``), 5,000 IDAS
 #: steps per output chunk 0.14-2.0 of it. The stop comes before both: at 0.005 (about 2,300 steps for the
 #: paper's point at the CLI's tolerances) and 3. "explicit" serves the engine's adaptive methods and SciPy's
 #: RK45 and DOP853, "implicit" IDAS; SciPy's RK23, Radau, BDF and LSODA (not measured) and fixed steps (which

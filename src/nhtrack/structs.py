@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["struct", "compound", "records", "as_tuple"]
+__all__ = ["struct", "compound", "records", "as_tuple", "from_tuple"]
 
 _CACHE: dict[tuple, type] = {}
 
@@ -97,6 +97,20 @@ def as_tuple(value: Any) -> Any:
     if isinstance(value, tuple):
         return tuple(as_tuple(v) for v in value)
     return float(value)
+
+
+def from_tuple(cls: type, value: Any) -> Any:
+    """A ``cls`` instance from nested plain tuples (a record's ``tolist()``): the inverse of :func:`as_tuple`.
+
+    Examples
+    --------
+    >>> P = compound("P", {"a": struct("A", ("x", "y"))})
+    >>> from_tuple(P, records([P(struct("A", ("x", "y"))(1.0, 2.0))], P).tolist()[0])
+    P(a=A(x=1.0, y=2.0))
+    """
+    parts = cls.__annotations__
+    return cls(*(from_tuple(parts[f], v) if hasattr(parts[f], "_fields") else tuple(v) if isinstance(v, list) else v
+                 for f, v in zip(cls._fields, value)))
 
 
 def records(values: Sequence[Any], cls: type) -> np.ndarray:

@@ -7,7 +7,6 @@ q(0) = 0, v(0) = 0 over 20 s; the lemniscate and the rounded square run 40 s.
 """
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,18 +33,9 @@ class Scenario:
         return np.zeros(n) if self.x0 is None else np.asarray(self.x0, dtype=float)
 
 
-def _builds_bare(factory) -> bool:
-    try:
-        params = inspect.signature(factory).parameters.values()
-    except (TypeError, ValueError):
-        return True
-    return all(p.default is not inspect.Parameter.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-               for p in params)
-
-
 def scenario_names() -> list[str]:
     """The registered references that are scenarios (they build with no field), sorted."""
-    return sorted(n for n in REFERENCES if _builds_bare(REFERENCES[n].factory))
+    return sorted(n for n in REFERENCES if REFERENCES.builds_bare(n))
 
 
 def get_scenario(name: str) -> Scenario:
@@ -60,7 +50,7 @@ def get_scenario(name: str) -> Scenario:
     40.0
     """
     entry = REFERENCES.entry(name)
-    if not _builds_bare(entry.factory):
+    if not REFERENCES.builds_bare(name):
         raise ParameterError(f"the reference {name!r} needs fields, so it is not a scenario; scenarios: "
                              f"{', '.join(scenario_names())}")
     return Scenario(name, REFERENCES.create(name), entry.t_final)

@@ -114,4 +114,5 @@ class Gains:
         return cls(*parse_floats(text, 4, "--gains"))
 
 
+#: the default gains ``Gains()``, (1, 5, 25, 10) (the paper gives none: docs/paper-notes.md §10)
 DEFAULT_GAINS = Gains()

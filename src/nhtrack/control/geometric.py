@@ -189,6 +189,7 @@ class GeometricController(ModelledController):
     requires_unicycle: ClassVar[bool] = True
     singular_at_target: ClassVar[bool] = True          # q3r = angle(w), w = -K1 e1 at a point
     heading_cosine: ClassVar[str] = "cos_th"           # cos(q3 - q3r): the metric visited_pi reads it
+    heading_reference: ClassVar[tuple[str, ...]] = ("c3r", "s3r")   # q3r = angle(w) of (30): x0.theta0
     hot_initial = staticmethod(geometric_initial)
 
     def __post_init__(self) -> None:

@@ -1,6 +1,6 @@
 """Nonlinear model-predictive tracking with CasADi's Opti and IPOPT (the ``[dae]`` extra brings CasADi).
 
-At every sample ``t_k = k T_s`` the controller measures the state, solves
+At every sample ``t_k = k T_s`` the controller measures the state and solves::
 
     min  sum_{j=1..N} w_e |y_j - y_r(t_k + j T_s)|^2 + w_u (uhat1_{j-1} - v_r')^2 + w_turn (uhat2_{j-1} - omega_r')^2
          + w_N |y_N - y_r(t_k + N T_s)|^2

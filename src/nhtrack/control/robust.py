@@ -211,6 +211,7 @@ class RobustController(ModelledController, StartsFromMeasurement):
                                                     "c_hat": ("c1_hat", "c2_hat")}
     requires_unicycle: ClassVar[bool] = True
     heading_cosine: ClassVar[str] = "cos_th"           # the geometric law's cos(q3 - q3r), for visited_pi
+    heading_reference: ClassVar[tuple[str, ...]] = ("c3r", "s3r")   # q3r = angle(w) of (30): x0.theta0
     hot_initial = staticmethod(robust_initial)
 
     def __post_init__(self) -> None:

@@ -114,7 +114,7 @@ def _horner3(c, base, d, dt):
 
 
 def ref_spline(t, p):
-    """Piecewise-quintic reference: ``p.data = (t_0 .. t_n, coefficients)`` with ``n = p.n`` pieces.
+    """Piecewise-quintic reference: ``p.data = (t_0..t_n, coefficients)`` with ``n = p.n`` pieces.
 
     Outside ``[t_0, t_n]`` the end pieces are extrapolated.
     """

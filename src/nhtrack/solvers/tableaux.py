@@ -114,15 +114,26 @@ def _hermite_dense(B: np.ndarray) -> np.ndarray:
     return P
 
 
+#: ``dp5``: Dormand-Prince 5(4) on SciPy RK45's coefficients, with a 4th-order dense output
+#:
+#: :meta hide-value:
 DP5 = Tableau("dp5", RK45.order, RK45.C, RK45.A, RK45.B, RK45.P, E=RK45.E,
               error_order=RK45.error_estimator_order)
+#: ``dop853``: Dormand-Prince 8(5,3) on SciPy DOP853's coefficients, with a 7th-order dense output
+#:
+#: :meta hide-value:
 DOP853_TABLEAU = Tableau("dop853", DOP853.order, DOP853.C, DOP853.A, DOP853.B, _dop853_dense(), E=DOP853.E5,
                          E3=DOP853.E3, error_order=DOP853.error_estimator_order, A_X=DOP853.A_EXTRA,
                          C_X=DOP853.C_EXTRA)
 _RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+#: ``rk4``: the classical fixed-step RK4, with a cubic Hermite dense output
+#:
+#: :meta hide-value:
 RK4 = Tableau("rk4", 4, np.array([0.0, 0.5, 0.5, 1.0]),
               np.array([[0.0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1.0, 0]]), _RK4_B,
               _hermite_dense(_RK4_B))
 
 #: the methods by name (EngineOptions.method)
+#:
+#: :meta hide-value:
 TABLEAUX: dict[str, Tableau] = {t.name: t for t in (DP5, DOP853_TABLEAU, RK4)}

@@ -31,6 +31,7 @@ A study is a TOML file (or a mapping of the same shape)::
     x0 = [0, 0, 0, 0, 0]
     gains = [1, 5, 25, 10]
     plant = { D_u = 0.1 }      # relative errors of the plant against the model
+    plant_scale = { D_r = 2.0 }       # factors on the model's values
     plant_value = { D_v = -1990.0 }   # absolute plant values
     options = { u_max = 20.0 } # PlantOptions fields (current as [cx, cy])
 
@@ -46,12 +47,28 @@ A study is a TOML file (or a mapping of the same shape)::
     # metric: a column of nhtrack.solvers.engine.METRIC_COLUMNS (rms_e1, settling_time, iae,
     # itae, control_energy, tv_u, ...), t_stop or failed
 
-Dimension keys are ``x0.{q1,q2,q3,v1,v2}``, ``x0.theta0`` (the initial
-heading error ``theta(0) = q3 - q3r(0)`` of (31), which sets q3 from the
-initial position, the reference and K1), ``gains.{k1,k2,k3,k4}``,
-``plant.<AUVParams field>`` (relative error), ``plant_value.<field>``
-(absolute), ``options.<PlantOptions field>`` (``current_x``, ``current_y``
-for the current) and, for a formula reference, ``reference.<its parameter>``. A dimension is ``values = [...]``, ``range = [lo, hi]``
+Dimension keys name what they vary, in the loop's own names:
+
+* ``x0.<name>``: the start, by the plant's configuration and speed names
+  (the AUV's ``q1, q2, q3, v1, v2``; a diff-drive robot's ``x, y, theta, ...``);
+  ``x0.theta0``, for a law that declares a heading reference
+  (``Controller.heading_reference``, the geometric law's q3r of (30)) on a
+  unicycle-type plant, is the initial heading error ``theta(0) = q3 - q3r(0)``
+  of (31): q3 is set from the law's own heading at the start;
+* ``plant.<name>`` (relative error: the model's value times ``1 + x``),
+  ``plant_scale.<name>`` (a factor) and ``plant_value.<name>`` (an absolute
+  value), for every named parameter of the plant
+  (:func:`nhtrack.protocols.plant_parameters`: the AUV's :class:`AUVParams`
+  fields, a generated model's ``param_names``);
+* ``gains.{k1,k2,k3,k4}``, for a law that takes ``Gains`` (each run's
+  controller is built with its gains by its registered factory);
+* ``controller.<path>``: any scalar field of the controller's own struct
+  (``hot_params()``), by its dotted path, such as ``controller.gains.k2`` or
+  ``controller.adapt.gamma_r2``, written into each run's record as given;
+* ``options.<PlantOptions field>`` (``current_x``, ``current_y`` for the
+  current) and, for a formula reference, ``reference.<its parameter>``.
+
+A dimension is ``values = [...]``, ``range = [lo, hi]``
 with ``n`` (grid) or alone (random, uniform), or ``normal = [mean, std]``
 (random); ``log = true`` spaces a range geometrically.
 
@@ -99,7 +116,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import inspect
 import json
 import math
 import os
@@ -115,15 +131,14 @@ from .. import plugins
 from ..errors import ConfigError, NhtrackError
 from ..fileio import MAX_TOML_BYTES, parse_toml, read_limited
 from ..loop.options import PlantOptions
-from ..protocols import reference_values
-from ..structs import records
+from ..protocols import plant_parameters, plant_params_with
+from ..structs import from_tuple, records
 from ..references.expression import ExpressionReference
 from ..references.families import Reference
-from ..registry import CONTROLLERS, PLANTS, REFERENCES, create_controller
+from ..registry import CONTROLLERS, PLANTS, REFERENCES, controller_factory, create_controller
 from ..vehicles.auv.params import AUVParams
 
-__all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "DIM_GROUPS", "MAX_RUNS", "BLOCK",
-           "DESIGN_VERSION"]
+__all__ = ["StudySpec", "Dimension", "design", "run_inputs", "load_spec", "MAX_RUNS", "BLOCK", "DESIGN_VERSION"]
 
 #: most runs a study may have unless its ``[study] max_runs`` says otherwise (see the module docstring)
 MAX_RUNS = 10_000_000
@@ -134,17 +149,16 @@ DESIGN_VERSION = 2
 _DESIGN_TAG = 2                      # first spawn-key word of design streams; 1 is the per-run noise seeds
 _INDEX_LIMIT = 2**63 - 1             # run indices are int64
 
-X0_FIELDS = ("q1", "q2", "q3", "v1", "v2")
 #: ``x0.theta0`` sets the initial heading error theta(0) = q3 - q3r(0) instead of q3
-X0_KEYS = X0_FIELDS + ("theta0",)
+THETA0 = "theta0"
+_HEADING = 2                          # a unicycle-type plant's heading: its third coordinate (Plant rule 3)
 GAIN_FIELDS = ("k1", "k2", "k3", "k4")
+_DEFAULT_GAINS = (1.0, 5.0, 25.0, 10.0)
 #: the options a study may vary: fields of the loop's options struct (nhtrack.loop.options.OptionsHot)
 OPTION_COLUMNS = ("u_max", "delta_max", "tau", "current_x", "current_y", "noise_q", "noise_theta", "noise_v",
                   "noise_r", "noise_dt")
-_NUMERIC_PARAMS = tuple(f.name for f in dataclasses.fields(AUVParams) if f.name not in ("drag_sign",
-                                                                                        "sway_coriolis"))
-DIM_GROUPS = {"x0": X0_KEYS, "gains": GAIN_FIELDS, "plant": _NUMERIC_PARAMS, "plant_value": _NUMERIC_PARAMS,
-              "options": tuple(OPTION_COLUMNS)}
+#: how a value of each plant group makes the plant's parameter from the model's (nominal) value
+_PLANT_GROUPS = ("plant", "plant_scale", "plant_value")
 _INFINITE_OK = ("options.u_max",)    # no thrust limit
 
 _SECTIONS = ("plugins", "study", "scenario", "controller", "engine", "model", "base", "vary", "plot")
@@ -202,17 +216,6 @@ def _load_plugins(source: str, names: Any) -> None:
             plugins.load(name, folders, where=f"{source}: plugins")
         except plugins.PluginError as e:
             raise ConfigError(str(e)) from None
-
-
-def _fields(factory) -> tuple[str, ...] | None:
-    """The keywords a reference factory takes (None: any, ``**fields``)."""
-    try:
-        params = inspect.signature(factory).parameters.values()
-    except (TypeError, ValueError):
-        return None
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
-        return None
-    return tuple(p.name for p in params if p.kind is not inspect.Parameter.VAR_POSITIONAL)
 
 
 def _plant_name(source: str, plant: Any) -> str:
@@ -320,7 +323,7 @@ class Dimension:
         return rng.uniform(lo, hi, size=n)
 
 
-def _dimension(source: str, key: str, d: Any, design_kind: str, groups: Mapping[str, tuple[str, ...]] = DIM_GROUPS
+def _dimension(source: str, key: str, d: Any, design_kind: str, groups: Mapping[str, tuple[str, ...]]
                ) -> Dimension:
     where = f"[vary] key {key!r}"
     if "." not in key:
@@ -420,9 +423,11 @@ class StudySpec:
     engine: Any
     model: AUVParams
     x0: tuple[float, ...]
+    #: what ``x0`` holds: the plant's configuration and speed names
+    x0_names: tuple[str, ...]
     gains: tuple[float, ...]
-    plant_rel: Mapping[str, float]
-    plant_abs: Mapping[str, float]
+    #: ``[base] plant``, ``plant_scale`` and ``plant_value``: {group: {parameter: value}}
+    plant_base: Mapping[str, Mapping[str, float]]
     options: PlantOptions
     dims: tuple[Dimension, ...]
     plots: tuple[Mapping[str, Any], ...]
@@ -485,9 +490,23 @@ class StudySpec:
             raise _err(source, "[study] max_runs", f"must be an integer in [1, 2**63 - 1] (got {max_runs})")
 
         ref, plant, controller, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
-        formula = isinstance(ref, ExpressionReference) and ref.params
-        groups = dict(DIM_GROUPS, **({"reference": tuple(ref.params)} if formula else {}))
+        engine = cls._engine(source, _table(source, data, "engine"))
+        model_t = _table(source, data, "model")
+        try:
+            model = AUVParams.from_mapping(model_t, source=f"{source}: [model]")
+        except ConfigError:
+            raise
+        except NhtrackError as e:
+            k = _blame(e, "AUVParams", model_t)
+            raise _err(source, f"[model] {k}" if k else "[model]", str(e)) from None
+        ctl_options, takes_gains = _controller_options(source, data, controller, ref, model, plant)
+        groups = _groups(PLANTS.create(plant, params=model),
+                         create_controller(controller, plant, model, reference=ref, **ctl_options), ref)
         vary = _table(source, data, "vary")
+        if f"x0.{THETA0}" in vary and THETA0 not in groups["x0"]:
+            raise _err(source, f"[vary] key 'x0.{THETA0}'", f"controller {controller!r} on plant {plant!r} has no "
+                       "heading reference (Controller.heading_reference); vary the heading itself, "
+                       f"x0.{groups['x0'][_HEADING]}")
         dims = tuple(_dimension(source, k, v, kind, groups) for k, v in vary.items())
         if kind == "random":
             if "n" not in st or st["n"] < 1:
@@ -507,30 +526,24 @@ class StudySpec:
                            f"{max_runs:,}{' (MAX_RUNS)' if 'max_runs' not in st else ' ([study] max_runs)'}; "
                            "use fewer points, or raise the limit with [study] max_runs = N")
 
-        engine = cls._engine(source, _table(source, data, "engine"))
-        model_t = _table(source, data, "model")
-        try:
-            model = AUVParams.from_mapping(model_t, source=f"{source}: [model]")
-        except ConfigError:
-            raise
-        except NhtrackError as e:
-            k = _blame(e, "AUVParams", model_t)
-            raise _err(source, f"[model] {k}" if k else "[model]", str(e)) from None
-        x0, gains, prel, pabs, options = cls._base(source, _table(source, data, "base"))
+        x0, gains, plant_base, options = cls._base(source, _table(source, data, "base"), groups)
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
             raise _err(source, "[scenario] terminal_tol", "needs a point reference")
-        ctl_options = _controller_options(source, data, controller, ref, model, plant)
-        if any(d.group == "gains" for d in dims) and not ctl_options[1]:
+        if "gains" in _table(source, data, "base") and not takes_gains:
+            raise _err(source, "[base] gains", f"controller {controller!r} does not take the gains k1..k4; set "
+                                               "its own in the [controller] table")
+        if any(d.group == "gains" for d in dims) and not takes_gains:
             raise _err(source, "[vary] gains.*", f"the gains k1..k4 are the geometric law's; controller "
-                                                 f"{controller!r} has its own ([controller] table)")
+                                                 f"{controller!r} has its own (vary them as controller.<field>, "
+                                                 "or set them in the [controller] table)")
         spec = cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=kind, n=int(n),
                    seed=int(seed), chunk=int(chunk), t_final=t_final, dt_out=dt_out, t_transient=t_tr, tol=tol,
                    reference=ref, plant=plant, controller=controller, terminal_tol=tt, release=rel, engine=engine,
-                   model=model, x0=x0,
-                   gains=gains, plant_rel=prel, plant_abs=pabs, options=options, dims=dims, plots=plots,
-                   description=st.get("description", ""), max_runs=int(max_runs), controller_options=ctl_options[0],
-                   reads_gains=ctl_options[1])
+                   model=model, x0=x0, x0_names=tuple(f for f in groups["x0"] if f != THETA0),
+                   gains=gains, plant_base=plant_base, options=options, dims=dims, plots=plots,
+                   description=st.get("description", ""), max_runs=int(max_runs), controller_options=ctl_options,
+                   reads_gains=takes_gains)
         spec._check_values(source)
         return spec
 
@@ -564,7 +577,7 @@ class StudySpec:
                        f"{', '.join(sorted(REFERENCES))} (nhtrack list), or a table of formulas "
                        f"{{ expr = [\"X(t)\", \"Y(t)\"], params = {{ ... }} }} (got {name!r})")
         else:
-            make, fields = (lambda **kw: REFERENCES.create(name, **kw)), _fields(REFERENCES[name].factory)
+            make, fields = (lambda **kw: REFERENCES.create(name, **kw)), REFERENCES.keywords(name)
         plant = _plant_name(source, sc.pop("plant", "reduced"))
         controller = sc.pop("controller", "geometric")
         if not isinstance(controller, str) or controller not in CONTROLLERS:
@@ -615,28 +628,29 @@ class StudySpec:
             raise _err(source, f"[engine] {k}" if k else "[engine]", str(e)) from None
 
     @staticmethod
-    def _base(source: str, b: dict[str, Any]):
-        _unknown(source, "[base]", b, ("x0", "gains", "plant", "plant_value", "options"))
-        x0 = b.get("x0", [0.0] * 5)
-        if not (isinstance(x0, list) and len(x0) == 5):
-            raise _err(source, "[base] x0", "must be 5 numbers [q1, q2, q3, v1, v2]")
+    def _base(source: str, b: dict[str, Any], groups: Mapping[str, tuple[str, ...]]):
+        _unknown(source, "[base]", b, ("x0", "gains") + _PLANT_GROUPS + ("options",))
+        names = tuple(f for f in groups["x0"] if f != THETA0)
+        x0 = b.get("x0", [0.0] * len(names))
+        if not (isinstance(x0, list) and len(x0) == len(names)):
+            raise _err(source, "[base] x0", f"must be {len(names)} numbers [{', '.join(names)}]")
         x0 = tuple(_number(source, "[base] x0", v) for v in x0)
-        g = b.get("gains", [1.0, 5.0, 25.0, 10.0])
+        g = b.get("gains", list(_DEFAULT_GAINS))
         if isinstance(g, Mapping):
             _unknown(source, "[base] gains", g, GAIN_FIELDS)
-            g = [g.get(k, d) for k, d in zip(GAIN_FIELDS, (1.0, 5.0, 25.0, 10.0))]
+            g = [g.get(k, d) for k, d in zip(GAIN_FIELDS, _DEFAULT_GAINS)]
         if not (isinstance(g, list) and len(g) == 4):
             raise _err(source, "[base] gains", "must be [k1, k2, k3, k4] or a table of them")
         gains = tuple(_number(source, "[base] gains", v) for v in g)
         if not all(v > 0 for v in gains):
             raise _err(source, "[base] gains", f"must be positive (got {list(gains)})")
-        out = []
-        for key in ("plant", "plant_value"):
+        plant = {}
+        for key in _PLANT_GROUPS:
             t = b.get(key, {})
             if not isinstance(t, Mapping):
-                raise _err(source, f"[base] {key}", "must be a table of AUVParams fields")
-            _unknown(source, f"[base] {key}", t, _NUMERIC_PARAMS)
-            out.append({k: _number(source, f"[base] {key}.{k}", v) for k, v in t.items()})
+                raise _err(source, f"[base] {key}", "must be a table of the plant's parameters such as { m = 0.1 }")
+            _unknown(source, f"[base] {key}", t, groups[key])
+            plant[key] = {k: _number(source, f"[base] {key}.{k}", v) for k, v in t.items()}
         opts = b.get("options", {})
         if not isinstance(opts, Mapping):
             raise _err(source, "[base] options", f"must be a table of PlantOptions fields (got {opts!r})")
@@ -650,7 +664,7 @@ class StudySpec:
         except (TypeError, ValueError) as e:
             k = _blame(e, "PlantOptions", fields)
             raise _err(source, f"[base] options.{k}" if k else "[base] options", str(e)) from None
-        return x0, gains, out[0], out[1], options
+        return x0, gains, plant, options
 
     @staticmethod
     def _plots(source: str, plots: Any, dims: tuple[Dimension, ...]) -> tuple[dict[str, Any], ...]:
@@ -820,33 +834,57 @@ def run_inputs(spec: StudySpec, start: int, stop: int) -> dict[str, Any]:
 def _controller_options(source: str, data: Mapping[str, Any], controller: str, ref: Any,
                         model: AUVParams, plant: str) -> tuple[dict[str, Any], bool]:
     """The ``[controller]`` table, checked by building the controller; and whether the controller takes the
-    study's gains k1..k4: its factory is given other gains and they reach its parameters (the geometric law
-    and the laws built on it; not a law that fixes its own)."""
-    from ..control.gains import Gains, GainsHot
+    study's gains k1..k4: its factory accepts other :class:`Gains` and they change its struct (the geometric
+    law and the laws built on it; not a law that fixes its own)."""
+    from ..control.gains import Gains
     table = _table(source, data, "controller")
-    probe = Gains(1.5, 6.0, 26.0, 11.0)
+    make = controller_factory(controller, plant, model, reference=ref, **table)
     try:
-        create_controller(controller, plant, model, reference=ref, **table)
+        plain = make().hot_params()
     except NhtrackError as e:
         raise _err(source, "[controller]", str(e)) from None
+    if not CONTROLLERS.takes(controller, "gains"):
+        return dict(table), False
     try:
-        params = create_controller(controller, plant, model, gains=probe, reference=ref, **table).hot_params()
+        probed = make(gains=Gains(1.5, 6.0, 26.0, 11.0)).hot_params()
     except NhtrackError:                           # a law with gains of its own refuses k1..k4
         return dict(table), False
-    fields = type(params).dtype.fields or {}
-    takes = "gains" in fields and fields["gains"][0] == GainsHot.dtype and params.gains == probe.hot()
-    return dict(table), takes
+    return dict(table), _as_values(probed) != _as_values(plain)
+
+
+def _as_values(struct_value: Any) -> Any:
+    return records([struct_value], type(struct_value)).tobytes()
+
+
+def _scalar_paths(dtype: np.dtype, prefix: str = "") -> tuple[str, ...]:
+    """Dotted paths of the scalar float fields of a (nested) struct's dtype: ``gains.k2``, ``model.m11``."""
+    out: list[str] = []
+    for name in dtype.names or ():
+        sub = dtype.fields[name][0]
+        if sub.names:
+            out += _scalar_paths(sub, f"{prefix}{name}.")
+        elif sub.shape == () and sub.kind == "f":
+            out.append(prefix + name)
+    return tuple(out)
+
+
+def _groups(plant: Any, controller: Any, ref: Any) -> dict[str, tuple[str, ...]]:
+    """The fields of each ``[vary]`` group, from the loop's own names: the plant's states and parameters,
+    the controller's struct, the reference's parameters."""
+    heading = bool(getattr(controller, "heading_reference", ())) and bool(plant.unicycle)
+    params = tuple(plant_parameters(plant))
+    groups = {"x0": tuple(plant.q_names) + tuple(plant.v_names) + ((THETA0,) if heading else ()),
+              "gains": GAIN_FIELDS, **{g: params for g in _PLANT_GROUPS}, "options": OPTION_COLUMNS,
+              "controller": _scalar_paths(type(controller.hot_params()).dtype)}
+    if isinstance(ref, ExpressionReference) and ref.params:
+        groups["reference"] = tuple(ref.params)
+    return groups
 
 
 def loop_of(spec: StudySpec):
     """The study's closed loop: its plant, controller and reference, with the structure every run needs
     (lag states, noise, limits if any run has them)."""
-    from ..control.gains import Gains
-    from ..control.terminal import NoTerminal, TerminalHold
     from ..loop.compose import compose
-    terminal = TerminalHold(spec.terminal_tol, spec.release) if spec.terminal_tol > 0 else NoTerminal()
-    controller = create_controller(spec.controller, spec.plant, spec.model, gains=Gains(*spec.gains),
-                                    terminal=terminal, reference=spec.reference, **spec.controller_options)
     plant = PLANTS.create(spec.plant, params=spec.model)
     varied = {d.field: d for d in spec.dims if d.group == "options"}
 
@@ -858,7 +896,22 @@ def loop_of(spec: StudySpec):
     noise = o.has_noise or any(reaches(f, lambda v: v > 0) for f in ("noise_q", "noise_theta", "noise_v", "noise_r"))
     limits = (o.u_max < math.inf or o.delta_max < math.pi or reaches("u_max", lambda v: v < math.inf)
               or reaches("delta_max", lambda v: v < math.pi))
-    return compose(plant, controller, spec.reference, o, lag=lag, noise=noise, limits=limits)
+    return compose(plant, _controller_of(spec, spec.gains), spec.reference, o, lag=lag, noise=noise, limits=limits)
+
+
+def _controller_of(spec: StudySpec, gains: tuple[float, ...]):
+    """The study's controller with the gains k1..k4 ``gains`` (ignored by a law that does not take them)."""
+    return _controllers(spec)(gains)
+
+
+def _controllers(spec: StudySpec):
+    """``make(gains)``: the study's controller with the gains k1..k4 (the plant's model built once)."""
+    from ..control.gains import Gains
+    from ..control.terminal import NoTerminal, TerminalHold
+    terminal = TerminalHold(spec.terminal_tol, spec.release) if spec.terminal_tol > 0 else NoTerminal()
+    make = controller_factory(spec.controller, spec.plant, spec.model, terminal=terminal, reference=spec.reference,
+                              **spec.controller_options)
+    return lambda gains: make(gains=Gains(*gains)) if spec.reads_gains else make()
 
 
 def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) -> dict[str, Any]:
@@ -870,50 +923,94 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
     loop = loop_of(spec)
     A = loop.records(n=N)
     X0 = np.tile(np.asarray(spec.x0, float), (N, 1))
-    G = np.tile(np.asarray(spec.gains, float), (N, 1))
-    opts = A["options"]
     for key, vals in D.items():
         g, f = key.split(".", 1)
-        if g == "x0" and f != "theta0":
-            X0[:, X0_FIELDS.index(f)] = vals
-        elif g == "gains":
-            G[:, GAIN_FIELDS.index(f)] = vals
-        elif g == "options":
-            opts[f] = vals
-    if np.any(G <= 0) or not np.all(np.isfinite(G)):
-        bad = [k for k in D if k.startswith("gains.")] or ["[base] gains"]
-        raise _BadRows(", ".join(bad), "gains must be positive and finite")
+        if g == "x0" and f != THETA0:
+            X0[:, spec.x0_names.index(f)] = vals
+        elif g in ("options", "reference"):
+            A[g][f] = vals
+    if any(k.startswith("gains.") for k in D):
+        A["controller"] = _controller_rows(spec, D, N, type(loop.args.controller))
+    for key in (k for k in D if k.startswith("controller.")):
+        _field_at(A["controller"], key.split(".", 1)[1])[...] = D[key]
     ref_keys = [k for k in D if k.startswith("reference.")]
-    for key in ref_keys:
-        A["reference"][key.split(".", 1)[1]] = D[key]
-    if ref_keys or "x0.theta0" in D:                     # the varied values checked; the start headings
-        starts = _reference_starts(spec.reference, A["reference"], ref_keys)
-        if "x0.theta0" in D:
-            X0[:, 2] = heading_reference(starts, X0, G[:, 0]) + D["x0.theta0"]
-    if spec.reads_gains:
-        gains = A["controller"]["gains"]            # GainsHot: K1 = k1 I
-        gains["k11"], gains["k22"], gains["k12"], gains["k21"] = G[:, 0], G[:, 0], 0.0, 0.0
-        gains["k2"], gains["k3"], gains["k4"] = G[:, 1], G[:, 2], G[:, 3]
+    if ref_keys:
+        _check_reference_starts(spec.reference, A["reference"], ref_keys)
     if loop.noise:
-        opts["seed"] = noise_seeds(spec, start, stop)
-    _check_options(opts, [k for k in D if k.startswith("options.")] or ["[base] options"])
-    rel_keys = [k for k in D if k.startswith("plant.")]
-    abs_keys = [k for k in D if k.startswith("plant_value.")]
-    keys = rel_keys + abs_keys
-    if keys:
-        plants = []
-        for i in range(N):
-            rel = dict(spec.plant_rel)
-            rel.update({k.split(".", 1)[1]: float(D[k][i]) for k in rel_keys})
-            ab = dict(spec.plant_abs)
-            ab.update({k.split(".", 1)[1]: float(D[k][i]) for k in abs_keys})
-            plants.append(loop.plant.hot_params_of(_plant(spec, rel, ab, keys)))
-        A["plant"] = records(plants, type(loop.args.plant))
-    elif hasattr(loop.plant, "hot_params_of"):          # a plant of AUVParams: the study's model, perturbed
-        A["plant"] = loop.plant.hot_params_of(_plant(spec, spec.plant_rel, spec.plant_abs, ["[base] plant"]))
-    elif spec.plant_rel or spec.plant_abs:
-        raise _BadRows("[base] plant", f"plant {loop.plant.name!r} takes no AUV parameters to perturb")
+        A["options"]["seed"] = noise_seeds(spec, start, stop)
+    _check_options(A["options"], [k for k in D if k.startswith("options.")] or ["[base] options"])
+    A["plant"] = _plant_rows(spec, loop, D, N)
+    if f"x0.{THETA0}" in D:
+        X0[:, _HEADING] = _law_headings(loop, X0, A) + D[f"x0.{THETA0}"]
     return dict(loop=loop, x0=X0, args=A, t_final=spec.t_final, dt_out=spec.dt_out, options=spec.engine)
+
+
+def _field_at(rows: np.ndarray, path: str) -> np.ndarray:
+    """The column of a (nested) struct array at a dotted path (a view: assigning to it edits ``rows``)."""
+    for part in path.split("."):
+        rows = rows[part]
+    return rows
+
+
+def _controller_rows(spec: StudySpec, D: Mapping[str, np.ndarray], N: int, cls: type) -> np.ndarray:
+    """Each run's controller struct, built by its factory with the run's gains (the law derives what it
+    needs from them); the gains checked positive and finite."""
+    G = np.tile(np.asarray(spec.gains, float), (N, 1))
+    for key in (k for k in D if k.startswith("gains.")):
+        G[:, GAIN_FIELDS.index(key.split(".", 1)[1])] = D[key]
+    if np.any(G <= 0) or not np.all(np.isfinite(G)):
+        raise _BadRows(", ".join(k for k in D if k.startswith("gains.")), "gains must be positive and finite")
+    built: dict[tuple[float, ...], Any] = {}
+    make = _controllers(spec)
+    for g in map(tuple, G.tolist()):
+        if g not in built:
+            built[g] = make(g).hot_params()
+    return records([built[g] for g in map(tuple, G.tolist())], cls)
+
+
+def _plant_rows(spec: StudySpec, loop: Any, D: Mapping[str, np.ndarray], N: int) -> np.ndarray:
+    """Each run's plant struct: the plant's named parameters from the model's values, times ``1 + plant.X``,
+    times ``plant_scale.X``, or set to ``plant_value.X`` (the base values, then the varied ones)."""
+    keys = [k for g in _PLANT_GROUPS for k in D if k.split(".", 1)[0] == g]
+    base = {g: dict(spec.plant_base.get(g, {})) for g in _PLANT_GROUPS}
+    if not keys and not any(base.values()):
+        return loop.records(n=N)["plant"]
+    nominal = plant_parameters(loop.plant)
+    cls = type(loop.args.plant)
+    rows = []
+    for i in range(N if keys else 1):
+        groups = {g: dict(base[g]) for g in _PLANT_GROUPS}
+        for k in keys:
+            g, f = k.split(".", 1)
+            groups[g][f] = float(D[k][i])
+        values = {f: nominal[f] * (1.0 + r) for f, r in groups["plant"].items()}
+        values.update({f: values.get(f, nominal[f]) * x for f, x in groups["plant_scale"].items()})
+        values.update(groups["plant_value"])
+        try:
+            rows.append(plant_params_with(loop.plant, values))
+        except NhtrackError as e:
+            raise _BadRows(", ".join(keys) or "[base] plant", f"gives an invalid plant ({e})") from None
+    return records(rows if keys else rows * N, cls)
+
+
+def _law_headings(loop: Any, X0: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """The heading the controller steers to at each run's start (its declared ``heading_reference``
+    diagnostics, the law's own code at t = 0 on the run's parameters): q3r(0) of (30) for the geometric law."""
+    ctl = loop.controller
+    i_cos, i_sin = (ctl.diag_names.index(n) for n in ctl.heading_reference)
+    parts = ("plant", "controller", "reference")
+    rows = {k: A[k].tolist() for k in parts}
+    n_x = len(loop.plant.state_names)
+    out = np.empty(len(X0))
+    for i, x0 in enumerate(X0):
+        p = {k: from_tuple(type(getattr(loop.args, k)), rows[k][i]) for k in parts}
+        x = loop.initial_state(x0)
+        m = tuple(float(v) for v in loop.plant.hot_measure(tuple(x[:n_x]), p["plant"]))
+        r = tuple(float(v) for v in loop.reference.hot_eval(0.0, p["reference"]))
+        xc = tuple(x[n_x:n_x + ctl.n_state])
+        diag = ctl.hot_law(0.0, m, r, xc, tuple(ctl.hot_initial(p["controller"])), p["controller"])[2]
+        out[i] = math.atan2(float(diag[i_sin]), float(diag[i_cos]))
+    return out
 
 
 def _check_options(opts: np.ndarray, keys: list[str]) -> None:
@@ -930,33 +1027,14 @@ def _check_options(opts: np.ndarray, keys: list[str]) -> None:
             raise _BadRows(", ".join(keys), f"plant_options: {what}")
 
 
-def _reference_starts(ref: Reference, records: np.ndarray, keys: list[str]) -> np.ndarray:
-    """``(y1, y2, y1', y2')`` of each run's reference at t = 0, shape (N, 4): the study's reference with each
-    run's parameters (``records``, varied by ``keys``), every value and derivative checked finite there."""
-    if not keys:
-        return np.tile(np.asarray(reference_values(ref, 0.0)[:4], float), (len(records), 1))
+def _check_reference_starts(ref: Reference, records: np.ndarray, keys: list[str]) -> None:
+    """Each run's reference (the study's, with the run's parameters ``records``, varied by ``keys``) and its
+    derivatives are finite at t = 0."""
     Params = type(ref.hot_params())
-    out = np.empty((len(records), 4))
-    for i, rec in enumerate(records):
+    for rec in records:
         try:
             values = ref.hot_eval(0.0, Params(*(float(rec[f]) for f in Params._fields)))
         except (ValueError, ZeroDivisionError, OverflowError):
             values = (math.nan,)
         if not all(math.isfinite(v) for v in values):
             raise _BadRows(", ".join(keys), "makes the reference (or a derivative) not finite at t = 0")
-        out[i] = values[:4]
-    return out
-
-
-def heading_reference(starts: np.ndarray, X0: np.ndarray, k1: np.ndarray) -> np.ndarray:
-    """``q3r(0) = angle(w(0))``, ``w = y_r' - K1 e1`` (29)-(30), for scalar gains k1 per run; ``starts`` holds
-    each run's ``(y1, y2, y1', y2')`` at t = 0."""
-    w = starts[:, 2:4] - k1[:, None] * (X0[:, :2] - starts[:, 0:2])
-    return np.arctan2(w[:, 1], w[:, 0])
-
-
-def _plant(spec: StudySpec, rel, ab, keys) -> AUVParams:
-    try:
-        return spec.model.perturbed(rel).replace(**ab)
-    except NhtrackError as e:
-        raise _BadRows(", ".join(keys), f"gives an invalid plant ({e})") from None

@@ -24,6 +24,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -107,9 +108,14 @@ class _AUVPlant(Plant):
     def hot_params(self):
         return self.params.hot()
 
-    def hot_params_of(self, params: AUVParams):
-        """The hot parameters of this plant with other vehicle parameters (a batch row)."""
-        return dataclasses.replace(self, params=params).hot_params()
+    def parameters(self) -> dict[str, float]:
+        """The named parameters (Plant rule 6): the numeric fields of :class:`AUVParams`."""
+        return {f.name: getattr(self.params, f.name) for f in dataclasses.fields(self.params)
+                if f.name not in ("drag_sign", "sway_coriolis")}
+
+    def hot_params_with(self, values: Mapping[str, float]):
+        """The struct with some of :meth:`parameters` replaced (checked again by :class:`AUVParams`)."""
+        return dataclasses.replace(self, params=self.params.replace(**values)).hot_params()
 
 
 @dataclass(frozen=True)

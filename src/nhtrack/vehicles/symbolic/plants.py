@@ -12,6 +12,8 @@ CasADi, on IDAS.
 """
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -101,6 +103,14 @@ class SymbolicPlant(Plant):
 
     def hot_params(self):
         return self.p
+
+    def parameters(self) -> dict[str, float]:
+        """The named parameters (Plant rule 6): the values of ``model.param_names``."""
+        return dict(zip(self.model.param_names, (float(v) for v in self.p)))
+
+    def hot_params_with(self, values: Mapping[str, float]):
+        """The struct with some of :meth:`parameters` replaced."""
+        return dataclasses.replace(self, params={**self.parameters(), **values}).hot_params()
 
     def initial_state(self, x0) -> np.ndarray:
         return as_state(x0, self.n_state, f"x0 for the {self.model.name} plant (q, v)")
