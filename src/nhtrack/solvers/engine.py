@@ -196,13 +196,191 @@ def locate_event(t, y, h, cs, a, Q, ym):
     return hi
 
 
+def stages(t, h, y, cs, a, K, yt, yn):
+    """The stages ``K_1 .. K_{S-1}``, then ``y_new`` and ``K_S = f(t + h, y_new)`` (FSAL): one evaluation site."""
+    for s in range(1, STAGES + 1):
+        if s < STAGES:
+            for i in range(NY):
+                acc = 0.0
+                for j in range(s):
+                    acc += TAB_A[s, j] * K[j, i]
+                yt[i] = y[i] + h * acc
+            ts = t + TAB_C[s] * h
+            ys = yt
+        else:
+            for i in range(NY):
+                acc = 0.0
+                for j in range(STAGES):
+                    acc += TAB_B[j] * K[j, i]
+                yn[i] = y[i] + h * acc
+            ts = t + h
+            ys = yn
+        d = loop_rhs(ts, ys, cs, a)
+        for i in range(NY):
+            K[s, i] = d[i]
+
+
+def step_health(K, yn, bound):
+    """``(finite, beyond)``: the step's end and its derivative are finite; a state is beyond ``bound``."""
+    finite = True
+    big = False
+    for i in range(NY):
+        finite = finite and math.isfinite(K[STAGES, i]) and math.isfinite(yn[i])
+        big = big or abs(yn[i]) > bound
+    return finite, big
+
+
+def error_norm(h, y, yn, K, n, rtol, atol):
+    """SciPy's error norm over the first ``n`` states: RK45's ``||h K^T E / scale||``, or DOP853's
+    combined 5th/3rd-order norm (``USE_E3``)."""
+    if USE_E3:
+        e5 = 0.0
+        e3 = 0.0
+        for i in range(n):
+            a5 = 0.0
+            a3 = 0.0
+            for j in range(STAGES + 1):
+                a5 += TAB_E[j] * K[j, i]
+                a3 += TAB_E3[j] * K[j, i]
+            scale = atol + max(abs(y[i]), abs(yn[i])) * rtol
+            e5 += (a5 / scale) ** 2
+            e3 += (a3 / scale) ** 2
+        return 0.0 if (e5 == 0.0 and e3 == 0.0) else abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+    ss = 0.0
+    for i in range(n):
+        acc = 0.0
+        for j in range(STAGES + 1):
+            acc += TAB_E[j] * K[j, i]
+        r = h * acc / (atol + max(abs(y[i]), abs(yn[i])) * rtol)
+        ss += r * r
+    return math.sqrt(ss / n)
+
+
+def step_control(en, rejected):
+    """SciPy's step control on the error norm ``en``: ``(accepted, factor)``, the factor on the step size
+    (the next step's if accepted, this step's retry if not); no growth right after a rejection."""
+    if en < 1.0:
+        factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en ** ERR_EXP)
+        return True, (min(1.0, factor) if rejected else factor)
+    return False, max(MIN_FACTOR, SAFETY * en ** ERR_EXP)
+
+
+def attempt(t, h, tb, h_max, y, cs, a, K, yt, yn, n, rtol, atol, bound):
+    """One step from ``t``, starting at ``h``: an adaptive method retries smaller until the error norm
+    accepts it (a non-finite stage quarters it, at most 30 times). Returns ``(status, h, factor, beyond,
+    evaluations)``, ``status`` OK or why the run ends at ``t``."""
+    factor = 1.0
+    rejected = False
+    bad = 0
+    used = 0
+    h_min = 10.0 * ulp(t)
+    while True:
+        if ADAPTIVE:
+            h = min(h, h_max)
+            if h < h_min:
+                return FAILED, h, factor, False, used
+            if t + h > tb:
+                h = tb - t
+        stages(t, h, y, cs, a, K, yt, yn)
+        used += STAGES
+        finite, big = step_health(K, yn, bound)
+        if not ADAPTIVE:
+            if not finite:
+                return (SINGULAR if all_finite(yn, NY) else DIVERGED), h, factor, big, used
+            return OK, h, factor, big, used
+        if not finite:
+            bad += 1
+            if bad > 30:
+                return SINGULAR, h, factor, big, used
+            h *= 0.25
+            rejected = True
+            continue
+        accepted, factor = step_control(error_norm(h, y, yn, K, n, rtol, atol), rejected)
+        if accepted:
+            return OK, h, factor, big, used
+        h *= factor
+        rejected = True
+
+
+def dense_coefficients(t, h, y, cs, a, K, yt, Q):
+    """The dense output over the step: the extra stages (DOP853's), then ``Q[p] = sum_k P[k, p] K_k``.
+    Returns the evaluations made."""
+    if N_EXTRA > 0:
+        for x in range(N_EXTRA):
+            row = STAGES + 1 + x
+            for i in range(NY):
+                acc = 0.0
+                for j in range(row):
+                    acc += TAB_AX[x, j] * K[j, i]
+                yt[i] = y[i] + h * acc
+            evaluate(t + TAB_CX[x] * h, yt, cs, a, K, row)
+    for p in range(N_DENSE):
+        for i in range(NY):
+            acc = 0.0
+            for j in range(NK):
+                acc += TAB_P[j, p] * K[j, i]
+            Q[p, i] = acc
+    return N_EXTRA
+
+
+def store_samples(X, CS, k, grid, t, t_new, h, y, yn, Q, cs):
+    """The output samples in ``(t, t_new]``, from the dense output (``y_new`` itself at ``t_new``); returns
+    the next sample's index."""
+    M = grid.size
+    while k < M and grid[k] <= t_new:
+        if grid[k] == t_new:
+            for i in range(NY):
+                X[k, i] = yn[i]
+        else:
+            x = (grid[k] - t) / h
+            for i in range(NY):
+                acc = 0.0
+                for p in range(N_DENSE - 1, -1, -1):
+                    acc = (acc + Q[p, i]) * x
+                X[k, i] = y[i] + h * acc
+        store_cs(CS, k, cs)
+        k += 1
+    return k
+
+
+def event_step(X, CS, k, grid, t, h, y, cs, a, Q, yt, ev):
+    """A terminal event in ``(t, t + h]``: located on the dense output, the samples before it stored, and
+    ``y`` set to the state at it. Returns ``(next sample, event time)``."""
+    b = locate_event(t, y, h, cs, a, Q, yt)
+    te = t + b * h
+    while k < grid.size and grid[k] <= te:
+        dense_eval(y, h, Q, (grid[k] - t) / h, ev)
+        store(X, CS, k, ev, cs)
+        k += 1
+    dense_eval(y, h, Q, b, yt)
+    for i in range(NY):
+        y[i] = yt[i]
+    return k, te
+
+
+def advance(y, yn, K):
+    """``y = y_new``, and FSAL: ``f(t_new, y_new)`` starts the next step."""
+    for i in range(NY):
+        y[i] = yn[i]
+        K[0, i] = K[STAGES, i]
+
+
+def start_status(y, K, bound):
+    """Why a run ends at its start: a state beyond the bound (DIVERGED), else a non-finite derivative
+    (SINGULAR)."""
+    for i in range(NY):
+        if not abs(y[i]) <= bound:
+            return DIVERGED
+    return OK if row_finite(K, 0) else SINGULAR
+
+
 def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
     """One run on the output ``grid`` with the parameters of record ``rec``: stores states and discrete
     states, returns the samples written.
 
-    The step (stages, error norm, dense output, storing) is written out in this
-    one function: helpers that take the work arrays cost a call, or under
-    numba's inlining reference-count updates, at every step.
+    A step is :func:`attempt` (:func:`stages`, :func:`error_norm`, :func:`step_control`), then, where an
+    output sample or an event falls in it, :func:`dense_coefficients` and :func:`store_samples` or
+    :func:`event_step`.
     """
     a = loop_unpack(rec)              # the parameters in registers, not loads from the batch's memory
     M = grid.size
@@ -217,10 +395,8 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
     ev = np.empty(NY)
     Q = np.zeros((N_DENSE, NY))
     cs = loop_initial_cs(a)
-    n_rhs = 0
     n_ev = 0
     n_steps = 0
-    status = OK
     t_stop = tb
     if loop_guard(t, y, cs, a) <= 0.0:                       # starts inside the terminal set
         cs = loop_jump(t, y, cs, a)
@@ -229,12 +405,10 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
     store(X, CS, 0, y, cs)
     k = 1
     evaluate(t, y, cs, a, K, 0)
-    n_rhs += 1
-    if not row_finite(K, 0):
-        status, t_stop, M = SINGULAR, t, 1
-    for i in range(NY):
-        if not abs(y[i]) <= bound:                          # starts beyond the bound
-            status, t_stop, M = DIVERGED, t, 1
+    n_rhs = 1
+    status = start_status(y, K, bound)
+    if status != OK:
+        t_stop, M = t, 1
     h = h_max
     if ADAPTIVE and M > 1:
         h = initial_step(t, y, K, tb, h_max, rtol, atol, n, cs, a, yt, sc, ev)
@@ -244,92 +418,12 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
         if n_steps >= max_steps:
             status, t_stop = MAX_STEPS, t
             break
-        factor = 1.0
-        accepted = False
-        rejected = False
-        bad = 0
-        h_min = 10.0 * ulp(t)
         if not ADAPTIVE:
             h = fixed_step(t, grid[k], h_max)
-        while not accepted:
-            if ADAPTIVE:
-                h = min(h, h_max)
-                if h < h_min:
-                    status, t_stop = FAILED, t
-                    break
-                if t + h > tb:
-                    h = tb - t
-            # -- the stages K_1 .. K_{S-1}, then y_new and K_S = f(t + h, y_new): one evaluation site ----------
-            finite = True
-            big = False
-            for s in range(1, STAGES + 1):
-                if s < STAGES:
-                    for i in range(NY):
-                        acc = 0.0
-                        for j in range(s):
-                            acc += TAB_A[s, j] * K[j, i]
-                        yt[i] = y[i] + h * acc
-                    ts = t + TAB_C[s] * h
-                    ys = yt
-                else:
-                    for i in range(NY):
-                        acc = 0.0
-                        for j in range(STAGES):
-                            acc += TAB_B[j] * K[j, i]
-                        yn[i] = y[i] + h * acc
-                    ts = t + h
-                    ys = yn
-                d = loop_rhs(ts, ys, cs, a)
-                for i in range(NY):
-                    K[s, i] = d[i]
-            for i in range(NY):
-                finite = finite and math.isfinite(K[STAGES, i]) and math.isfinite(yn[i])
-                big = big or abs(yn[i]) > bound
-            n_rhs += STAGES
-            if not ADAPTIVE:
-                if not finite:
-                    status, t_stop = (SINGULAR if all_finite(yn, NY) else DIVERGED), t
-                break
-            if not finite:
-                bad += 1
-                if bad > 30:
-                    status, t_stop = SINGULAR, t
-                    break
-                h *= 0.25
-                rejected = True
-                continue
-            # -- SciPy's error norm: RK45's ||h K^T E / scale||, or DOP853's combined 5th/3rd-order norm ----
-            if USE_E3:
-                e5 = 0.0
-                e3 = 0.0
-                for i in range(n):
-                    a5 = 0.0
-                    a3 = 0.0
-                    for j in range(STAGES + 1):
-                        a5 += TAB_E[j] * K[j, i]
-                        a3 += TAB_E3[j] * K[j, i]
-                    scale = atol + max(abs(y[i]), abs(yn[i])) * rtol
-                    e5 += (a5 / scale) ** 2
-                    e3 += (a3 / scale) ** 2
-                en = 0.0 if (e5 == 0.0 and e3 == 0.0) else abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
-            else:
-                ss = 0.0
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(STAGES + 1):
-                        acc += TAB_E[j] * K[j, i]
-                    r = h * acc / (atol + max(abs(y[i]), abs(yn[i])) * rtol)
-                    ss += r * r
-                en = math.sqrt(ss / n)
-            if en < 1.0:
-                accepted = True
-                factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en ** ERR_EXP)
-                if rejected:
-                    factor = min(1.0, factor)
-            else:
-                h *= max(MIN_FACTOR, SAFETY * en ** ERR_EXP)
-                rejected = True
+        status, h, factor, big, used = attempt(t, h, tb, h_max, y, cs, a, K, yt, yn, n, rtol, atol, bound)
+        n_rhs += used
         if status != OK:
+            t_stop = t
             break
         n_steps += 1
         t_new = grid[k] if (not ADAPTIVE and abs(t + h - grid[k]) <= 1e-12 * max(1.0, abs(grid[k]))) else t + h
@@ -339,37 +433,12 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
         g_new = loop_guard(t_new, yn, cs, a)
         event = g_old > 0.0 and g_new <= 0.0
         if event or grid[k] <= t_new:
-            # -- the dense output over the step: extra stages (DOP853), Q[p] = sum_k P[k, p] K_k ----------
-            if N_EXTRA > 0:
-                for x in range(N_EXTRA):
-                    row = STAGES + 1 + x
-                    for i in range(NY):
-                        acc = 0.0
-                        for j in range(row):
-                            acc += TAB_AX[x, j] * K[j, i]
-                        yt[i] = y[i] + h * acc
-                    evaluate(t + TAB_CX[x] * h, yt, cs, a, K, row)
-                n_rhs += N_EXTRA
-            for p in range(N_DENSE):
-                for i in range(NY):
-                    acc = 0.0
-                    for j in range(NK):
-                        acc += TAB_P[j, p] * K[j, i]
-                    Q[p, i] = acc
+            n_rhs += dense_coefficients(t, h, y, cs, a, K, yt, Q)
         if event:                                           # terminal event in (t, t_new]
-            b = locate_event(t, y, h, cs, a, Q, yt)
-            te = t + b * h
-            while k < M and grid[k] <= te:
-                dense_eval(y, h, Q, (grid[k] - t) / h, ev)
-                store(X, CS, k, ev, cs)
-                k += 1
-            dense_eval(y, h, Q, b, yt)
-            for i in range(NY):
-                y[i] = yt[i]
-            cs = loop_jump(te, y, cs, a)
+            k, t = event_step(X, CS, k, grid, t, h, y, cs, a, Q, yt, ev)
+            cs = loop_jump(t, y, cs, a)
             n_ev += 1
-            info[I_TEV] = te
-            t = te
+            info[I_TEV] = t
             evaluate(t, y, cs, a, K, 0)
             n_rhs += 1
             if ADAPTIVE and t < tb:
@@ -377,28 +446,13 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
                 n_rhs += 1
             g_old = loop_guard(t, y, cs, a)
             continue
-        # -- the output samples in (t, t_new] ----------------------------------------------------------
-        while k < M and grid[k] <= t_new:
-            if grid[k] == t_new:
-                for i in range(NY):
-                    X[k, i] = yn[i]
-            else:
-                x = (grid[k] - t) / h
-                for i in range(NY):
-                    acc = 0.0
-                    for p in range(N_DENSE - 1, -1, -1):
-                        acc = (acc + Q[p, i]) * x
-                    X[k, i] = y[i] + h * acc
-            store_cs(CS, k, cs)
-            k += 1
+        k = store_samples(X, CS, k, grid, t, t_new, h, y, yn, Q, cs)
         if RESOLVES and loop_resolved(t_new, yn, cs, a, RESOLUTION, atol):    # a point reached to the resolution
             status, t_stop = REACHED, t_new
             break
         g_old = g_new
         t = t_new
-        for i in range(NY):
-            y[i] = yn[i]
-            K[0, i] = K[STAGES, i]                          # FSAL: f(t_new, y_new) starts the next step
+        advance(y, yn, K)
         h *= factor
     info[I_STATUS] = status
     info[I_TSTOP] = t_stop
