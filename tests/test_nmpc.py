@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 from nhtrack import (CircleReference, DAEPlant, EngineOptions, LemniscateReference, ParameterError, PointReference,
                      ReducedPlant, simulate)
 from nhtrack.control.nmpc import NMPCController
+from nhtrack.vehicles.auv.plants import AUVModel
 from nhtrack.registry import CONTROLLERS
 
 from tests.support import one_line
@@ -81,3 +82,13 @@ def test_bad_nmpc_input_is_one_clear_line(make, text):
 def test_registry_builds_nmpc_with_the_reference():
     ctrl = CONTROLLERS.create("nmpc", reference=CIRCLE)
     assert isinstance(ctrl, NMPCController) and ctrl.preview == CIRCLE
+
+
+def test_limits_need_a_model_that_declares_them():
+    """u_max and delta_max reach the plan through the model's declared limit (VehicleModel rule 5): the AUV
+    model declares the thrust limit (8); a generated unicycle declares none, so the limits are refused."""
+    from nhtrack.vehicles.symbolic.codegen import compiled_example
+    unicycle = compiled_example("unicycle")[0].bind(())
+    with pytest.raises(ParameterError, match=r"model 'unicycle' declares no limit \(VehicleModel rule 5, hot_limit\)"):
+        NMPCController(CircleReference(), model=unicycle, u_max=10.0)
+    assert NMPCController(CircleReference(), model=AUVModel(), u_max=10.0)._project(30.0, 0.0) == (10.0, 0.0)

@@ -162,6 +162,11 @@ class VehicleModel(Protocol):
        reported in results (the AUV's thrust and angle (8); by default the
        inputs themselves).
     4. ``hot_params()`` is its struct; a law's struct holds it as ``model``.
+    5. Optional: ``hot_limit(u1, u2, u_max, delta_max) -> u``, the actuator
+       limit of a two-input vehicle, as :class:`Plant` rule 6 (a magnitude
+       ``u_max`` and a deflection ``delta_max`` of the input vector); a law
+       that plans within the limits (NMPC) takes them only from a model
+       that declares it.
     """
 
     name: str

@@ -45,7 +45,6 @@ from ..protocols import Reference, TerminalPolicy
 from ..structs import compound
 from ..validate import integer, positive
 from ..vehicles.auv.params import AUVParams
-from ..vehicles.auv.model import saturate_thrust
 from .baselines import lifted_signals, reference_motion
 from .modelled import ModelledController
 from .terminal import NoTerminal, TerminalHot
@@ -57,7 +56,6 @@ __all__ = ["NMPCController", "NMPCSampler", "NMPC_DIAG_NAMES"]
 NMPC_STATE = ("mode", "t_next", "hold1", "hold2", "solve_ms", "nmpc_ok", "solve_ms_total", "n_solves",
               "n_failed_solves")
 NMPC_DIAG_NAMES = NMPC_STATE[4:]
-_AUV_INPUTS = ("ubar1", "ubar2")
 
 
 def nmpc_law(t, m, r, xc, cs, p):
@@ -175,9 +173,9 @@ class NMPCController(ModelledController):
         if isinstance(self.delta_max, bool) or not (0 < delta <= np.pi / 2 or delta == float(np.pi)):
             raise ParameterError("NMPCController.delta_max must be in (0, pi/2] [rad] (a convex cone), or pi for "
                                  f"none (got {self.delta_max!r})")
-        if (u_max < np.inf or delta < np.pi) and tuple(self.model.input_names) != _AUV_INPUTS:
-            raise ParameterError("NMPCController.u_max and delta_max limit the AUV's thrust (8); model "
-                                 f"{self.model.name!r} takes {tuple(self.model.input_names)}")
+        if (u_max < np.inf or delta < np.pi) and getattr(self.model, "hot_limit", None) is None:
+            raise ParameterError("NMPCController.u_max and delta_max limit a vehicle's actuators, and model "
+                                 f"{self.model.name!r} declares no limit (VehicleModel rule 5, hot_limit)")
         object.__setattr__(self, "u_max", u_max)
         object.__setattr__(self, "delta_max", delta)
 
@@ -232,7 +230,7 @@ class NMPCController(ModelledController):
         """The solution onto the limits: IPOPT meets them to its tolerance, the plant gets them exactly."""
         if self.u_max == np.inf and self.delta_max == float(np.pi):
             return ubar1, ubar2
-        return saturate_thrust(ubar1, ubar2, self.u_max, self.delta_max)
+        return self.model.hot_limit(ubar1, ubar2, self.u_max, self.delta_max)
 
     def _problem(self):
         """The CasADi function ``(x0, y_ref, X_guess, U_guess) -> (X, U)`` (built once per controller)."""

@@ -66,6 +66,8 @@ class AUVModel(VehicleModel):
     requires: ClassVar[tuple[str, ...]] = MEASUREMENT
     hot_feedback = staticmethod(model.auv_feedback)
     hot_physical = staticmethod(model.thrust_of_inputs)
+    #: the thrust and deflection limits of (8) (VehicleModel rule 5)
+    hot_limit = staticmethod(model.saturate_thrust)
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, AUVParams):
