@@ -131,7 +131,8 @@ def test_backstepping_lyapunov_function_decreases_at_the_rate_of_its_proof(ref):
     assert np.max(np.abs(V - V[0] + lost)) <= 1e-6 * V[0]
 
 
-@pytest.mark.parametrize("cls", [slow(c) if c in (SamsonController, BacksteppingController) else c for c in BASELINES],
+# each law compiles a loop (15-20 s cold): Kanayama by default, the others with -m slow
+@pytest.mark.parametrize("cls", [c if c is KanayamaController else slow(c) for c in BASELINES],
                          ids=lambda c: c.name)
 def test_every_baseline_on_the_engine_matches_scipy(cls):
     # each composition compiles once (6-9 s on a fresh machine): the lemniscate for the richest law only
@@ -182,6 +183,8 @@ def test_a_baseline_batch_is_bitwise_its_single_runs():
         assert np.array_equal(batch.run(i).x, single.x)
 
 
+@pytest.mark.slow        # a generated plant's loops of its own (20-25 s cold): with -m slow; a law of our own on a
+                         # generated unicycle runs on the engine by default (tests/test_composition.py)
 def test_baselines_on_a_generated_unicycle(compiled):
     from nhtrack.vehicles.symbolic.plants import SymbolicPlant
     plant, model = SymbolicPlant(compiled["unicycle"], ()), compiled["unicycle"].bind(())

@@ -26,6 +26,7 @@ from nhtrack.vehicles.auv.plants import AUVModel
 from nhtrack.vehicles.symbolic.codegen import compiled_example
 from nhtrack.slots import Slot
 from nhtrack.vehicles.symbolic.plants import SymbolicPlant
+from tests.support import slow
 
 # the vehicle model's hot functions, bound per controller in __post_init__ (nhtrack.backend.bind)
 model_feedback = Slot("model_feedback")
@@ -138,7 +139,9 @@ def test_the_custom_reference_matches_its_formula():
         NumbaReference(lissajous, {"not a name": 1.0})
 
 
-@pytest.mark.parametrize("plant_kind", ["generated unicycle", "auv reduced"])
+# the AUV case compiles a loop of its own (15 s cold): with -m slow; structural components on a plant of
+# their own run on the engine by default (tests/test_protocols_minimal.py)
+@pytest.mark.parametrize("plant_kind", ["generated unicycle", slow("auv reduced")])
 def test_custom_controller_and_reference_on_scipy_and_engine(unicycle, plant_kind):
     plant, model = unicycle if plant_kind == "generated unicycle" else (ReducedPlant(), AUVModel(AUVParams()))
     ctrl = _controller(model)

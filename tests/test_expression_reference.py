@@ -56,6 +56,8 @@ def test_scipy_path_equals_the_hand_written_reference(pair):
     assert np.max(np.abs(a.x - b.x)) <= 1e-10
 
 
+@pytest.mark.slow        # two loops of their own (35-40 s cold): with -m slow; the formula equals the hand-written
+                         # circle on SciPy by default, and the README's --reference-expr block runs on the engine
 def test_engine_single_and_batch_equal_the_hand_written_reference(pair):
     """Single runs to 1e-8 against the hand reference; a batch varying ``a`` per run is bitwise its single runs."""
     expr, hand = pair

@@ -37,6 +37,8 @@ def test_generated_models_on_the_engine_match_scipy(compiled, name):
         assert np.abs(a.q - b.q).max() <= 1e-8 and np.abs(a.ubar - b.ubar).max() <= 1e-6
 
 
+@pytest.mark.slow        # a loop of its own (12-15 s cold): with -m slow; the generated AUV equals the hand-written
+                         # model symbolically (tests/test_symbolic.py) and on SciPy by default
 def test_the_generated_auv_is_the_hand_written_one_on_the_engine(compiled):
     plant, model = _cases(compiled)["auv (generated)"]
     gen = simulate(plant, GeometricController(model=model), CircleReference(), [0] * 5, 20.0, integrator=FINE)

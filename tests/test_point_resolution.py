@@ -11,7 +11,7 @@ from nhtrack import (CircleReference, DAEPlant, EngineOptions, GeometricControll
                      ReducedPlant, ScipyIntegrator, TerminalHold, compose, simulate, simulate_batch)
 from nhtrack.loop.hot import EPS
 from nhtrack.status import RESOLUTION, Status
-from tests.support import main_capped
+from tests.support import main_capped, slow
 
 TARGET = (5.0, -5.0)
 
@@ -21,7 +21,8 @@ def bound(atol, family="explicit"):
     return RESOLUTION[family] * EPS * max(1.0, *map(abs, TARGET)) / atol
 
 
-@pytest.mark.parametrize("integrator", [ScipyIntegrator(), EngineOptions(method="dop853", rtol=1e-9, atol=1e-12),
+# dop853 compiles a kernel of its own (20-30 s cold): with -m slow; dp5 shares the file's loop
+@pytest.mark.parametrize("integrator", [ScipyIntegrator(), slow(EngineOptions(method="dop853", rtol=1e-9, atol=1e-12)),
                                         EngineOptions(method="dp5", rtol=1e-9, atol=1e-12)],
                          ids=["scipy", "engine dop853", "engine dp5"])
 def test_the_point_ends_reached_at_the_resolution(integrator):

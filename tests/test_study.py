@@ -134,6 +134,8 @@ def test_random_design_is_seeded_and_chunk_independent():
     assert np.array_equal(design(spec, 10, 20)["x0.q1"], a["x0.q1"][10:20])
 
 
+@pytest.mark.slow        # runs a study (20 s): with -m slow; the runs' start headings are checked against (29)-(30)
+                         # without running (tests/test_study_names.py)
 def test_theta0_sets_the_initial_heading_error():
     spec = StudySpec.from_mapping(small(vary={"plant.D_r": {"values": [0.0]}}))
     kw = run_inputs(spec, 0, spec.n)
