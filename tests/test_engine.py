@@ -114,6 +114,13 @@ def test_batch_equals_single_runs_bitwise_on_1_and_2_threads():
         assert np.array_equal(own.x, a.X[i])                # ... and the run of its own components
     r = a.run(3)
     assert r.ok and r.t.size == a.t.size and np.array_equal(r.q, a.X[3, :, :3])
+    # batches of SERIAL_RUNS (4) or fewer run one by one on the single-run kernel: bitwise the parallel batch
+    parts = [simulate_batch(loop, x0[j:j + 4], 10.0, args=A[j:j + 4], dt_out=0.1) for j in range(0, N, 4)]
+    assert np.array_equal(np.concatenate([p.X for p in parts]), a.X)
+    assert np.array_equal(np.concatenate([p.info for p in parts]), a.info)
+    whole, pieces = a.metrics(), [p.metrics() for p in parts]
+    for key, col in whole.items():
+        assert np.array_equal(np.concatenate([m[key] for m in pieces]), col, equal_nan=col.dtype.kind == "f"), key
 
 
 def test_batch_statuses_never_raise():

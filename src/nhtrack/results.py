@@ -500,8 +500,7 @@ class BatchResult:
         from .metrics import METRIC_COLUMNS
         t_transient, tol = _metric_args("BatchResult.metrics", t_transient, tol)
         OUT = np.empty((self.N, len(METRIC_COLUMNS)))
-        self.kernels.metrics_batch(self.X, self.CS, self.n_done, self.status, self.t, self.args,
-                                                     t_transient, tol, OUT)
+        self.kernels.metrics(self.X, self.CS, self.n_done, self.status, self.t, self.args, t_transient, tol, OUT)
         out = {name: OUT[:, j].copy() for j, name in enumerate(METRIC_COLUMNS)}
         out["converged"] = out["converged"] > 0.5
         out["visited_pi"] = out["visited_pi"] > 0.5

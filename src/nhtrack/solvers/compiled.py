@@ -29,7 +29,8 @@ from ..status import Status
 from .grid import check_grid, output_grid
 from .tableaux import TABLEAUX
 
-__all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "simulate_batch", "MAX_BATCH_BYTES"]
+__all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "simulate_batch", "MAX_BATCH_BYTES",
+           "SERIAL_RUNS"]
 
 #: default largest memory of a batch's stored samples (states and discrete states) [bytes]
 MAX_BATCH_BYTES = 4 * 2**30
@@ -109,14 +110,38 @@ def _grid(t_final, dt_out, t_eval) -> np.ndarray:
     return _cached_grid(real_number("t_final", t_final), real_number("dt_out", dt_out))
 
 
+#: a batch of at most this many runs runs them one after the other on the single-run kernel (the very machine
+#: code the parallel kernel calls, so bitwise the same): threads gain a few ms on so few runs, and compiling the
+#: parallel kernels costs 3-5 s per loop
+SERIAL_RUNS = 4
+
+
 @dataclass(frozen=True)
 class Kernels:
-    """The engine compiled for one loop and one method."""
+    """The engine compiled for one loop and one method (each compiled at its first call)."""
 
     integrate: Any
     integrate_batch: Any
     outputs: Any
     metrics_batch: Any
+    run_metrics: Any
+
+    def batch(self, Y0, A, grid, options, X, CS, INFO, NDONE) -> None:
+        """Every run of a batch: in parallel, or one after the other for :data:`SERIAL_RUNS` runs or fewer."""
+        steps = (options.rtol, options.atol, options.h_max, int(options.max_steps), options.bound)
+        if Y0.shape[0] > SERIAL_RUNS:
+            self.integrate_batch(Y0, A, grid, *steps, X, CS, INFO, NDONE)
+            return
+        for i in range(Y0.shape[0]):
+            NDONE[i] = self.integrate(Y0[i], A[i], grid, *steps, X[i], CS[i], INFO[i])
+
+    def metrics(self, X, CS, NDONE, STATUS, grid, A, t_transient, tol, OUT) -> None:
+        """Every run's metrics, in parallel or (as :meth:`batch`) one after the other."""
+        if X.shape[0] > SERIAL_RUNS:
+            self.metrics_batch(X, CS, NDONE, STATUS, grid, A, t_transient, tol, OUT)
+            return
+        for i in range(X.shape[0]):
+            self.run_metrics(X[i], CS[i], NDONE[i], STATUS[i], grid, A[i], t_transient, tol, OUT[i])
 
 
 def kernels(loop: ClosedLoop, method: str = "dp5") -> Kernels:
@@ -132,7 +157,8 @@ def kernels(loop: ClosedLoop, method: str = "dp5") -> Kernels:
         cache[method] = Kernels(jit(bind_used(engine.integrate, names)),
                                 jit(bind_used(engine.integrate_batch, names), parallel=True),
                                 jit(bind_used(engine.outputs, names)),
-                                jit(bind_used(engine.metrics_batch, names), parallel=True))
+                                jit(bind_used(engine.metrics_batch, names), parallel=True),
+                                jit(bind_used(engine.run_metrics, names)))
     return cache[method]
 
 
@@ -267,6 +293,5 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     CS = np.zeros((N, grid.size, loop.n_discrete))
     INFO = np.zeros((N, len(INFO_FIELDS)))
     NDONE = np.zeros(N, np.int64)
-    k.integrate_batch(Y0, A, grid, options.rtol, options.atol, options.h_max, int(options.max_steps),
-                      options.bound, X, CS, INFO, NDONE)
+    k.batch(Y0, A, grid, options, X, CS, INFO, NDONE)
     return BatchResult(grid, X, CS, INFO, NDONE, loop, A, options.method, k)

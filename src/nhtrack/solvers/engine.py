@@ -583,5 +583,7 @@ def metrics_batch(X, CS, NDONE, STATUS, grid, A, t_transient, tol, OUT):
 # IR inlining would wrap every inlined call in reference-count updates of those arrays).
 for _f in (dense_eval, store, initial_step, evaluate, all_finite, row_finite, rms_norm, locate_event):
     _f.inline = False
-# A batch calls the very machine code of a single run: each run is bitwise the single run.
+# A batch calls the very machine code of a single run: each run is bitwise the single run (and a small batch,
+# which calls them one after the other, the parallel batch).
 integrate.inline = False
+run_metrics.inline = False
