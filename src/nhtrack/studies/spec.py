@@ -401,6 +401,83 @@ def _plot_file(source: str, where: str, name: Any) -> None:
         raise _err(source, f"{where} file", f"must end in {', '.join(_PLOT_SUFFIXES)} (got {name!r})")
 
 
+def _study_section(source: str, st: dict[str, Any]) -> dict[str, Any]:
+    """The ``[study]`` table, checked, with its defaults filled in."""
+    _unknown(source, "[study]", st, tuple(_STUDY_KEYS))
+    for k, typ in _STUDY_KEYS.items():
+        if k in st:
+            if typ is str:
+                if not isinstance(st[k], str):
+                    raise _err(source, f"[study] {k}", f"must be a string (got {st[k]!r})")
+            else:
+                st[k] = _number(source, f"[study] {k}", st[k], typ, finite=False)
+    if "name" not in st or not st["name"].strip():
+        raise _err(source, "[study] name", "is required (it names the results)")
+    st.setdefault("design", "grid")
+    if st["design"] not in ("grid", "random"):
+        raise _err(source, "[study] design", f"must be \"grid\" or \"random\" (got {st['design']!r})")
+    if "t_final" not in st:
+        raise _err(source, "[study] t_final", "is required (the horizon of every run, in s)")
+    st.setdefault("dt_out", 0.05)
+    for k in ("t_final", "dt_out"):
+        if not (math.isfinite(st[k]) and st[k] > 0):
+            raise _err(source, f"[study] {k}", f"must be > 0 (got {st[k]})")
+    st.setdefault("t_transient", 0.5 * st["t_final"])
+    if not (0 <= st["t_transient"] <= st["t_final"]):
+        raise _err(source, "[study] t_transient", f"must be in [0, t_final] (got {st['t_transient']})")
+    st.setdefault("tol", 1e-2)
+    if not (math.isfinite(st["tol"]) and st["tol"] > 0):
+        raise _err(source, "[study] tol", f"must be a finite number > 0 (got {st['tol']})")
+    st.setdefault("seed", 0)
+    if not 0 <= st["seed"] < 2**63:
+        raise _err(source, "[study] seed", "must be a non-negative integer")
+    st.setdefault("chunk", 1000)
+    if st["chunk"] < 1:
+        raise _err(source, "[study] chunk", "must be >= 1")
+    _check_sizes(source, st["t_final"], st["dt_out"], st["chunk"])
+    st["limit_given"] = "max_runs" in st
+    st.setdefault("max_runs", MAX_RUNS)
+    if not 1 <= st["max_runs"] <= _INDEX_LIMIT:
+        raise _err(source, "[study] max_runs", f"must be an integer in [1, 2**63 - 1] (got {st['max_runs']})")
+    for k in ("seed", "chunk", "max_runs"):
+        st[k] = int(st[k])
+    return st
+
+
+def _model_section(source: str, table: dict[str, Any]) -> AUVParams:
+    """The ``[model]`` table: the controller's model, each bad field named."""
+    try:
+        return AUVParams.from_mapping(table, source=f"{source}: [model]")
+    except ConfigError:
+        raise
+    except NhtrackError as e:
+        k = _blame(e, "AUVParams", table)
+        raise _err(source, f"[model] {k}" if k else "[model]", str(e)) from None
+
+
+def _design_size(source: str, st: Mapping[str, Any], dims: tuple[Dimension, ...]) -> int:
+    """The number of runs: ``[study] n`` of a random design, the product of the sizes of a grid (exact Python
+    integers), within ``[study] max_runs``."""
+    limit = st["max_runs"]
+    which = " ([study] max_runs)" if st["limit_given"] else " (MAX_RUNS)"
+    if st["design"] == "random":
+        if "n" not in st or st["n"] < 1:
+            raise _err(source, "[study] n", "a random design needs n >= 1 (the number of runs)")
+        n = st["n"]
+        if n > limit:
+            raise _err(source, "[study] n", f"{n:,} runs is more than the limit of {limit:,}{which}; use a smaller "
+                                            "n, or raise the limit with [study] max_runs = N")
+        return int(n)
+    if "n" in st:
+        raise _err(source, "[study] n", "is for random designs; a grid has the product of its sizes")
+    n = math.prod(d.size for d in dims)                    # Python ints: exact, never overflows
+    if n > limit:
+        sizes = " x ".join(f"{d.key} ({d.size:,})" for d in dims)
+        raise _err(source, "[study]", f"the grid {sizes} has {n:,} runs, more than the limit of {limit:,}{which}; "
+                                      "use fewer points, or raise the limit with [study] max_runs = N")
+    return int(n)
+
+
 @dataclass(frozen=True)
 class StudySpec:
     """A validated study; build it with :meth:`from_toml` or :meth:`from_mapping`."""
@@ -451,54 +528,10 @@ class StudySpec:
             raise _err(source, "top level", f"must be a table of sections such as [study] (got {type(data).__name__})")
         _unknown(source, "top level", data, _SECTIONS)
         _load_plugins(source, data.get("plugins", []))
-        st = _table(source, data, "study")
-        _unknown(source, "[study]", st, tuple(_STUDY_KEYS))
-        for k, typ in _STUDY_KEYS.items():
-            if k in st:
-                if typ is str:
-                    if not isinstance(st[k], str):
-                        raise _err(source, f"[study] {k}", f"must be a string (got {st[k]!r})")
-                else:
-                    st[k] = _number(source, f"[study] {k}", st[k], typ, finite=False)
-        if "name" not in st or not st["name"].strip():
-            raise _err(source, "[study] name", "is required (it names the results)")
-        kind = st.get("design", "grid")
-        if kind not in ("grid", "random"):
-            raise _err(source, "[study] design", f"must be \"grid\" or \"random\" (got {kind!r})")
-        if "t_final" not in st:
-            raise _err(source, "[study] t_final", "is required (the horizon of every run, in s)")
-        t_final = st["t_final"]
-        dt_out = st.get("dt_out", 0.05)
-        for k, v in (("t_final", t_final), ("dt_out", dt_out)):
-            if not (math.isfinite(v) and v > 0):
-                raise _err(source, f"[study] {k}", f"must be > 0 (got {v})")
-        t_tr = st.get("t_transient", 0.5 * t_final)
-        if not (0 <= t_tr <= t_final):
-            raise _err(source, "[study] t_transient", f"must be in [0, t_final] (got {t_tr})")
-        tol = st.get("tol", 1e-2)
-        if not (math.isfinite(tol) and tol > 0):
-            raise _err(source, "[study] tol", f"must be a finite number > 0 (got {tol})")
-        seed = st.get("seed", 0)
-        if not 0 <= seed < 2**63:
-            raise _err(source, "[study] seed", "must be a non-negative integer")
-        chunk = st.get("chunk", 1000)
-        if chunk < 1:
-            raise _err(source, "[study] chunk", "must be >= 1")
-        _check_sizes(source, t_final, dt_out, chunk)
-        max_runs = st.get("max_runs", MAX_RUNS)
-        if not 1 <= max_runs <= _INDEX_LIMIT:
-            raise _err(source, "[study] max_runs", f"must be an integer in [1, 2**63 - 1] (got {max_runs})")
-
+        st = _study_section(source, _table(source, data, "study"))
         ref, plant, controller, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
         engine = cls._engine(source, _table(source, data, "engine"))
-        model_t = _table(source, data, "model")
-        try:
-            model = AUVParams.from_mapping(model_t, source=f"{source}: [model]")
-        except ConfigError:
-            raise
-        except NhtrackError as e:
-            k = _blame(e, "AUVParams", model_t)
-            raise _err(source, f"[model] {k}" if k else "[model]", str(e)) from None
+        model = _model_section(source, _table(source, data, "model"))
         ctl_options, takes_gains = _controller_options(source, data, controller, ref, model, plant)
         groups = _groups(PLANTS.create(plant, params=model),
                          create_controller(controller, plant, model, reference=ref, **ctl_options), ref)
@@ -507,25 +540,8 @@ class StudySpec:
             raise _err(source, f"[vary] key 'x0.{THETA0}'", f"controller {controller!r} on plant {plant!r} has no "
                        "heading reference (Controller.heading_reference); vary the heading itself, "
                        f"x0.{groups['x0'][_HEADING]}")
-        dims = tuple(_dimension(source, k, v, kind, groups) for k, v in vary.items())
-        if kind == "random":
-            if "n" not in st or st["n"] < 1:
-                raise _err(source, "[study] n", "a random design needs n >= 1 (the number of runs)")
-            n = st["n"]
-            if n > max_runs:
-                raise _err(source, "[study] n", f"{n:,} runs is more than the limit of {max_runs:,}"
-                           f"{' (MAX_RUNS)' if 'max_runs' not in st else ' ([study] max_runs)'}; use a smaller n, "
-                           "or raise the limit with [study] max_runs = N")
-        else:
-            if "n" in st:
-                raise _err(source, "[study] n", "is for random designs; a grid has the product of its sizes")
-            n = math.prod(d.size for d in dims)                    # Python ints: exact, never overflows
-            if n > max_runs:
-                sizes = " x ".join(f"{d.key} ({d.size:,})" for d in dims)
-                raise _err(source, "[study]", f"the grid {sizes} has {n:,} runs, more than the limit of "
-                           f"{max_runs:,}{' (MAX_RUNS)' if 'max_runs' not in st else ' ([study] max_runs)'}; "
-                           "use fewer points, or raise the limit with [study] max_runs = N")
-
+        dims = tuple(_dimension(source, k, v, st["design"], groups) for k, v in vary.items())
+        n = _design_size(source, st, dims)
         x0, gains, plant_base, options = cls._base(source, _table(source, data, "base"), groups)
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
@@ -537,13 +553,13 @@ class StudySpec:
             raise _err(source, "[vary] gains.*", f"the gains k1..k4 are the geometric law's; controller "
                                                  f"{controller!r} has its own (vary them as controller.<field>, "
                                                  "or set them in the [controller] table)")
-        spec = cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=kind, n=int(n),
-                   seed=int(seed), chunk=int(chunk), t_final=t_final, dt_out=dt_out, t_transient=t_tr, tol=tol,
-                   reference=ref, plant=plant, controller=controller, terminal_tol=tt, release=rel, engine=engine,
-                   model=model, x0=x0, x0_names=tuple(f for f in groups["x0"] if f != THETA0),
-                   gains=gains, plant_base=plant_base, options=options, dims=dims, plots=plots,
-                   description=st.get("description", ""), max_runs=int(max_runs), controller_options=ctl_options,
-                   reads_gains=takes_gains)
+        spec = cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=st["design"], n=n,
+                   seed=st["seed"], chunk=st["chunk"], t_final=st["t_final"], dt_out=st["dt_out"],
+                   t_transient=st["t_transient"], tol=st["tol"], reference=ref, plant=plant, controller=controller,
+                   terminal_tol=tt, release=rel, engine=engine, model=model, x0=x0,
+                   x0_names=tuple(f for f in groups["x0"] if f != THETA0), gains=gains, plant_base=plant_base,
+                   options=options, dims=dims, plots=plots, description=st.get("description", ""),
+                   max_runs=st["max_runs"], controller_options=ctl_options, reads_gains=takes_gains)
         spec._check_values(source)
         return spec
 
