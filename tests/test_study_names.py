@@ -114,3 +114,31 @@ def test_a_plant_value_that_makes_no_vehicle_is_refused_by_its_key():
     msg = one_line(e)
     assert "[vary] key 'plant_value.m'" in msg and "invalid plant" in msg and "m = -1" in msg
     assert math.isfinite(AUVParams().m)
+
+
+def test_theta0_and_the_heading_it_sets_are_not_varied_together():
+    with pytest.raises(ConfigError) as e:
+        study({"x0.theta0": {"values": [0.1]}, "x0.q3": {"values": [0.1]}})
+    assert "[vary] key 'x0.theta0': sets x0.q3 from the law's heading; vary one of x0.theta0 and x0.q3" in one_line(e)
+
+
+def test_a_robot_parameter_declared_positive_is_refused_at_zero_or_below(robot):
+    """The toolkit's symbols declared positive (the robot's mass, inertia, ...) refuse values <= 0, by key."""
+    scen = {"reference": "wave", "plant": "diffdrive", "controller": "pursuit"}
+    for vary in ({"plant_value.m": {"values": [3.0, -1.0]}}, {"plant_scale.J": {"values": [0.0]}}):
+        with pytest.raises(ConfigError) as e:
+            study(vary, scenario=scen)
+        key = next(iter(vary))
+        assert f"[vary] key '{key}'" in one_line(e) and "must be > 0, its symbol is declared positive" in str(e.value)
+
+
+def test_cli_refuses_auv_plant_params_for_a_robot_and_a_plugin_option_before_the_command(robot, tmp_path, capsys):
+    from nhtrack.app.cli import main
+    (tmp_path / "p.toml").write_text("m = 20.0\n")
+    rc = main(["simulate", "--controller", "pursuit", "--plant", "diffdrive", "--scenario", "wave", "--t-final", "1",
+               "--plant-params", str(tmp_path / "p.toml"), "--out", str(tmp_path / "x.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and not (tmp_path / "x.csv").exists(), err
+    assert "--plant-params: plant 'diffdrive' is not built from AUV parameters (its own: J, b, d_v, d_w, m, r)" in err
+    assert main(["--plugin", "mylaws", "list"]) == 2
+    assert "--plugin goes after the command: nhtrack COMMAND --plugin MODULE" in capsys.readouterr().err

@@ -39,6 +39,7 @@ from ..control.terminal import TERMINAL_POLICIES
 from ..errors import ConfigError, InvalidReferenceError, NhtrackError, OutputError, ParameterError
 from ..fileio import OutputSet, check_output_path, output_dir
 from ..loop.options import PlantOptions
+from ..protocols import plant_parameters
 from ..references.expression import ExpressionReference, differentiate
 from ..references.user import CallableReference
 from ..registry import CONTROLLERS, PLANTS, REFERENCES, create_controller
@@ -202,6 +203,9 @@ def _early_plugins(args: Sequence[str]) -> None:
             print(f"nhtrack: warning: {w.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if args and (args[0] == "--plugin" or args[0].startswith("--plugin=")):
+        raise _UsageError("--plugin goes after the command: nhtrack COMMAND --plugin MODULE ... "
+                          "(as in nhtrack list --plugin mylaws)")
     for i, arg in enumerate(args):
         if arg == "--":
             break
@@ -620,6 +624,16 @@ _DEFAULT_OPTIONS = ("nhtrack {command} runs each law with its default options; a
                     "nhtrack simulate")
 
 
+def _uses_params(a: argparse.Namespace, plant: object, params: AUVParams) -> None:
+    """``--plant-params`` (the true vehicle's AUV parameters) given for a plant that is not built from them
+    (a plugin's robot) is refused, not dropped silently."""
+    if a.plant_params is None or getattr(plant, "params", None) is params:
+        return
+    names = ", ".join(plant_parameters(plant)) or "none"
+    raise NhtrackError(f"--plant-params: plant {a.plant!r} is not built from AUV parameters (its own: {names}); "
+                       "leave the option out (a study varies them by name: plant_value.NAME)")
+
+
 def _params_without_table(value: Path | dict | None, option: str, why: str,
                           config: Path | None = None) -> AUVParams | None:
     """The AUVParams of a file (or a table of ``config``) that must not carry a [controller] table (``why`` says
@@ -703,6 +717,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
                                          a.config) or params
     ref, x0 = _reference(a)
     plant = PLANTS.create(a.plant, params=plant_params)
+    _uses_params(a, plant, plant_params)
     n = len(plant.q_names) + len(plant.v_names)              # a start is (q, v), whatever the plant integrates
     x0 = parse_floats(a.x0, n, "--x0") if a.x0 is not None else tuple(float(v) for v in (x0 or (0.0,) * n))
     given = _law_options(a)

@@ -540,6 +540,10 @@ class StudySpec:
             raise _err(source, f"[vary] key 'x0.{THETA0}'", f"controller {controller!r} on plant {plant!r} has no "
                        "heading reference (Controller.heading_reference); vary the heading itself, "
                        f"x0.{groups['x0'][_HEADING]}")
+        heading = f"x0.{groups['x0'][_HEADING]}" if THETA0 in groups["x0"] else None
+        if heading in vary and f"x0.{THETA0}" in vary:
+            raise _err(source, f"[vary] key 'x0.{THETA0}'", f"sets {heading} from the law's heading; vary one of "
+                       f"x0.{THETA0} and {heading}, not both")
         dims = tuple(_dimension(source, k, v, st["design"], groups) for k, v in vary.items())
         n = _design_size(source, st, dims)
         x0, gains, plant_base, options = cls._base(source, _table(source, data, "base"), groups)

@@ -143,6 +143,8 @@ class CompiledModel:
     v_names: tuple[str, ...] = ()
     u_names: tuple[str, ...] = ()
     n_alg: int = 0
+    #: the parameters whose symbols are declared ``positive=True`` (a mass, an inertia): values must be > 0
+    positive: tuple[str, ...] = ()
 
     def __getattr__(self, item: str) -> Any:   # G, kinematics, vdot, rhs, lam, feedback, ...
         mod = object.__getattribute__(self, "module")
@@ -177,6 +179,9 @@ def _param_vector(model: CompiledModel, params: Any) -> tuple[float, ...]:
             raise ParameterError(f"model {model.name!r} needs {len(model.param_names)} parameters "
                                  f"{list(model.param_names)} (got {len(vals)})")
     out = tuple(finite(model.name, n, v) for n, v in zip(model.param_names, vals))
+    for name, v in zip(model.param_names, out):
+        if name in model.positive and not v > 0:
+            raise ParameterError(f"{model.name}.{name} must be > 0, its symbol is declared positive (got {v})")
     return out or (0.0,)
 
 
@@ -228,7 +233,7 @@ def compile_model(red: ReducedModel, params: tuple[sp.Symbol, ...] | None = None
     mod = load_generated(_source(red, params, gamma), s.name)
     return CompiledModel(s.name, s.n, s.n - s.p, s.m, tuple(p.name for p in params), mod, Path(mod.__file__),
                          _fits_unicycle(red), tuple(q.name for q in s.q), tuple(v.name for v in red.v),
-                         tuple(u.name for u in s.u), s.p)
+                         tuple(u.name for u in s.u), s.p, tuple(p.name for p in params if p.is_positive))
 
 
 def _fits_unicycle(red: ReducedModel) -> bool:
