@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from nhtrack import AUVParams, CircleReference, ConstrainedPlant, Gains, GeometricController, ScipyIntegrator, simulate
-from nhtrack.analysis import StudySpec, run_study
-from nhtrack.analysis.spec import run_inputs
-from nhtrack.sim.fast import simulate_batch, warm_up
+from nhtrack import ScipyIntegrator, simulate, simulate_batch
+from nhtrack.registry import PLANTS
+from nhtrack.studies import StudySpec, run_study
+from nhtrack.studies.spec import design, run_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,14 +52,15 @@ def spec_for(n: int) -> StudySpec:
 
 
 def scipy_runs(spec: StudySpec, idx: np.ndarray) -> float:
-    kw = run_inputs(spec, 0, spec.n)
-    ctrl = GeometricController(Gains(), AUVParams())
+    """Runs ``idx`` of the study one after another on the SciPy path: each run's plant built from its
+    relative errors (``plant.*``), the study's controller and reference."""
+    loop = run_inputs(spec, 0, 1)["loop"]
     worst = 0.0
     for i in idx:
-        pp = kw["plant_params"][i]
-        plant = ConstrainedPlant(AUVParams())
-        object.__setattr__(plant, "p", tuple(pp.tolist()))            # the study's perturbed plant
-        r = simulate(plant, ctrl, CircleReference(), kw["x0"][i], spec.t_final, dt_out=spec.dt_out,
+        rel = {k.split(".", 1)[1]: float(v[0]) for k, v in design(spec, int(i), int(i) + 1).items()
+               if k.startswith("plant.")}
+        plant = PLANTS.create(spec.plant, params=spec.model.perturbed(rel))
+        r = simulate(plant, loop.controller, loop.reference, spec.x0, spec.t_final, dt_out=spec.dt_out,
                      integrator=ScipyIntegrator("DOP853", rtol=spec.engine.rtol, atol=spec.engine.atol))
         worst = max(worst, float(np.hypot(*r.e1[-1])))
     return worst
@@ -71,8 +72,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--scipy-sample", type=int, default=20)
     a = ap.parse_args()
-    warm_up()
     spec = spec_for(a.n)
+    run_study(spec_for(8), Path(tempfile.mkdtemp()) / "warm.parquet")     # compile outside the timing
     idx = np.linspace(0, spec.n - 1, a.scipy_sample).astype(int)
     t_scipy = median_time(lambda: scipy_runs(spec, idx), a.repeat) / idx.size
 

@@ -165,9 +165,9 @@ def test_simulate_on_a_full_disk_keeps_the_old_csv_and_its_sidecar(tmp_path):
 COMPARE_FILES = ("compare.md", "compare.csv", "compare_paths.png", "compare_error.png", "compare_thrust.png")
 
 
-# each case runs compare (15-25 s): a kill after the rename by default (ENOSPC keeps the old set in the
-# simulate, reproduce and study cases), the others with -m slow
-@pytest.mark.parametrize("fault, expect", [slow("stage-1:kill", "old"), ("rename-3:kill", "new"),
+# each case runs compare (15-25 s): with -m slow; by default a real Ctrl-C in compare's write phase keeps
+# its old set (below), and the simulate, reproduce and study sets are checked at every kind of fault
+@pytest.mark.parametrize("fault, expect", [slow("stage-1:kill", "old"), slow("rename-3:kill", "new"),
                                            slow("stage-2:interrupt", "old"), slow("stage-5:enospc", "old")])
 def test_compare_set_is_all_old_or_all_new(tmp_path, fault, expect):
     out = tmp_path / "cmp"

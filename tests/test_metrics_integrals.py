@@ -22,8 +22,10 @@ CASES = [
     ("circle", GeometricController(), CircleReference(), [0] * 5, 20.0, None),
     ("circle near pi", GeometricController(), CircleReference(), [0, 0, NEAR_PI, 0, 0], 20.0, None),
     ("circle saturated", GeometricController(), CircleReference(), [0] * 5, 20.0, PlantOptions(u_max=15.0)),
-    ("point hold", GeometricController(terminal=TerminalHold(tol=1e-3)), PointReference((5, -5)), [0] * 5, 40.0,
-     None),
+    # a loop of its own (15-20 s cold): with -m slow; the hold's runs are checked against SciPy by default
+    # (tests/test_engine.py), its metrics by the study tests
+    pytest.param("point hold", GeometricController(terminal=TerminalHold(tol=1e-3)), PointReference((5, -5)),
+                 [0] * 5, 40.0, None, marks=pytest.mark.slow, id="point hold"),
 ]
 
 
@@ -41,7 +43,8 @@ def test_the_new_columns_follow_the_old_ones():
                               "settling_time", "converged") + INTEGRALS
 
 
-@pytest.mark.parametrize("name, ctrl, ref, x0, t_final, po", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("name, ctrl, ref, x0, t_final, po", CASES,
+                         ids=[getattr(c, "id", None) or c[0] for c in CASES])
 def test_engine_metrics_equal_the_python_twin_on_the_engine_path(name, ctrl, ref, x0, t_final, po):
     """(a) The kernel's row and SimResult.metrics of the same engine run agree to <= 1e-12 relative."""
     res = simulate(ReducedPlant(), ctrl, ref, x0, t_final, dt_out=0.01, integrator=ENGINE, plant_options=po)

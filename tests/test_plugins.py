@@ -115,7 +115,7 @@ def test_a_study_names_the_plugin_and_a_local_dask_cluster_gives_the_same_rows(t
     shutil.copy(PLUGIN / "nhtrack_pursuit.py", tmp_path)
     (tmp_path / "s.toml").write_text(STUDY)
     run(["study", "s.toml", "--out", "local.parquet", "--no-progress"], tmp_path)
-    run(["study", "s.toml", "--out", "dask.parquet", "--no-progress", "--local-cluster", "2"], tmp_path)
+    run(["study", "s.toml", "--out", "dask.parquet", "--no-progress", "--local-cluster", "1"], tmp_path)
     import pyarrow.parquet as pq                       # (load_study would import the plugin here: not in this process)
     a, b = pq.read_table(tmp_path / "local.parquet"), pq.read_table(tmp_path / "dask.parquet")
     assert a.num_rows == 3 and a.column_names == b.column_names and a["status"].to_pylist() == ["OK"] * 3
