@@ -122,7 +122,8 @@ class Registry(Mapping[str, Entry]):
 
     def takes(self, name: str, keyword: str) -> bool:
         """Whether the factory of ``name`` names ``keyword`` (or takes ``**kwargs``)."""
-        return _takes(self.entry(name).factory, keyword)
+        names = self.keywords(name)
+        return names is None or keyword in names
 
     def keywords(self, name: str) -> tuple[str, ...] | None:
         """The keywords the factory of ``name`` names (None: any, it takes ``**kwargs``)."""
@@ -173,12 +174,6 @@ def _parameters(factory: Callable[..., Any]) -> Mapping[str, inspect.Parameter] 
     except TypeError:                              # an unhashable callable: read each time
         pass
     return params
-
-
-def _takes(factory: Callable[..., Any], keyword: str) -> bool:
-    params = _parameters(factory)
-    return params is None or keyword in params or any(p.kind is inspect.Parameter.VAR_KEYWORD
-                                                      for p in params.values())
 
 
 def _accepted(what: str, factory: Callable[..., Any], kwargs: dict[str, Any], offered: frozenset[str]) -> dict[str, Any]:

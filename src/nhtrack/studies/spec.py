@@ -546,11 +546,12 @@ class StudySpec:
                        f"x0.{THETA0} and {heading}, not both")
         dims = tuple(_dimension(source, k, v, st["design"], groups) for k, v in vary.items())
         n = _design_size(source, st, dims)
-        x0, gains, plant_base, options = cls._base(source, _table(source, data, "base"), groups)
+        base = _table(source, data, "base")
+        x0, gains, plant_base, options = cls._base(source, base, groups)
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
             raise _err(source, "[scenario] terminal_tol", "needs a point reference")
-        if "gains" in _table(source, data, "base") and not takes_gains:
+        if "gains" in base and not takes_gains:
             raise _err(source, "[base] gains", f"controller {controller!r} does not take the gains k1..k4; set "
                                                "its own in the [controller] table")
         if any(d.group == "gains" for d in dims) and not takes_gains:
@@ -916,12 +917,7 @@ def loop_of(spec: StudySpec):
     noise = o.has_noise or any(reaches(f, lambda v: v > 0) for f in ("noise_q", "noise_theta", "noise_v", "noise_r"))
     limits = (o.u_max < math.inf or o.delta_max < math.pi or reaches("u_max", lambda v: v < math.inf)
               or reaches("delta_max", lambda v: v < math.pi))
-    return compose(plant, _controller_of(spec, spec.gains), spec.reference, o, lag=lag, noise=noise, limits=limits)
-
-
-def _controller_of(spec: StudySpec, gains: tuple[float, ...]):
-    """The study's controller with the gains k1..k4 ``gains`` (ignored by a law that does not take them)."""
-    return _controllers(spec)(gains)
+    return compose(plant, _controllers(spec)(spec.gains), spec.reference, o, lag=lag, noise=noise, limits=limits)
 
 
 def _controllers(spec: StudySpec):
