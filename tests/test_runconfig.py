@@ -27,6 +27,8 @@ VARIANTS = {
                                       "--integrator", "engine", "--t-final", "8"],
     "robust_controller_table": ["--scenario", "circle", "--controller", "robust", "--params", "{dir}/robust.toml",
                                 "--x0", "1,-1,0.5,0,0", "--t-final", "6"],
+    "formula_current_dae": ["--scenario", "circle", "--plant", "dae", "--current-expr", "0.1*sin(w*t); -0.05",
+                            "--current-param", "w=0.5", "--t-final", "3"],
 }
 
 
@@ -72,7 +74,8 @@ def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, varian
         from nhtrack.app.runconfig import ANIMATION, CONFIG_FREE, _actions
         from nhtrack.app.cli import build_parser
         sub = build_parser()._subparsers._group_actions[0].choices["simulate"]      # noqa: SLF001
-        other_sources = {"scenario", "reference", "differentiate", "terminal_tol", "plugins"}
+        other_sources = {"scenario", "reference", "differentiate", "terminal_tol", "plugins", "current_expr",
+                         "current_param"}
         assert set(saved) - {"provenance"} == set(_actions(sub)) - set(CONFIG_FREE) - other_sources - set(ANIMATION)
         assert saved["dt_out"] == 0.02 and saved["noise_dt"] == 0.02 and saved["delta_max"] == 1.4
     assert "params" in saved and saved["params"]["l"] == nhtrack.AUVParams().l      # the parameters inline

@@ -30,7 +30,7 @@ import numpy as np
 from .errors import ParameterError
 
 __all__ = ["Plant", "DAEPlant", "Controller", "StartsFromMeasurement", "Reference", "TerminalPolicy", "VehicleModel",
-           "Integrator", "check", "reference_values", "plant_parameters", "plant_params_with", "no_signals", "own_inputs"]
+           "Current", "Integrator", "check", "reference_values", "plant_parameters", "plant_params_with", "no_signals", "own_inputs"]
 
 
 def no_signals(diag, u, p):
@@ -285,6 +285,32 @@ class Reference(Protocol):
 
 
 @runtime_checkable
+class Current(Protocol):
+    """An ocean current ``c(t, x, y)`` in the inertial frame (:mod:`nhtrack.loop.currents`).
+
+    Rules for an implementer:
+
+    1. ``hot_eval(t, x, y, p) -> (cx, cy)`` [m/s], a hot function of
+       ``p = hot_params()`` at time ``t`` and inertial position ``(x, y)``
+       (the plant's first two states).
+    2. It is irrotational in the plants' sense: it adds to the position's
+       rate, and the plant's velocity states stay relative to the water.
+    3. It is smooth in ``t``, ``x`` and ``y`` (continuous first derivatives):
+       the adaptive steppers and the laws' observers assume it.
+    4. ``compilable = False`` for Python code that numba cannot compile (the
+       SciPy path only).
+    5. Objects that compare equal give the same current (loops are cached by
+       their options).
+    """
+
+    name: str
+    hot_eval: Callable[..., tuple]
+    compilable: ClassVar[bool] = True
+
+    def hot_params(self) -> Any: ...
+
+
+@runtime_checkable
 class Integrator(Protocol):
     """A path that runs a composed loop: SciPy, the compiled engine, IDAS.
 
@@ -334,7 +360,7 @@ def _members(proto: type) -> list[str]:
 #: members whose default the loop reads itself (``getattr``): a class need not have them
 _OPTIONAL = frozenset({"singular_at_target", "holds_target", "heading_cosine", "heading_reference"})
 _MEMBERS = {proto: _members(proto) for proto in (Plant, TerminalPolicy, VehicleModel, Controller, Reference,
-                                                  Integrator)}
+                                                  Current, Integrator)}
 _MEMBERS[DAEPlant] = list(dict.fromkeys(_MEMBERS[Plant] + _members(DAEPlant)))
 
 

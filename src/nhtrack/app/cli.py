@@ -38,6 +38,7 @@ from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
 from ..errors import ConfigError, InvalidReferenceError, NhtrackError, OutputError, ParameterError
 from ..fileio import OutputSet, check_output_path, output_dir
+from ..loop.currents import ExpressionCurrent
 from ..loop.options import PlantOptions
 from ..protocols import plant_parameters
 from ..references.expression import ExpressionReference, differentiate
@@ -164,7 +165,7 @@ def _assignment(text: str) -> tuple[str, float]:
     return name.strip(), x
 
 
-_assignment.__name__ = "--reference-param"
+_assignment.__name__ = "NAME=VALUE"
 
 #: the paper's gains as ``--gains`` writes them (what a sidecar records when the option is not given)
 DEFAULT_GAINS_TEXT = "1,5,25,10"
@@ -297,7 +298,12 @@ def _add_simulate(sub) -> None:
     po.add_argument("--delta-max", type=_number("--delta-max"), default=None, metavar="RAD",
                     help="thruster deflection limit [rad], at most pi")
     po.add_argument("--tau", type=_number("--tau"), default=None, metavar="S", help="actuator lag [s]")
-    po.add_argument("--current", default=None, metavar="cx,cy", help="ocean current [m/s]")
+    po.add_argument("--current", default=None, metavar="cx,cy", help="constant ocean current [m/s]")
+    po.add_argument("--current-expr", default=None, metavar="'CX(t); CY(t)'",
+                    help="an ocean current that varies in time [m/s]: two formulas in t and the --current-param "
+                         "names, with the parser of --reference-expr; every path, --plant dae too")
+    po.add_argument("--current-param", action="append", type=_assignment, default=None, metavar="NAME=VALUE",
+                    help="a parameter of --current-expr, e.g. w=0.1 (repeat for more)")
     po.add_argument("--noise", default=None, metavar="q,theta,v,r",
                     help="measurement-noise std of position [m], heading [rad], body speeds [m/s], yaw rate "
                          "[rad/s]")
@@ -448,13 +454,25 @@ def _add_list(sub) -> None:
                                      f"entry points {plugins.GROUP!r})."))
 
 
-def _reference_params(items: list[tuple[str, float]] | None) -> dict[str, float]:
+def _reference_params(items: list[tuple[str, float]] | None, option: str = "--reference-param") -> dict[str, float]:
     out: dict[str, float] = {}
     for name, value in items or ():
         if name in out:
-            raise NhtrackError(f"--reference-param {name} is given twice; give each parameter once")
+            raise NhtrackError(f"{option} {name} is given twice; give each parameter once")
         out[name] = value
     return out
+
+
+def _current(a: argparse.Namespace) -> "tuple[float, float] | ExpressionCurrent | None":
+    """``--current cx,cy`` (a pair), ``--current-expr`` with its ``--current-param`` (an ExpressionCurrent), or None."""
+    if a.current_param and a.current_expr is None:
+        raise NhtrackError("--current-param names a parameter of --current-expr: give --current-expr too")
+    if a.current is not None and a.current_expr is not None:
+        raise NhtrackError("--current and --current-expr both give the current: give one (a constant cx,cy or "
+                           "two formulas)")
+    if a.current_expr is not None:
+        return ExpressionCurrent.parse(a.current_expr, _reference_params(a.current_param, "--current-param"))
+    return None if a.current is None else parse_floats(a.current, 2, "--current")
 
 
 def _horizon(a: argparse.Namespace) -> float:
@@ -541,8 +559,9 @@ def _plant_options(a: argparse.Namespace) -> PlantOptions | None:
         kw["delta_max"] = a.delta_max
     if a.tau is not None:
         kw["tau"] = a.tau
-    if a.current is not None:
-        kw["current"] = parse_floats(a.current, 2, "--current")
+    current = _current(a)
+    if current is not None:
+        kw["current"] = current
     if a.noise is not None:
         kw.update(zip(("noise_q", "noise_theta", "noise_v", "noise_r"), parse_floats(a.noise, 4, "--noise")))
         kw.update(noise_dt=0.01 if a.noise_dt is None else a.noise_dt, seed=0 if a.seed is None else a.seed)
@@ -723,8 +742,9 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     given = _law_options(a)
     ctrl = create_controller(a.controller, a.plant, params, reference=ref, **given, **options_table)
     options = _plant_options(a)
-    if options is not None and plant.is_dae:
-        raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae")
+    if options is not None and plant.is_dae and options.replace(current=(0.0, 0.0)) != PlantOptions():
+        raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae (a "
+                           "current it takes)")
     integrator = _integrator_name(a, plant.is_dae)
     resolved = {"x0": list(x0), "t_final": t_final, "integrator": integrator,
                 "gains": (a.gains or DEFAULT_GAINS_TEXT) if "gains" in given else None,

@@ -16,6 +16,8 @@ what the option takes, typed as TOML::
     plant = "constrained"
     integrator = "engine"
     u_max = 40.0
+    current_expr = ["0.1*sin(w*t)", "0.05"]         # or current = [0.2, 0.0]
+    current_param = { w = 0.1 }
     out = "run.csv"
     [params]                 # the AUV parameters inline (fields of AUVParams, and a [params.controller]
     D_r = -1.8               # table), or params = "auv.toml"
@@ -121,7 +123,7 @@ def _value(action: argparse.Action, key: str, value: Any, source: str, base: Pat
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: must be true or false (got {value!r})")
         return value
-    if action.dest == "reference_param":
+    if action.dest in ("reference_param", "current_param"):
         if isinstance(value, Mapping):
             value = [f"{k}={_text(v, f'{where}.{k}')}" for k, v in value.items()]
         if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
@@ -131,9 +133,10 @@ def _value(action: argparse.Action, key: str, value: Any, source: str, base: Pat
         if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
             raise ConfigError(f'{where}: must be a list of module names such as ["mylaws"] (got {value!r})')
         return list(value)
-    if action.dest == "reference_expr" and isinstance(value, list):
+    if action.dest in ("reference_expr", "current_expr") and isinstance(value, list):
         if not (len(value) == 2 and all(isinstance(v, str) for v in value)):
-            raise ConfigError(f'{where}: must be two formulas ["X(t)", "Y(t)"] (got {value!r})')
+            axes = '"X(t)", "Y(t)"' if action.dest == "reference_expr" else '"CX(t)", "CY(t)"'
+            raise ConfigError(f'{where}: must be two formulas [{axes}] (got {value!r})')
         value = "; ".join(value)
     if action.dest in _PATHS and not isinstance(value, str):
         tables = " or a table of its fields" if action.dest in _TABLES else ""
@@ -208,7 +211,7 @@ def effective_config(parser: argparse.ArgumentParser, a: argparse.Namespace, res
             continue
         if dest in _LISTS and isinstance(value, str):
             value = list(parse_floats(value, _LISTS[dest], f"--{dest.replace('_', '-')}"))
-        if dest == "reference_param":
+        if dest in ("reference_param", "current_param"):
             value = dict(value)
         out[dest] = _file_value(value, base)
     return out

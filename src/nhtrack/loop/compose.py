@@ -166,6 +166,7 @@ class ClosedLoop:
                      controller_signals=c.hot_signals,
                      terminal_guard=terminal.hot_guard, terminal_jump=terminal.hot_jump,
                      sense=_sense(p, noise), actuate=_actuate(p, lag, limits),
+                     current_eval=self.options.current_field.hot_eval,
                      RESOLVES=bool(getattr(c, "singular_at_target", False) and r.is_constant
                                    and not getattr(terminal, "holds_target", False)))
         object.__setattr__(self, "_names", names)
@@ -248,7 +249,9 @@ class ClosedLoop:
     def rebound(self, backend: str) -> dict[str, Any]:
         """The components' hot functions rebound to ``backend`` (the DAE path builds CasADi expressions)."""
         keys = ("plant_measure", "reference_eval", "controller_law", "controller_initial")
-        return {k: rebind(self._names[k], backend) for k in keys}
+        out = {k: rebind(self._names[k], backend) for k in keys}
+        out["loop_current"] = rebind(bind_used(hot.loop_current, self._names), backend)
+        return out
 
     @property
     def digest(self) -> str:
@@ -270,11 +273,12 @@ class ClosedLoop:
         parts = {"plant": (plant or self.plant).hot_params(),
                  "controller": (controller or self.controller).hot_params(),
                  "reference": (reference or self.reference).hot_params(),
-                 "options": (options or self.options).hot()}
+                 "options": (options or self.options).hot(),
+                 "current": (options or self.options).current_field.hot_params()}
         Args = compound("LoopArgs", {k: type(v) for k, v in parts.items()})
         if "args" in self.__dict__ and Args is not self.Args:
-            raise ParameterError("a batch row must have the same kind of plant, controller and reference as the "
-                                 "loop (only their parameters may change)")
+            raise ParameterError("a batch row must have the same kind of plant, controller, reference and current "
+                                 "as the loop (only their parameters may change)")
         if options is not None:
             for flag, on, built in (("lag", options.tau > 0, self.lag), ("noise", options.has_noise, self.noise),
                                     ("limits", _has_limits(options), self.limits)):
@@ -325,6 +329,11 @@ class ClosedLoop:
                                  "callable cannot be compiled; give a closed-form family, formulas (ExpressionReference, "
                                  "--reference-expr; or nhtrack.differentiate(func), --differentiate, for a callable "
                                  "that gives y), a SplineReference or a NumbaReference, or use the SciPy path")
+        current = self.options.current_field
+        if not getattr(current, "compilable", True):
+            raise ParameterError(f"the compiled engine cannot run current {current.name!r}: it calls Python code "
+                                 "numba cannot compile; give it as formulas (ExpressionCurrent, --current-expr) or a "
+                                 "FunctionCurrent of plain math, or use the SciPy path")
         return dict(NY=self.n_state, NCS=self.n_discrete, NOUT=len(self.output_names), NU=self.sizes["NU"],
                     COS_THETA=self._cos_theta(), loop_unpack=self.Args.unpack, loop_rhs=self._loop_rhs,
                     loop_guard=self._loop_guard, loop_jump=self._loop_jump, loop_outputs=self._loop_outputs,

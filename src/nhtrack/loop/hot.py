@@ -18,6 +18,7 @@ name                                        the component's hot function
 ``terminal_jump(t, m, r, cs, p)``           the discrete state after the event
 ``sense(t, m, p)``                          the measurement with the sensors' noise
 ``actuate(u, xa, p)``                       ``(applied u, xa')``: limits and lag
+``current_eval(t, x, y, p)``                the varying current ``(cx, cy)`` at ``(x, y)`` [m/s]
 =========================================  =============================================================
 
 and ``RESOLVES``, whether the loop's law has no value at its target (a constant reference, a law singular
@@ -28,7 +29,7 @@ and the sizes ``NP``, ``NC``, ``NA`` (plant, controller and actuator states;
 ``NM`` the measurement's;
 the loop state is ``y = (plant, controller, actuator)``), ``NU``, ``NPO``,
 ``ND``, ``NS`` and ``NOUT``. The loop's arguments ``a`` carry ``a.plant``,
-``a.controller``, ``a.reference`` and ``a.options``.
+``a.controller``, ``a.reference``, ``a.options`` and ``a.current`` (the varying current's).
 
 The same bound functions are the SciPy path's right-hand side, the CasADi
 expressions of the DAE path (through :func:`nhtrack.backend.rebind`) and,
@@ -56,6 +57,7 @@ actuate: Any = Slot("actuate")
 controller_initial: Any = Slot("controller_initial")
 controller_law: Any = Slot("controller_law")
 controller_signals: Any = Slot("controller_signals")
+current_eval: Any = Slot("current_eval")
 plant_measure: Any = Slot("plant_measure")
 plant_outputs: Any = Slot("plant_outputs")
 plant_rhs: Any = Slot("plant_rhs")
@@ -65,7 +67,7 @@ terminal_guard: Any = Slot("terminal_guard")
 terminal_jump: Any = Slot("terminal_jump")
 
 
-__all__ = ["loop_rhs", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
+__all__ = ["loop_rhs", "loop_current", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
            "loop_thrust_limit", "loop_resolved", "EPS", "RESOLUTION_CAP", "RESOLUTION_CAP_M", "SETTLE_RATE"]
 
 #: the spacing of doubles at 1.0
@@ -87,8 +89,15 @@ def loop_rhs(t, y, cs, a):
     u, dxc, _diag = controller_law(t, m, r, controller_states(y), cs, a.controller)
     ua, dxa = actuate(u, actuator_states(y), a.options)
     dx = plant_rhs(t, y, ua, a.plant)
-    # a current moves the inertial position
-    return (dx[0] + a.options.current_x, dx[1] + a.options.current_y) + dx[2:] + dxc + dxa
+    cx, cy = loop_current(t, y, a)                       # a current moves the inertial position
+    return (dx[0] + cx, dx[1] + cy) + dx[2:] + dxc + dxa
+
+
+def loop_current(t, y, a):
+    """The current at the vehicle: the options' constant plus the varying current at the true position
+    (the plant's first two states)."""
+    cx, cy = current_eval(t, y[0], y[1], a.current)
+    return a.options.current_x + cx, a.options.current_y + cy
 
 
 def controller_states(y):

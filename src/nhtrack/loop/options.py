@@ -9,8 +9,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
+from ..protocols import Current, check
 from ..structs import struct
 from ..validate import finite
+from .currents import NO_CURRENT
 
 __all__ = ["PlantOptions", "OptionsHot", "MAX_SEED"]
 
@@ -35,9 +37,13 @@ class PlantOptions:
     tau : float
         Time constant [s] of a first-order actuator lag on the applied ``ubar``
         (``ubar_a' = (sat(ubar) - ubar_a) / tau``, starting at rest); 0 for none.
-    current : (float, float)
-        Constant, irrotational ocean current in the inertial frame [m/s]. The
-        plant's velocity states are then relative to the water.
+    current : (float, float) or Current
+        Irrotational ocean current in the inertial frame [m/s]: a constant
+        ``(cx, cy)``, or a current that varies in time and space
+        (:class:`~nhtrack.loop.currents.ExpressionCurrent`,
+        :class:`~nhtrack.loop.currents.FunctionCurrent`, or any
+        :class:`nhtrack.protocols.Current`). The plant's velocity states are
+        then relative to the water.
     noise_q, noise_theta, noise_v, noise_r : float
         Standard deviations of the measurement noise on the position [m], the
         heading [rad], the body speeds ``eta1, eta2`` [m/s] and the yaw rate
@@ -92,17 +98,22 @@ class PlantOptions:
         if ndt <= 0:
             raise ParameterError(f"{c}.noise_dt must be > 0 (got {ndt}); pass the noise knot spacing in s")
         object.__setattr__(self, "noise_dt", ndt)
-        try:
-            cur = tuple(finite(c, "current", x) for x in self.current)
-        except (TypeError, ParameterError):
-            cur = ()
-        if len(cur) != 2:
-            raise ParameterError(f"{c}.current must be two finite numbers (got {self.current!r}); pass (cx, cy)")
-        object.__setattr__(self, "current", cur)
+        object.__setattr__(self, "current", _current(self.current))
         s = self.seed
         if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not (0 <= int(s) <= MAX_SEED):
             raise ParameterError(f"{c}.seed must be an integer in [0, 2**53) (got {s!r})")
         object.__setattr__(self, "seed", int(s))
+
+    @property
+    def current_field(self) -> Any:
+        """The varying current (:class:`nhtrack.protocols.Current`): the one given, or still water when the
+        current is a constant (which :meth:`hot` carries as ``current_x``, ``current_y``)."""
+        return NO_CURRENT if isinstance(self.current, tuple) else self.current
+
+    @property
+    def constant_current(self) -> tuple[float, float]:
+        """The constant part of the current [m/s]: ``current`` if it is a pair, else (0, 0)."""
+        return self.current if isinstance(self.current, tuple) else (0.0, 0.0)
 
     @property
     def has_noise(self) -> bool:
@@ -110,10 +121,26 @@ class PlantOptions:
 
     def hot(self) -> OptionsHot:
         """The options as the loop reads them (:data:`OptionsHot`)."""
-        return OptionsHot(self.u_max, self.delta_max, self.tau, self.current[0], self.current[1], self.noise_q,
+        cx, cy = self.constant_current
+        return OptionsHot(self.u_max, self.delta_max, self.tau, cx, cy, self.noise_q,
                           self.noise_theta, self.noise_v, self.noise_r, self.noise_dt, float(self.seed))
 
     def replace(self, **changes: Any) -> PlantOptions:
         return dataclasses.replace(self, **changes)
+
+
+def _current(value: Any) -> Any:
+    """A current as the options keep it: a pair of finite floats, or an object of the Current protocol."""
+    if hasattr(value, "hot_eval") or hasattr(value, "hot_params"):
+        check(value, Current, "PlantOptions.current")
+        return value
+    try:
+        cur = tuple(finite("PlantOptions", "current", x) for x in value)
+    except (TypeError, ParameterError):
+        cur = ()
+    if len(cur) != 2:
+        raise ParameterError(f"PlantOptions.current must be two finite numbers (cx, cy) or a current object "
+                             f"(ExpressionCurrent, FunctionCurrent; got {value!r})")
+    return cur
 
 

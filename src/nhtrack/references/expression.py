@@ -91,15 +91,16 @@ def _what(node: ast.AST) -> str:
 class _Formula:
     """SymPy from a Python syntax tree, node by node; anything not listed is refused."""
 
-    def __init__(self, where: str, symbols: Mapping[str, Any]) -> None:
+    def __init__(self, where: str, symbols: Mapping[str, Any], kind: str = "reference",
+                 flag: str = "--reference-param") -> None:
         import sympy as sp
-        self.sp, self.where, self.symbols = sp, where, symbols
+        self.sp, self.where, self.symbols, self.kind, self.flag = sp, where, symbols, kind, flag
         self.nesting = 0
         self.binary = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
                        ast.Div: lambda a, b: a / b}
 
     def fail(self, what: str) -> ParameterError:
-        return ParameterError(f"reference expression {self.where}: {what}")
+        return ParameterError(f"{self.kind} expression {self.where}: {what}")
 
     def __call__(self, node: ast.AST) -> Any:
         sp = self.sp
@@ -139,7 +140,7 @@ class _Formula:
             raise self.fail(f"{ident} is a function: call it, {ident}(...)")
         params = [k for k in self.symbols if k != "t"]
         raise self.fail(f"unknown name {ident!r}; {_known(params)}; give a parameter {ident} with "
-                        f"--reference-param {ident}=VALUE (params={{{ident!r}: ...}})")
+                        f"{self.flag} {ident}=VALUE (params={{{ident!r}: ...}})")
 
     def call(self, node: ast.Call) -> Any:
         fname = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)
@@ -172,12 +173,14 @@ class _Formula:
         return base ** exponent
 
 
-def parse_formula(text: str, params: Mapping[str, Any] | tuple[str, ...] = (), where: str = "") -> Any:
+def parse_formula(text: str, params: Mapping[str, Any] | tuple[str, ...] = (), where: str = "", *,
+                  kind: str = "reference", flag: str = "--reference-param") -> Any:
     """The SymPy expression of ``text``, a formula in ``t`` and the names ``params``, without ``eval``.
 
     ``^`` is read as a power, like ``**``. Anything else than numbers, ``t``,
     the parameters, :data:`CONSTANTS`, ``+ - * / **`` and calls of
-    :data:`FUNCTIONS` is refused with a one-line :class:`~nhtrack.errors.ParameterError`.
+    :data:`FUNCTIONS` is refused with a one-line :class:`~nhtrack.errors.ParameterError`, which names the
+    formula's ``kind`` (a reference's, a current's) and the option ``flag`` that gives a parameter.
 
     >>> parse_formula("a*t^2 + sin(pi*t)", ["a"])
     a*t**2 + sin(pi*t)
@@ -189,35 +192,37 @@ def parse_formula(text: str, params: Mapping[str, Any] | tuple[str, ...] = (), w
     import sympy as sp
     where = where or (_brief(text) if isinstance(text, str) else "")
     if not isinstance(text, str):
-        raise ParameterError(f"reference expression {where}: must be a string (got {type(text).__name__})")
+        raise ParameterError(f"{kind} expression {where}: must be a string (got {type(text).__name__})")
     if not text.strip():
-        raise ParameterError(f"reference expression {where}: is empty; write a formula in t such as '4*sin(t/2)'")
+        raise ParameterError(f"{kind} expression {where}: is empty; write a formula in t such as '4*sin(t/2)'")
     if len(text) > MAX_LENGTH:
-        raise ParameterError(f"reference expression {where}: is {len(text)} characters long, more than "
+        raise ParameterError(f"{kind} expression {where}: is {len(text)} characters long, more than "
                              f"{MAX_LENGTH}")
     try:
         tree = ast.parse(text.strip().replace("^", "**"), mode="eval")      # ^ is a power, as in SymPy
     except SyntaxError as exc:
-        raise ParameterError(f"reference expression {where}: does not parse ({exc.msg} at column "
+        raise ParameterError(f"{kind} expression {where}: does not parse ({exc.msg} at column "
                              f"{exc.offset}); write a formula such as '4*sin(t/2)'") from None
     symbols = {"t": sp.Symbol("t", real=True), **{k: sp.Symbol(k, real=True) for k in params}}
     try:
-        out = _Formula(where, symbols)(tree)
+        out = _Formula(where, symbols, kind, flag)(tree)
     except RecursionError:
-        raise ParameterError(f"reference expression {where}: is nested too deeply") from None
+        raise ParameterError(f"{kind} expression {where}: is nested too deeply") from None
     if out.has(sp.zoo, sp.oo, -sp.oo, sp.nan, sp.I) or any(not math.isfinite(float(f)) for f in out.atoms(sp.Float)):
-        raise ParameterError(f"reference expression {where}: is not a finite real formula ({out})")
+        raise ParameterError(f"{kind} expression {where}: is not a finite real formula ({out})")
     return out
 
 
-def _check_names(params: Mapping[str, Any]) -> dict[str, float]:
+def check_parameter_names(params: Mapping[str, Any], kind: str = "reference",
+                          owner: str = "ExpressionReference") -> dict[str, float]:
+    """A formula's parameters, checked (names free of t, the functions and constants; finite values), sorted."""
     out = {}
     for k, v in params.items():
         if not (isinstance(k, str) and k.isidentifier() and not keyword.iskeyword(k) and not k.startswith("_")):
-            raise ParameterError(f"reference parameter {k!r} must be a name such as 'a' or 'omega'")
+            raise ParameterError(f"{kind} parameter {k!r} must be a name such as 'a' or 'omega'")
         if k == "t" or k in FUNCTIONS or k in CONSTANTS:
-            raise ParameterError(f"reference parameter {k!r} is taken (t, a function or a constant); rename it")
-        out[k] = finite("ExpressionReference.params", k, v)
+            raise ParameterError(f"{kind} parameter {k!r} is taken (t, a function or a constant); rename it")
+        out[k] = finite(f"{owner}.params", k, v)
     return dict(sorted(out.items()))
 
 
@@ -244,7 +249,7 @@ class ExpressionReference(Reference):
         import sympy as sp
         if params is not None and not isinstance(params, Mapping):
             raise ParameterError(f"reference params must be a mapping of names to numbers (got {type(params).__name__})")
-        values = _check_names(dict(params or {}))
+        values = check_parameter_names(dict(params or {}))
         exprs = tuple(parse_formula(text, values, f"{axis} = {_brief(text)}" if isinstance(text, str) else axis)
                       for axis, text in zip(_AXES, (x, y)))
         t = sp.Symbol("t", real=True)
@@ -338,7 +343,7 @@ class ExpressionReference(Reference):
                                  f"{', '.join(self.params) or 'none'}")
         import sympy as sp
         out = copy.copy(self)
-        out.params = _check_names({**self.params, **values})
+        out.params = check_parameter_names({**self.params, **values})
         out._hot = type(self._hot)(**out.params) if out.params else self._hot
         out._check_at_zero(sp.Symbol("t", real=True))
         return out

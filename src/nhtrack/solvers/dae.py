@@ -95,6 +95,8 @@ class _Builder:
             u, dxc, _diag = fns["controller_law"](self.t, m, r, xs[s["NP"]:s["NP"] + s["NC"]], (mode, *ca.vertsplit(self.cs_rest)),
                                                   a.controller)
             ode, alg = plant.casadi_dae(ca, xs[:s["NP"]], self.z, u, a.plant)
+            cx, cy = fns["loop_current"](self.t, xs, a)              # a current moves the inertial position
+            ode = [ode[0] + cx, ode[1] + cy, *ode[2:]]
             self.dae[mode] = {"x": self.x, "z": self.z, "p": self.cs_rest, "t": self.t,
                               "ode": ca.vertcat(*ode, *dxc), "alg": alg}
         self.opts = integ.options()
@@ -119,8 +121,9 @@ def run_dae(loop, x0, grid: np.ndarray, integ: IdasIntegrator | None = None, *, 
     """Closed loop on a DAE plant (see :func:`nhtrack.simulate`, which calls this)."""
     from .scipy_ivp import _Run, _start_failure
     integ = integ or IdasIntegrator()
-    if loop.options != PlantOptions():
-        raise ParameterError("plant options (limits, lag, noise, current) need an ODE plant, not the DAE plant")
+    if loop.options.replace(current=(0.0, 0.0)) != PlantOptions():
+        raise ParameterError("plant options (limits, lag, noise) need an ODE plant, not the DAE plant (a current "
+                             "it takes)")
     if not loop.controller.compilable:
         raise ParameterError(f"the DAE path cannot run controller {loop.controller.name!r} (it calls Python "
                              "objects); use ConstrainedPlant on the SciPy path")

@@ -33,7 +33,8 @@ A study is a TOML file (or a mapping of the same shape)::
     plant = { D_u = 0.1 }      # relative errors of the plant against the model
     plant_scale = { D_r = 2.0 }       # factors on the model's values
     plant_value = { D_v = -1990.0 }   # absolute plant values
-    options = { u_max = 20.0 } # PlantOptions fields (current as [cx, cy])
+    options = { u_max = 20.0 } # PlantOptions fields (current as [cx, cy], or a formula current:
+                               # current = { expr = ["0.1*sin(w*t)", "0"], params = { w = 0.1 } })
 
     [vary]                     # one key per dimension
     "x0.q3" = { range = [-3.141592653589793, 3.141592653589793], n = 101 }
@@ -65,8 +66,10 @@ Dimension keys name what they vary, in the loop's own names:
 * ``controller.<path>``: any scalar field of the controller's own struct
   (``hot_params()``), by its dotted path, such as ``controller.gains.k2`` or
   ``controller.adapt.gamma_r2``, written into each run's record as given;
-* ``options.<PlantOptions field>`` (``current_x``, ``current_y`` for the
-  current) and, for a formula reference, ``reference.<its parameter>``.
+* ``options.<PlantOptions field>`` (``current_x``, ``current_y`` for a
+  constant current, which adds to a formula current), for a formula
+  reference ``reference.<its parameter>`` and for a formula current
+  ``current.<its parameter>``.
 
 A dimension is ``values = [...]``, ``range = [lo, hi]``
 with ``n`` (grid) or alone (random, uniform), or ``normal = [mean, std]``
@@ -544,10 +547,13 @@ class StudySpec:
         if heading in vary and f"x0.{THETA0}" in vary:
             raise _err(source, f"[vary] key 'x0.{THETA0}'", f"sets {heading} from the law's heading; vary one of "
                        f"x0.{THETA0} and {heading}, not both")
-        dims = tuple(_dimension(source, k, v, st["design"], groups) for k, v in vary.items())
-        n = _design_size(source, st, dims)
         base = _table(source, data, "base")
         x0, gains, plant_base, options = cls._base(source, base, groups)
+        current = getattr(options.current_field, "params", {})
+        if current:                                 # a formula current's parameters: current.NAME
+            groups = {**groups, "current": tuple(current)}
+        dims = tuple(_dimension(source, k, v, st["design"], groups) for k, v in vary.items())
+        n = _design_size(source, st, dims)
         plots = cls._plots(source, data.get("plot", []), dims)
         if tt > 0 and not ref.is_constant:
             raise _err(source, "[scenario] terminal_tol", "needs a point reference")
@@ -680,6 +686,8 @@ class StudySpec:
         _unknown(source, "[base] options", opts, fields)
         if "current" in opts and isinstance(opts["current"], list):
             opts["current"] = tuple(opts["current"])
+        elif "current" in opts and isinstance(opts["current"], Mapping):
+            opts["current"] = _formula_current(source, opts["current"])
         try:
             options = PlantOptions(**opts)
         except (TypeError, ValueError) as e:
@@ -889,6 +897,21 @@ def _scalar_paths(dtype: np.dtype, prefix: str = "") -> tuple[str, ...]:
     return tuple(out)
 
 
+def _formula_current(source: str, table: Mapping[str, Any]) -> Any:
+    """``current = { expr = ["CX(t)", "CY(t)"], params = { w = 0.1 } }``: the formula current."""
+    from ..loop.currents import ExpressionCurrent
+    _unknown(source, "[base] options.current", table, ("expr", "params"))
+    expr, params = table.get("expr"), table.get("params", {})
+    if not (isinstance(expr, list) and len(expr) == 2 and all(isinstance(v, str) for v in expr)):
+        raise _err(source, "[base] options.current.expr", f'must be two formulas ["CX(t)", "CY(t)"] (got {expr!r})')
+    if not isinstance(params, Mapping):
+        raise _err(source, "[base] options.current.params", f"must be a table such as {{ w = 0.1 }} (got {params!r})")
+    try:
+        return ExpressionCurrent(expr[0], expr[1], dict(params))
+    except ParameterError as e:
+        raise _err(source, "[base] options.current", str(e)) from None
+
+
 def _groups(plant: Any, controller: Any, ref: Any) -> dict[str, tuple[str, ...]]:
     """The fields of each ``[vary]`` group, from the loop's own names: the plant's states and parameters,
     the controller's struct, the reference's parameters."""
@@ -943,7 +966,7 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
         g, f = key.split(".", 1)
         if g == "x0" and f != THETA0:
             X0[:, spec.x0_names.index(f)] = vals
-        elif g in ("options", "reference"):
+        elif g in ("options", "reference", "current"):
             A[g][f] = vals
     if any(k.startswith("gains.") for k in D):
         A["controller"] = _controller_rows(spec, D, N, type(loop.args.controller))
@@ -952,6 +975,9 @@ def _build(spec: StudySpec, D: Mapping[str, np.ndarray], start: int, stop: int) 
     ref_keys = [k for k in D if k.startswith("reference.")]
     if ref_keys:
         _check_reference_starts(spec.reference, A["reference"], ref_keys)
+    cur_keys = [k for k in D if k.startswith("current.")]
+    if cur_keys:
+        _check_current_starts(spec.options.current_field, A["current"], cur_keys)
     if loop.noise:
         A["options"]["seed"] = noise_seeds(spec, start, stop)
     _check_options(A["options"], [k for k in D if k.startswith("options.")] or ["[base] options"])
@@ -1041,6 +1067,18 @@ def _check_options(opts: np.ndarray, keys: list[str]) -> None:
     for ok, what in checks:
         if not ok:
             raise _BadRows(", ".join(keys), f"plant_options: {what}")
+
+
+def _check_current_starts(current: Any, records: np.ndarray, keys: list[str]) -> None:
+    """Each run's current (the study's, with the run's parameters) is finite at t = 0 at the origin."""
+    Params = type(current.hot_params())
+    for rec in records:
+        try:
+            values = current.hot_eval(0.0, 0.0, 0.0, Params(*(float(rec[f]) for f in Params._fields)))
+        except (ValueError, ZeroDivisionError, OverflowError):
+            values = (math.nan,)
+        if not all(math.isfinite(v) for v in values):
+            raise _BadRows(", ".join(keys), "makes the current not finite at t = 0")
 
 
 def _check_reference_starts(ref: Reference, records: np.ndarray, keys: list[str]) -> None:
