@@ -22,7 +22,7 @@ observer = { omega = 3.0 }
 VARIANTS = {
     "formula_noise_limits": ["--reference-expr", "a*sin(t/2); 3*sin(t)", "--reference-param", "a=4", "--u-max", "60",
                              "--noise", "0.01,0.001,0.01,0.001", "--seed", "7", "--t-final", "6"],
-    "point_hold_model_error_engine": ["--scenario", "point", "--terminal", "hold", "--terminal-tol", "0.01",
+    "point_hold_model_error_engine": ["--scenario", "point", "--terminal", "hold", "--terminal-tol", "0.01", "--terminal-speed", "0.05",
                                       "--plant", "constrained", "--plant-params", "{dir}/plant.toml",
                                       "--integrator", "engine", "--t-final", "8"],
     "robust_controller_table": ["--scenario", "circle", "--controller", "robust", "--params", "{dir}/robust.toml",
@@ -74,7 +74,7 @@ def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, varian
         from nhtrack.app.runconfig import ANIMATION, CONFIG_FREE, _actions
         from nhtrack.app.cli import build_parser
         sub = build_parser()._subparsers._group_actions[0].choices["simulate"]      # noqa: SLF001
-        other_sources = {"scenario", "reference", "differentiate", "terminal_tol", "plugins", "current_expr",
+        other_sources = {"scenario", "reference", "differentiate", "terminal_tol", "terminal_speed", "plugins", "current_expr",
                          "current_param"}
         assert set(saved) - {"provenance"} == set(_actions(sub)) - set(CONFIG_FREE) - other_sources - set(ANIMATION)
         assert saved["dt_out"] == 0.02 and saved["noise_dt"] == 0.02 and saved["delta_max"] == 1.4

@@ -49,7 +49,8 @@ from typing import Any
 from .control.baselines import BacksteppingController, DFLController, KanayamaController, SamsonController
 from .control.gains import DEFAULT_GAINS
 from .control.geometric import GeometricController
-from .control.current import CurrentObserver
+from .control.current import CurrentObserver, CurrentRateObserver
+from .control.eso import ChannelObservers, ESOController
 from .control.nmpc import NMPCController
 from .control.robust import Adaptation, RobustController
 from .control.sideslip import SideslipController
@@ -292,6 +293,13 @@ def _robust(gains=None, model=None, terminal=None, observer=None, adaptation=Non
                             adaptation=_part(Adaptation, adaptation, "[controller.adaptation]"), c0=c0, **kw)
 
 
+def _eso(gains=None, model=None, terminal=None, observer=None, channels=None, c0=(0.0, 0.0)):
+    """The paper's law with a current-and-rate observer and channel disturbance observers (docs/robust.md)."""
+    kw = {k: v for k, v in (("gains", gains), ("model", model), ("terminal", terminal)) if v is not None}
+    return ESOController(observer=_part(CurrentRateObserver, observer, "[controller.observer]"),
+                         channels=_part(ChannelObservers, channels, "[controller.channels]"), c0=c0, **kw)
+
+
 def _sideslip(gains=None, model=None, terminal=None, reference=None, vehicle=None, observer=None, **fields):
     """Hand-position feedback linearization of the AUV with sway (docs/robust.md)."""
     _refuse_geometric_options(SideslipController, gains, terminal)
@@ -336,6 +344,7 @@ register_controller("nmpc", _nmpc, "NMPC: CasADi Opti + IPOPT on the RK4 reduced
                     "needs nhtrack[dae])")
 register_controller("backstepping", _baseline(BacksteppingController), "backstepping (Jiang & Nijmeijer 1997)")
 register_controller("robust", _robust)
+register_controller("eso", _eso)
 register_controller("sideslip", _sideslip)
 register_reference("point", PointReference, "a constant point, the paper's (5, -5)")
 register_reference("circle", CircleReference, "a circle, the paper's (5 cos t, 5 sin t)")

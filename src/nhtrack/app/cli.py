@@ -273,6 +273,10 @@ def _add_simulate(sub) -> None:
                    help="none = the law as printed; hold = nhtrack's terminal hold (points only)")
     s.add_argument("--terminal-tol", type=_number("--terminal-tol"), default=None, metavar="TOL",
                    help="|e1| [m] at which --terminal hold switches to hold; default 1e-3")
+    s.add_argument("--terminal-speed", type=_number("--terminal-speed"), default=None, metavar="V",
+                   help="--terminal hold switches only while the forward speed through the water is at most V "
+                        "[m/s] (in a current the vehicle on station swims at the current's speed: 0.05 keeps "
+                        "eso and robust tracking there); default: any speed")
     s.add_argument("--integrator", choices=INTEGRATORS, default=None,
                    help="scipy: SciPy's DOP853; engine: the compiled engine's DOP853 (numba; compiles once, "
                         "then cached); idas: IDAS, for --plant dae (default: idas for --plant dae, else scipy)")
@@ -594,9 +598,11 @@ def _named_option(options: dict[str, str], owner: str):
 
 def _terminal(a: argparse.Namespace):
     if a.terminal == "hold":
-        return TERMINAL_POLICIES["hold"](tol=1e-3 if a.terminal_tol is None else a.terminal_tol)
-    if a.terminal_tol is not None:
-        raise NhtrackError("--terminal-tol is the switch of the terminal hold: give --terminal hold too")
+        speed = {} if a.terminal_speed is None else {"speed_tol": a.terminal_speed}
+        return TERMINAL_POLICIES["hold"](tol=1e-3 if a.terminal_tol is None else a.terminal_tol, **speed)
+    for given, option in ((a.terminal_tol, "--terminal-tol"), (a.terminal_speed, "--terminal-speed")):
+        if given is not None:
+            raise NhtrackError(f"{option} sets the switch of the terminal hold: give --terminal hold too")
     return TERMINAL_POLICIES[a.terminal]()
 
 

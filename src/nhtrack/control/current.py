@@ -24,10 +24,13 @@ from ..errors import ParameterError
 from ..structs import struct
 from ..validate import positive
 
-__all__ = ["CurrentObserver", "ObserverHot", "current_observer", "projected_rate", "unit_clip"]
+__all__ = ["CurrentObserver", "ObserverHot", "current_observer", "projected_rate", "unit_clip",
+           "CurrentRateObserver", "RateObserverHot", "rate_observer"]
 
 #: the observer as the hot laws read it: its gains, the bound of c_hat and the projection's layer [m/s]
 ObserverHot = struct("ObserverHot", ("l_q", "l_c", "c_max", "layer"))
+#: the current-and-rate observer as the hot laws read it: its three gains
+RateObserverHot = struct("RateObserverHot", ("l1", "l2", "l3"))
 
 
 def unit_clip(x):
@@ -96,3 +99,55 @@ class CurrentObserver:
     def hot(self):
         """The :data:`ObserverHot` struct."""
         return ObserverHot(2.0 * self.omega, self.omega ** 2, self.c_max, self.layer * self.c_max)
+
+
+def rate_observer(m, xo, o):
+    """The current-and-rate observer: its six rates and the estimate's derivatives ``(c_hat1', c_hat2',
+    c_hat1'', c_hat2'')``, on a measurement ``m = (q1, q2, q3, v1, v2, eta2)``.
+
+    ``xo = (q_hat1, q_hat2, c_hat1, c_hat2, r_hat1, r_hat2)``, ``r_hat`` the estimate of the current's rate::
+
+        q_hat' = R(q3) (v1, eta2) + c_hat + l1 q~,   c_hat' = r_hat + l2 q~,   r_hat' = l3 q~
+
+    With ``c~ = c_hat - c``, ``r~ = r_hat - c'``: ``q~' = -l1 q~ - c~``, ``c~' = l2 q~ + r~``,
+    ``r~' = l3 q~ - c''``, a linear system of characteristic polynomial ``s^3 + l1 s^2 + l2 s + l3``
+    driven by the current's second derivative ``c''`` alone: it is ISS in ``c''``, exact for a constant
+    current and for one that changes at a constant rate. ``c_hat''`` is the certainty-equivalent
+    ``l3 q~ + l2 (-l1 q~)`` (exact once ``c~ = 0``).
+    """
+    c, s = cos(m[2]), sin(m[2])
+    qt1, qt2 = m[0] - xo[0], m[1] - xo[1]
+    qhd1 = m[3] * c - m[5] * s + xo[2] + o.l1 * qt1
+    qhd2 = m[3] * s + m[5] * c + xo[3] + o.l1 * qt2
+    cd1, cd2 = xo[4] + o.l2 * qt1, xo[5] + o.l2 * qt2
+    g = o.l3 - o.l1 * o.l2
+    return (qhd1, qhd2, cd1, cd2, o.l3 * qt1, o.l3 * qt2), (cd1, cd2, g * qt1, g * qt2)
+
+
+@dataclass(frozen=True)
+class CurrentRateObserver:
+    """The current-and-rate observer's rate (:func:`rate_observer`).
+
+    Parameters
+    ----------
+    omega : float
+        Rate [1/s]: the observer's error has a triple pole at ``-omega``
+        (``l1 = 3 omega``, ``l2 = 3 omega^2``, ``l3 = omega^3``). Its steady
+        current error under a constant ``c''`` is ``3 c'' / omega^2``.
+
+    Examples
+    --------
+    >>> CurrentRateObserver().hot()
+    RateObserverHot(l1=6.0, l2=12.0, l3=8.0)
+    """
+
+    omega: float = 2.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "omega", positive("CurrentRateObserver", "omega", self.omega,
+                                                   "pass a rate in 1/s"))
+
+    def hot(self):
+        """The :data:`RateObserverHot` struct."""
+        w = self.omega
+        return RateObserverHot(3.0 * w, 3.0 * w * w, w ** 3)

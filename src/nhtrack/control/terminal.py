@@ -10,7 +10,14 @@ the law as printed.
 :class:`TerminalHold` is nhtrack's terminal design, a two-mode hybrid law
 whose discrete state ``cs = (mode, q3h)`` the engine carries explicitly:
 
-* **track** (mode 0) - the law as printed, until ``|e1| <= tol``;
+* **track** (mode 0) - the law as printed, until ``|e1| <= tol`` with the
+  vehicle slow through the water, ``|v1| <= speed_tol`` (``v1`` the fourth
+  measured value, the forward speed of a unicycle-type plant). In a current
+  the vehicle holds the point by swimming against it at the current's speed,
+  where ``w = y_r' - c_hat - K1 e1`` of a current-aware law is far from 0 and
+  the law as printed has its value; a frozen heading there would drift
+  across the current. ``speed_tol = inf`` (the default) keeps the switch
+  on ``|e1|`` alone;
 * **hold** (mode 1) - at that instant the heading reference is frozen at the
   measured heading ``q3h``, and the speed reference becomes the *signed*
   projection ``v1r = (cos q3h, sin q3h) . w``. Reversing is allowed, so no
@@ -28,6 +35,7 @@ the measurement ``m`` and the reference values ``r``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from math import cos, sin, sqrt
 from typing import ClassVar
@@ -44,23 +52,24 @@ MODE_TRACK = 0.0
 MODE_HOLD = 1.0
 
 #: a terminal policy's parameters as the hot functions read them (``tol <= 0``: never fires)
-TerminalHot = struct("TerminalHot", ("tol", "release"))
+TerminalHot = struct("TerminalHot", ("tol", "release", "speed_tol"))
 
 
-def hold_guard(e1x, e1y, mode, q3h, tol, release):
-    """Guard of :class:`TerminalHold`: ``|e1| - tol`` while tracking, ``release tol - |e_cross|`` in hold.
+def hold_guard(e1x, e1y, speed, mode, q3h, p):
+    """Guard of :class:`TerminalHold`: ``max(|e1| - tol, |speed| - speed_tol)`` while tracking,
+    ``release tol - |e_cross|`` in hold.
 
     ``e_cross`` is the error across the held axis; ``tol <= 0`` disables the policy.
     """
-    if not tol > 0.0:
+    if not p.tol > 0.0:
         return 1.0
     if mode == MODE_HOLD:
-        return release * tol - abs(-sin(q3h) * e1x + cos(q3h) * e1y)
-    return sqrt(e1x * e1x + e1y * e1y) - tol
+        return p.release * p.tol - abs(-sin(q3h) * e1x + cos(q3h) * e1y)
+    return max(sqrt(e1x * e1x + e1y * e1y) - p.tol, abs(speed) - p.speed_tol)
 
 
 def hold_terminal_guard(t, m, r, cs, p):
-    return hold_guard(m[0] - r[0], m[1] - r[1], cs[0], cs[1], p.tol, p.release)
+    return hold_guard(m[0] - r[0], m[1] - r[1], m[3], cs[0], cs[1], p)
 
 
 def hold_terminal_jump(t, m, r, cs, p):
@@ -93,7 +102,7 @@ class NoTerminal(TerminalPolicy):
     hot_jump = staticmethod(no_terminal_jump)
 
     def hot_params(self):
-        return TerminalHot(0.0, 10.0)
+        return TerminalHot(0.0, 10.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -107,12 +116,17 @@ class TerminalHold(TerminalPolicy):
     release : float
         Return to tracking if the error across the held axis exceeds
         ``release * tol``. Must be > 1.
+    speed_tol : float
+        Switch to hold only while the forward speed through the water is at
+        most this [m/s] (``inf``, the default: at any speed). In a current a
+        vehicle on station swims at the current's speed, so ``0.05`` keeps a
+        current-aware law (``eso``, ``robust``) tracking there.
 
     Examples
     --------
     >>> pol = TerminalHold(tol=1e-3)
     >>> p, r = pol.hot_params(), (0.0,) * 8
-    >>> pol.hot_guard(0.0, (2e-3, 0, 0), r, (0.0, 0.0), p) > 0, pol.hot_guard(0.0, (5e-4, 0, 0), r, (0.0, 0.0), p) < 0
+    >>> pol.hot_guard(0.0, (2e-3, 0, 0, 0), r, (0.0, 0.0), p) > 0, pol.hot_guard(0.0, (5e-4, 0, 0, 0), r, (0.0, 0.0), p) < 0
     (True, True)
     >>> pol.hot_jump(0.0, (0, 0, 0.5), r, (0.0, 0.0), p)
     (1.0, 0.5)
@@ -120,6 +134,7 @@ class TerminalHold(TerminalPolicy):
 
     tol: float = 1e-3
     release: float = 10.0
+    speed_tol: float = math.inf
     requires_constant_reference: ClassVar[bool] = True
     holds_target: ClassVar[bool] = True
     hot_guard = staticmethod(hold_terminal_guard)
@@ -134,9 +149,15 @@ class TerminalHold(TerminalPolicy):
             raise ParameterError(f"TerminalHold.release must be > 1 (got {self.release})")
         object.__setattr__(self, "tol", tol)
         object.__setattr__(self, "release", rel)
+        v = float(self.speed_tol) if isinstance(self.speed_tol, (int, float)) and not isinstance(
+            self.speed_tol, bool) else math.nan
+        if not v > 0:
+            raise ParameterError(f"TerminalHold.speed_tol must be a positive speed in m/s or inf (got "
+                                 f"{self.speed_tol!r})")
+        object.__setattr__(self, "speed_tol", v)
 
     def hot_params(self):
-        return TerminalHot(self.tol, self.release)
+        return TerminalHot(self.tol, self.release, self.speed_tol)
 
 
 #: CLI names -> policy factories (the library itself never branches on these strings)

@@ -500,6 +500,7 @@ class StudySpec:
     controller: str
     terminal_tol: float
     release: float
+    terminal_speed: float
     engine: Any
     model: AUVParams
     x0: tuple[float, ...]
@@ -532,7 +533,7 @@ class StudySpec:
         _unknown(source, "top level", data, _SECTIONS)
         _load_plugins(source, data.get("plugins", []))
         st = _study_section(source, _table(source, data, "study"))
-        ref, plant, controller, tt, rel = cls._scenario(source, _table(source, data, "scenario"))
+        ref, plant, controller, (tt, rel, speed) = cls._scenario(source, _table(source, data, "scenario"))
         engine = cls._engine(source, _table(source, data, "engine"))
         model = _model_section(source, _table(source, data, "model"))
         ctl_options, takes_gains = _controller_options(source, data, controller, ref, model, plant)
@@ -567,7 +568,7 @@ class StudySpec:
         spec = cls(name=st["name"], raw=json.loads(json.dumps(data, default=str)), design=st["design"], n=n,
                    seed=st["seed"], chunk=st["chunk"], t_final=st["t_final"], dt_out=st["dt_out"],
                    t_transient=st["t_transient"], tol=st["tol"], reference=ref, plant=plant, controller=controller,
-                   terminal_tol=tt, release=rel, engine=engine, model=model, x0=x0,
+                   terminal_tol=tt, release=rel, terminal_speed=speed, engine=engine, model=model, x0=x0,
                    x0_names=tuple(f for f in groups["x0"] if f != THETA0), gains=gains, plant_base=plant_base,
                    options=options, dims=dims, plots=plots, description=st.get("description", ""),
                    max_runs=st["max_runs"], controller_options=ctl_options, reads_gains=takes_gains)
@@ -612,13 +613,16 @@ class StudySpec:
                        f"must be a registered controller, one of {', '.join(sorted(CONTROLLERS))} (got {controller!r})")
         tt = _number(source, "[scenario] terminal_tol", sc.pop("terminal_tol", 0.0))
         rel = _number(source, "[scenario] release", sc.pop("release", 10.0))
+        speed = _number(source, "[scenario] terminal_speed", sc.pop("terminal_speed", math.inf), finite=False)
+        if not speed > 0:
+            raise _err(source, "[scenario] terminal_speed", f"must be > 0 m/s or inf (got {speed})")
         if tt < 0:
             raise _err(source, "[scenario] terminal_tol", f"must be >= 0 (got {tt}); 0 disables the terminal hold")
         if rel <= 1:
             raise _err(source, "[scenario] release", f"must be > 1 (got {rel})")
         if fields is not None:
             _unknown(source, f"[scenario] ({name if isinstance(name, str) else 'expr'})", sc,
-                     ("reference", "plant", "controller", "terminal_tol", "release") + fields)
+                     ("reference", "plant", "controller", "terminal_tol", "release", "terminal_speed") + fields)
         kw: dict[str, Any] = {}
         for k, v in sc.items():
             where = f"[scenario] {k}"
@@ -636,7 +640,7 @@ class StudySpec:
         if not create_controller(controller, plant, AUVParams(), reference=ref).compilable:
             raise _err(source, "[scenario] controller", f"{controller!r} runs on the SciPy path only (it calls a "
                        "Python solver), and a study runs on the batch engine; choose a compiled controller")
-        return ref, plant, controller, tt, rel
+        return ref, plant, controller, (tt, rel, speed)
 
     @staticmethod
     def _engine(source: str, en: dict[str, Any]):
@@ -908,7 +912,7 @@ def _formula_current(source: str, table: Mapping[str, Any]) -> Any:
         raise _err(source, "[base] options.current.params", f"must be a table such as {{ w = 0.1 }} (got {params!r})")
     try:
         return ExpressionCurrent(expr[0], expr[1], dict(params))
-    except ParameterError as e:
+    except NhtrackError as e:
         raise _err(source, "[base] options.current", str(e)) from None
 
 
@@ -947,7 +951,8 @@ def _controllers(spec: StudySpec):
     """``make(gains)``: the study's controller with the gains k1..k4 (the plant's model built once)."""
     from ..control.gains import Gains
     from ..control.terminal import NoTerminal, TerminalHold
-    terminal = TerminalHold(spec.terminal_tol, spec.release) if spec.terminal_tol > 0 else NoTerminal()
+    terminal = (TerminalHold(spec.terminal_tol, spec.release, spec.terminal_speed) if spec.terminal_tol > 0
+                else NoTerminal())
     make = controller_factory(spec.controller, spec.plant, spec.model, terminal=terminal, reference=spec.reference,
                               **spec.controller_options)
     return lambda gains: make(gains=Gains(*gains)) if spec.reads_gains else make()
