@@ -1,0 +1,129 @@
+"""Robustness on every reference family, not only the circle (docs/robust.md §7): writes the study files and runs them.
+
+Each study: 60 s from rest at the origin on the constrained plant (6), the paper's gains, steady RMS |e1|
+over the last 10 s ([50, 60] s), DP5 at rtol 1e-7 / atol 1e-9. The references: the circle, the lemniscate,
+the rounded square (smooth: its corners are four odd harmonics, so they stay in the window) and two
+formula references, slow (1.5-2.1 m/s) and fast (1.4-5.6 m/s, accelerating hard):
+
+* ``mc``: 1,000 vehicles with every parameter the law assumes (m, l, Izz, the three added masses, the
+  three drags) off by an independent uniform relative error in [-e, e], e = 0.3 and 0.5, seed 20261220
+  (the same draws for every law);
+* ``current``: the nominal vehicle in a current of 0.3 m/s in 8 directions, constant, or 0.2 m/s plus a
+  0.1 m/s part turning at 0.1 rad/s (rate 0.01 m/s^2).
+
+Usage::
+
+    python studies/every_reference.py OUTDIR [--laws eso,robust,geometric] [--n 1000] [--kinds mc,current]
+
+It prints one Markdown table per kind; the study files and results stay in OUTDIR (a study run again
+resumes where it stopped).
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+REFERENCES = {
+    "circle": 'reference = "circle"',
+    "lemniscate": 'reference = "lemniscate"',
+    "square": 'reference = "square"',
+    "slow": 'reference = { expr = ["6*sin(0.25*t)", "3*sin(0.5*t)"] }',
+    "fast": 'reference = { expr = ["5*sin(0.7*t) + sin(2.1*t)", "5*cos(0.7*t) - cos(2.1*t)"] }',
+}
+PARAMETERS = ("m", "l", "Izz", "X_udot", "Y_vdot", "N_rdot", "D_u", "D_v", "D_r")
+CURRENT = ('current = { expr = ["(0.3 - d)*cos(b) + d*sin(0.1*t)", "(0.3 - d)*sin(b) + d*cos(0.1*t)"], '
+           'params = { b = 0.0, d = 0.0 } }')
+
+HEAD = """[study]
+name = "{name}"
+design = "{design}"
+{size}
+seed = 20261220
+chunk = 500
+t_final = 60.0
+dt_out = 0.05
+t_transient = 50.0
+tol = 1e-2
+
+[scenario]
+{reference}
+plant = "constrained"
+controller = "{law}"
+
+[engine]
+rtol = 1e-7
+atol = 1e-9
+"""
+
+
+def study_text(law: str, ref: str, kind: str, n: int, err: float = 0.3) -> str:
+    """One study file: the Monte-Carlo over parameter errors, or the grid over currents."""
+    if kind == "mc":
+        head = HEAD.format(name=f"{law}_{ref}_mc{round(err * 100)}", design="random", size=f"n = {n}",
+                           reference=REFERENCES[ref], law=law)
+        vary = "\n".join(f'"plant.{p}" = {{ range = [{-err}, {err}] }}' for p in PARAMETERS)
+        return head + "\n[vary]\n" + vary + "\n"
+    head = HEAD.format(name=f"{law}_{ref}_current", design="grid", size="", reference=REFERENCES[ref], law=law)
+    directions = ", ".join(repr(float(b)) for b in np.arange(8) * np.pi / 4)
+    return (head + f"\n[base]\noptions = {{ {CURRENT} }}\n\n[vary]\n"
+            f'"current.b" = {{ values = [{directions}] }}\n"current.d" = {{ values = [0.0, 0.1] }}\n')
+
+
+def run(out: Path, law: str, ref: str, kind: str, n: int, err: float = 0.3) -> pd.DataFrame:
+    stem = f"{law}_{ref}_{kind}{round(err * 100) if kind == 'mc' else ''}"
+    toml = out / f"{stem}.toml"
+    toml.write_text(study_text(law, ref, kind, n, err))
+    subprocess.run([sys.executable, "-m", "nhtrack", "study", str(toml), "--out", str(out / f"{stem}.parquet"),
+                    "--no-progress"], check=True, stdout=subprocess.DEVNULL)
+    return pd.read_parquet(out / f"{stem}.parquet")
+
+
+def mc_table(out: Path, laws: list[str], n: int) -> str:
+    rows = ["| law | error | reference | median RMS | p99 RMS | max RMS | median final | peak thrust / paper's: "
+            "median, p99, max | failed |", "|---|---|---|---|---|---|---|---|---|"]
+    for err in (0.3, 0.5):
+        for ref in REFERENCES:
+            paper = run(out, "geometric", ref, "mc", n, err).set_index("run")
+            for law in laws:
+                d = paper if law == "geometric" else run(out, law, ref, "mc", n, err).set_index("run")
+                r, ratio = d["rms_e1"], d["max_u1"] / paper["max_u1"]
+                rows.append(f"| {law} | ±{round(err * 100)} % | {ref} | {r.median():.3g} | {r.quantile(0.99):.3g} | "
+                            f"{r.max():.3g} | {d['final_e1'].median():.3g} | {ratio.median():.3f}, "
+                            f"{ratio.quantile(0.99):.3f}, {ratio.max():.3f} | {int((d['status'] != 'OK').sum())} |")
+    return "\n".join(rows)
+
+
+def current_table(out: Path, laws: list[str]) -> str:
+    rows = ["| law | reference | constant 0.3 m/s: worst RMS, worst final | varying (0.01 m/s²): worst RMS, "
+            "worst final |", "|---|---|---|---|"]
+    for ref in REFERENCES:
+        for law in laws:
+            d = run(out, law, ref, "current", 0)
+            parts = [d[d["current.d"] == v] for v in (0.0, 0.1)]
+            rows.append(f"| {law} | {ref} | " + " | ".join(f"{p['rms_e1'].max():.3g}, {p['final_e1'].max():.3g}"
+                                                         for p in parts) + " |")
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--laws", default="eso,robust,geometric")
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--kinds", default="mc,current")
+    a = ap.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    laws = a.laws.split(",")
+    if "mc" in a.kinds:
+        print(mc_table(a.out, laws, a.n), flush=True)
+    if "current" in a.kinds:
+        print(current_table(a.out, laws), flush=True)
+
+
+if __name__ == "__main__":
+    main()
