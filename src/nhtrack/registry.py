@@ -35,7 +35,7 @@ Examples
 >>> CONTROLLERS.create("pid")
 Traceback (most recent call last):
 ...
-nhtrack.errors.ParameterError: unknown controller 'pid'; registered: backstepping, dfl, geometric, kanayama, nmpc, robust, samson, sideslip (nhtrack list)
+nhtrack.errors.ParameterError: unknown controller 'pid'; registered: backstepping, dfl, eso, geometric, kanayama, nmpc, robust, samson, sideslip, sideslip_eso (nhtrack list)
 """
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ from .control.current import CurrentObserver, CurrentRateObserver
 from .control.eso import ChannelObservers, ESOController
 from .control.nmpc import NMPCController
 from .control.robust import Adaptation, RobustController
-from .control.sideslip import SideslipController
+from .control.sideslip import SideslipController, SideslipESOController
 from .control.terminal import NoTerminal
 from . import plugins
 from .errors import ParameterError
@@ -309,6 +309,17 @@ def _sideslip(gains=None, model=None, terminal=None, reference=None, vehicle=Non
         observer=obs, model=model, **fields)
 
 
+def _sideslip_eso(gains=None, model=None, terminal=None, reference=None, vehicle=None, observer=None,
+                  channels=None, **fields):
+    """The hand-position law with disturbance observers on its channels: sway-model error (docs/robust.md)."""
+    _refuse_geometric_options(SideslipESOController, gains, terminal)
+    _known_fields(SideslipESOController, fields, ("eps", "p1", "p2", "observer", "channels"))
+    kw = dict(observer=_part(CurrentRateObserver, observer, "[controller.observer]"), **fields)
+    if channels is not None:
+        kw["channels"] = _part(ChannelObservers, channels, "[controller.channels]")
+    return SideslipESOController(**kw) if model is None else SideslipESOController(model=model, **kw)
+
+
 def _expression(expr, params=None):
     """Two formulas X(t), Y(t), differentiated exactly (``expr = ["X", "Y"]`` or ``"X; Y"``)."""
     if isinstance(expr, str):
@@ -346,6 +357,7 @@ register_controller("backstepping", _baseline(BacksteppingController), "backstep
 register_controller("robust", _robust)
 register_controller("eso", _eso)
 register_controller("sideslip", _sideslip)
+register_controller("sideslip_eso", _sideslip_eso)
 register_reference("point", PointReference, "a constant point, the paper's (5, -5)")
 register_reference("circle", CircleReference, "a circle, the paper's (5 cos t, 5 sin t)")
 register_reference("lemniscate", LemniscateReference, "a figure-eight (lemniscate of Gerono)", t_final=40.0)

@@ -46,14 +46,18 @@ from ..vehicles.auv.model import body_force, thrust_of_inputs
 from ..vehicles.auv.params import AUVHot, AUVParams
 from ..vehicles.auv.plants import AUVModel
 from .baselines import reference_motion
-from .current import CurrentObserver, ObserverHot, current_observer
+from .current import CurrentObserver, CurrentRateObserver, ObserverHot, RateObserverHot, current_observer, rate_observer
+from .eso import ChannelHot, ChannelObservers, channel_eso
 from .modelled import ModelledController
 from .terminal import NoTerminal, TerminalHot
 
-__all__ = ["SideslipController", "hand_point_law", "SIDESLIP_DIAG_NAMES"]
+__all__ = ["SideslipController", "SideslipESOController", "hand_point_law", "hand_point_eso_law",
+           "SIDESLIP_DIAG_NAMES", "SIDESLIP_ESO_DIAG_NAMES"]
 
 #: the law's diagnostics, in the order :func:`hand_point_law` returns them
 SIDESLIP_DIAG_NAMES = ("ep1", "ep2", "a1", "a2", "beta", "c1_hat", "c2_hat")
+#: the disturbance-observer law's: the same, then the two channels' disturbance estimates
+SIDESLIP_ESO_DIAG_NAMES = SIDESLIP_DIAG_NAMES + ("sigma1", "sigma2")
 
 #: the law's gains as the hot code reads them
 SideslipGains = struct("SideslipGains", ("eps", "kp", "kd"))
@@ -66,10 +70,22 @@ def hand_point_law(m, r, xc, g, mdl, obs):
     observer's ``(q1_hat, q2_hat, c1_hat, c2_hat)``, ``g`` the gains, ``mdl``
     the model's :data:`~nhtrack.vehicles.auv.params.AUVHot`.
     """
+    qhd1, qhd2, cd1, cd2, _cdd1, _cdd2 = current_observer(m, xc[0], xc[1], xc[2], xc[3], obs)
+    ep1, ep2, a1, a2, ab1, ab2 = hand_point_acceleration(m, r, xc[2], xc[3], 0.0, 0.0, g)
+    eps, u, rr, v = g.eps, m[3], m[4], m[5]
+    nu = v + eps * rr
+    f1, f2, f3 = body_force(u, v, rr, mdl)
+    ubar1 = (ab1 - f1 + rr * nu) * mdl.inv_alpha1
+    ubar2 = (ab2 - f2 - eps * f3 - u * rr) / (mdl.alpha2 + eps * mdl.alpha3)
+    return (ubar1, ubar2), (qhd1, qhd2, cd1, cd2), (ep1, ep2, a1, a2, atan2(v, u), xc[2], xc[3])
+
+
+def hand_point_acceleration(m, r, ch1, ch2, cd1, cd2, g):
+    """The hand point's error ``p - p_r``, the acceleration ``a`` it is assigned and, in the body frame,
+    ``R^T (a - c_hat')``: ``(ep1, ep2, a1, a2, ab1, ab2)``; ``c_hat`` enters the velocity error."""
     eps = g.eps
     c, s = cos(m[2]), sin(m[2])
     u, rr, v = m[3], m[4], m[5]                                  # surge, yaw rate, sway (body frame)
-    qhd1, qhd2, cd1, cd2, _cdd1, _cdd2 = current_observer(m, xc[0], xc[1], xc[2], xc[3], obs)
     cr, sr, _vr, wr, _vrd, wrd = reference_motion(r[2], r[3], r[4], r[5], r[6], r[7])
     pr1, pr2 = r[0] + eps * cr, r[1] + eps * sr                  # p_r = y_r + eps t_r
     prd1, prd2 = r[2] - eps * wr * sr, r[3] + eps * wr * cr
@@ -77,15 +93,38 @@ def hand_point_law(m, r, xc, g, mdl, obs):
     prdd2 = r[5] + eps * (wrd * cr - wr * wr * sr)
     nu = v + eps * rr
     ep1, ep2 = m[0] + eps * c - pr1, m[1] + eps * s - pr2        # p - p_r
-    epd1 = c * u - s * nu + xc[2] - prd1                         # p' - p_r', with the current estimate
-    epd2 = s * u + c * nu + xc[3] - prd2
+    epd1 = c * u - s * nu + ch1 - prd1                           # p' - p_r', with the current estimate
+    epd2 = s * u + c * nu + ch2 - prd2
     a1 = prdd1 - g.kd * epd1 - g.kp * ep1
     a2 = prdd2 - g.kd * epd2 - g.kp * ep2
-    ab1, ab2 = c * a1 + s * a2, -s * a1 + c * a2                 # R^T a
+    b1, b2 = a1 - cd1, a2 - cd2
+    return ep1, ep2, a1, a2, c * b1 + s * b2, -s * b1 + c * b2
+
+
+def hand_point_eso_law(m, r, xc, g, mdl, obs, ch):
+    """:func:`hand_point_law` with the current-and-rate observer and an extended-state observer on each body
+    channel of the hand point, ``eta1' = w1 + sigma1`` and ``nu' = w2 + sigma2`` (``w`` what the law asks of
+    the model: the model's error in every drift and input gain, sway included, lands in ``sigma``).
+
+    ``xc = (q_hat, c_hat, r_hat, v_hat1, sigma_hat1, dsigma_hat1, v_hat2, sigma_hat2, dsigma_hat2)``.
+    """
+    dxo, (cd1, cd2, _cdd1, _cdd2) = rate_observer(m, xc, obs)
+    ep1, ep2, a1, a2, ab1, ab2 = hand_point_acceleration(m, r, xc[2], xc[3], cd1, cd2, g)
+    eps, u, rr, v = g.eps, m[3], m[4], m[5]
+    nu = v + eps * rr
+    w1 = ab1 + rr * nu - xc[7]                                   # eta1' asked of the model
+    w2 = ab2 - u * rr - xc[10]                                   # nu' asked of the model
     f1, f2, f3 = body_force(u, v, rr, mdl)
-    ubar1 = (ab1 - f1 + rr * nu) * mdl.inv_alpha1
-    ubar2 = (ab2 - f2 - eps * f3 - u * rr) / (mdl.alpha2 + eps * mdl.alpha3)
-    return (ubar1, ubar2), (qhd1, qhd2, cd1, cd2), (ep1, ep2, a1, a2, atan2(v, u), xc[2], xc[3])
+    ubar1 = (w1 - f1) * mdl.inv_alpha1
+    ubar2 = (w2 - f2 - eps * f3) / (mdl.alpha2 + eps * mdl.alpha3)
+    d1 = channel_eso(u, xc[6:9], w1, ch.k11, ch.k12, ch.k13)
+    d2 = channel_eso(nu, xc[9:12], w2, ch.k21, ch.k22, ch.k23)
+    return (ubar1, ubar2), dxo + d1 + d2, (ep1, ep2, a1, a2, atan2(v, u), xc[2], xc[3], xc[7], xc[10])
+
+
+def sideslip_eso_control(t, m, r, xc, cs, p):
+    """The disturbance-observer law's hot law: :func:`hand_point_eso_law` with its parameters."""
+    return hand_point_eso_law(m, r, xc, p.gains, p.model, p.observer, p.channels)
 
 
 def sideslip_control(t, m, r, xc, cs, p):
@@ -147,16 +186,17 @@ class SideslipController(ModelledController, StartsFromMeasurement):
     series: ClassVar[dict[str, tuple[str, ...]]] = {"ep": ("ep1", "ep2"), "u": ("u1", "u2"),
                                                     "c_hat": ("c1_hat", "c2_hat")}
     requires_unicycle: ClassVar[bool] = True
+    observer_type: ClassVar[type] = CurrentObserver
     hot_initial = staticmethod(sideslip_initial)
 
     def __post_init__(self) -> None:
-        owner = "SideslipController"
+        owner = type(self).__name__
         object.__setattr__(self, "eps", positive(owner, "eps", self.eps, "the controlled point must lie ahead of "
                                                  "the centre of mass (docs/robust.md §4)"))
         for f in ("p1", "p2"):
             object.__setattr__(self, f, positive(owner, f, getattr(self, f), "pass a pole rate in 1/s"))
-        if not isinstance(self.observer, CurrentObserver):
-            raise ParameterError(f"{owner}.observer must be a CurrentObserver(...) (got "
+        if not isinstance(self.observer, self.observer_type):
+            raise ParameterError(f"{owner}.observer must be a {self.observer_type.__name__}(...) (got "
                                  f"{type(self.observer).__name__})")
         if isinstance(self.model, AUVParams):
             object.__setattr__(self, "model", AUVModel(self.model))
@@ -193,6 +233,57 @@ class SideslipController(ModelledController, StartsFromMeasurement):
         p = self.hot_params()
         xc = tuple(self.initial_state_from(m) if xc is None else xc)
         u, _dxc, o = self._law(0.0, tuple(m), tuple(r), xc, (0.0,), p)
-        named = dict(zip(SIDESLIP_DIAG_NAMES + self.signal_names,
+        named = dict(zip(self.diag_names + self.signal_names,
                          (float(v) for v in tuple(o) + tuple(self._signals(o, u, p)))))
         return dict(named, ep=(named["ep1"], named["ep2"]), ubar=tuple(float(x) for x in u))
+
+
+@dataclass(frozen=True)
+class SideslipESOController(SideslipController):
+    """The hand-position law with disturbance observers, registered as ``sideslip_eso`` (docs/robust.md §4).
+
+    :class:`SideslipController` inverts the model's sway and yaw dynamics (42)-(43), so an error in
+    ``D_v`` or ``Y_vdot`` lands in the hand point's acceleration, and the internal dynamics settle on another
+    crab. This law adds an extended-state observer per body channel of the hand point
+    (:func:`hand_point_eso_law`) and takes the current's rate from the current-and-rate observer.
+
+    Parameters
+    ----------
+    eps, p1, p2, model
+        As for :class:`SideslipController`.
+    observer : CurrentRateObserver
+        The current-and-rate observer.
+    channels : ChannelObservers
+        The body channels' observer rates (``omega_surge`` for ``eta1``, ``omega_yaw`` for ``nu``).
+    """
+
+    observer: Any = field(default_factory=CurrentRateObserver)
+    channels: ChannelObservers = field(default_factory=lambda: ChannelObservers(20.0, 20.0))
+    name: ClassVar[str] = "sideslip_eso"
+    n_state: ClassVar[int] = 12
+    diag_names: ClassVar[tuple[str, ...]] = SIDESLIP_ESO_DIAG_NAMES
+    series: ClassVar[dict[str, tuple[str, ...]]] = {"ep": ("ep1", "ep2"), "u": ("u1", "u2"),
+                                                    "c_hat": ("c1_hat", "c2_hat"), "sigma_hat": ("sigma1", "sigma2")}
+    observer_type: ClassVar[type] = CurrentRateObserver
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.channels, ChannelObservers):
+            raise ParameterError(f"SideslipESOController.channels must be a ChannelObservers(...) (got "
+                                 f"{type(self.channels).__name__})")
+        object.__setattr__(self, "_law", sideslip_eso_control)
+
+    def hot_params(self):
+        return compound("SideslipESOParams", {"gains": SideslipGains, "model": AUVHot, "observer": RateObserverHot,
+                                              "channels": ChannelHot, "terminal": TerminalHot})(
+            SideslipGains(*self.gains()), self.model.hot_params(), self.observer.hot(), self.channels.hot(),
+            self.terminal.hot_params())
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(12)
+
+    def initial_state_from(self, m0) -> np.ndarray:
+        """The observers at the measured start: position, ``eta1`` and ``nu``; no current, no disturbance."""
+        x = np.zeros(12)
+        x[0], x[1], x[6], x[9] = m0[0], m0[1], m0[3], m0[5] + self.eps * m0[4]
+        return x
