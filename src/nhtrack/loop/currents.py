@@ -80,7 +80,7 @@ class _CurrentBase:
     @property
     def max_rate(self) -> float:
         """The largest ``|dc/dt|`` [m/s^2] at the origin over t in [0, 120] s, by central differences on a
-        0.05 s grid (what the docs' "varying at up to ... m/s^2" quote; rounded to 12 digits)."""
+        0.05 s grid (what the docs' "varying at up to ... m/s^2" quote; rounded to 9 digits)."""
         ts = np.linspace(0.0, _RATE_SPAN, _RATE_POINTS)
         h = 1e-4
         rate = 0.0
@@ -88,7 +88,7 @@ class _CurrentBase:
             a, b = self.evaluate(t + h), self.evaluate(max(t - h, 0.0))
             dt = t + h - max(t - h, 0.0)
             rate = max(rate, math.hypot(a[0] - b[0], a[1] - b[1]) / dt)
-        return round(rate, 12)
+        return round(rate, 9)
 
     def parameters(self) -> dict[str, float]:
         """The named parameters (what a study varies as ``current.NAME``)."""
@@ -256,7 +256,8 @@ class FunctionCurrent(_CurrentBase):
                 raise ParameterError(f"FunctionCurrent parameter {k!r} must be a Python identifier")
         self.params = {k: finite("FunctionCurrent", k, v) for k, v in params.items()}
         self._func = py
-        self._hot = struct(f"{py.__name__}_current_params", tuple(params) or ("unused",))(
+        tag = "".join(ch if ch.isalnum() else "_" for ch in py.__name__)          # a lambda's name is '<lambda>'
+        self._hot = struct(f"{tag}_current_params", tuple(params) or ("unused",))(
             *(self.params.values() or (0.0,)))
         self.name = name or py.__name__
         try:
