@@ -424,6 +424,8 @@ def _add_compare(sub) -> None:
                    help="the unconstrained plant's sway damping, times the paper's")
     c.add_argument("--current", type=_number("--current", positive=False), default=0.2, metavar="C",
                    help="cross current along y [m/s]")
+    c.add_argument("--current-expr", default=None, metavar="'CX(t); CY(t)'",
+                   help="the current variant's current as two formulas in t [m/s], instead of --current")
     c.add_argument("--seed", type=_number("--seed", positive=False, integer=True), default=0, metavar="K",
                    help="seed of the Monte-Carlo draws (default: 0)")
     c.add_argument("--t-transient", type=_number("--t-transient", positive=False), default=10.0, metavar="T",
@@ -885,7 +887,7 @@ def _cmd_compare(a: argparse.Namespace) -> int:
     settings = CompareSettings(controllers=a.controllers, scenarios=a.scenarios, plant=a.plant, params=params,
                                mc_runs=a.mc_runs, mc_spread=a.mc_spread, mc_scenarios=a.mc_scenarios,
                                nmpc_mc_runs=a.nmpc_mc_runs, sway_factor=a.sway_factor, current=a.current,
-                               seed=a.seed, workers=a.workers or default_workers(), t_final=a.t_final,
+                               current_expr=a.current_expr, seed=a.seed, workers=a.workers or default_workers(), t_final=a.t_final,
                                t_transient=a.t_transient)
     with output_dir(a.out, "--out"):
         rep = compare(a.out, settings, progress=not a.no_progress and sys.stderr.isatty())

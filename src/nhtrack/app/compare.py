@@ -37,6 +37,7 @@ from ..errors import ParameterError
 from ..protocols import reference_values
 from ..fileio import OutputSet, check_output_dir
 from ..loop.compose import compose
+from ..loop.currents import ExpressionCurrent
 from ..loop.options import PlantOptions
 from ..registry import CONTROLLERS, PLANTS, create_controller
 from ..solvers.compiled import EngineOptions, simulate_batch
@@ -52,7 +53,7 @@ from .scenarios import get_scenario, scenario_names
 __all__ = ["CompareSettings", "compare", "CompareReport", "DEFAULT_CONTROLLERS", "DEFAULT_SCENARIOS",
            "PERTURBED_FIELDS", "CSV_COLUMNS"]
 
-DEFAULT_CONTROLLERS = ("geometric", "kanayama", "samson", "dfl", "backstepping", "nmpc")
+DEFAULT_CONTROLLERS = ("geometric", "robust", "eso", "kanayama", "samson", "dfl", "backstepping", "nmpc")
 DEFAULT_SCENARIOS = ("circle", "point", "lemniscate", "square")
 #: the vehicle parameters the Monte-Carlo scales
 PERTURBED_FIELDS = ("m", "l", "Izz", "X_udot", "Y_vdot", "N_rdot", "D_u", "D_v", "D_r")
@@ -87,12 +88,20 @@ class CompareSettings:
     nmpc_mc_runs: int = 4
     sway_factor: float = 100.0
     current: float = 0.2
+    current_expr: str | None = None
     dt_out: float = 0.05
     t_transient: float = 10.0
     tol: float = 1e-2
     seed: int = 0
     workers: int = 2
     t_final: float | None = None
+
+    @property
+    def variant_current(self) -> Any:
+        """The current variant's current: the formula ``current_expr``, or ``current`` m/s along y."""
+        if self.current_expr is None:
+            return (0.0, self.current)
+        return ExpressionCurrent.parse(self.current_expr)
 
     def horizon(self, scenario) -> float:
         """The runs' horizon: ``t_final``, or the scenario's own."""
@@ -117,6 +126,8 @@ class CompareSettings:
                                  f"{', '.join(sorted(p for p in PLANTS if p != 'dae'))} (ODE plants)")
         if not isinstance(self.params, AUVParams):
             raise ParameterError("compare params must be an AUVParams (--params FILE)")
+        if self.current_expr is not None:
+            ExpressionCurrent.parse(self.current_expr)    # a formula that does not parse is refused here
         for name, lo, hi in (("mc_runs", 0, MAX_MC_RUNS), ("nmpc_mc_runs", 0, MAX_MC_RUNS),
                              ("workers", 1, MAX_WORKERS), ("seed", 0, 2 ** 63 - 1)):
             integer_in(f"compare {name}", getattr(self, name), lo, hi)
@@ -187,7 +198,7 @@ def _variant(case: Case):
         params = case.params.replace(D_v=case.params.D_v * s.sway_factor)
         return PLANTS.create("unconstrained", params=params), None
     if case.variant == "current":
-        return PLANTS.create(s.plant, params=case.params), PlantOptions(current=(0.0, s.current))
+        return PLANTS.create(s.plant, params=case.params), PlantOptions(current=s.variant_current)
     return PLANTS.create(s.plant, params=case.params), None
 
 
@@ -409,8 +420,8 @@ def _markdown(settings: CompareSettings, rows: list[dict[str, Any]], seconds: fl
              f"Plant `{s.plant}`; metrics of the nominal run (RMS over t ≥ {s.t_transient:g} s, settling to "
              f"{s.tol:g} m); Monte-Carlo: {s.mc_runs} vehicles with every parameter scaled by U[1 ± {s.mc_spread:g}] "
              f"(NMPC: the first {min(s.nmpc_mc_runs, s.mc_runs)}), on {', '.join(s.mc_scenarios) or 'no scenario'}; "
-             f"sway×k: the unconstrained plant at {s.sway_factor:g}× the sway damping; current: {s.current:g} m/s "
-             f"along y. Wall time {seconds:.1f} s on {workers} worker(s); task seconds by controller: "
+             f"sway×k: the unconstrained plant at {s.sway_factor:g}× the sway damping; current: "
+             + (f"{s.current:g} m/s along y" if s.current_expr is None else f"`{s.current_expr}` m/s") + ". Wall time {seconds:.1f} s on {workers} worker(s); task seconds by controller: "
              + ", ".join(f"{k} {v:.1f}" for k, v in sorted(task_seconds.items(), key=lambda kv: -kv[1])) + ".", ""]
     for sc in s.scenarios:
         body = []

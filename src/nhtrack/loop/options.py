@@ -46,9 +46,13 @@ class PlantOptions:
         then relative to the water.
     noise_q, noise_theta, noise_v, noise_r : float
         Standard deviations of the measurement noise on the position [m], the
-        heading [rad], the body speeds ``eta1, eta2`` [m/s] and the yaw rate
-        [rad/s]. The controller sees ``x + n(t)`` (its terminal switch too);
-        metrics use the true state.
+        heading [rad], the body speeds [m/s] and the yaw rate [rad/s]. The
+        controller sees ``x + n(t)`` (its terminal switch too); metrics use
+        the true state. ``noise_v`` adds to the surge speed ``eta1`` on every
+        unicycle-type plant, and to the sway speed ``eta2`` only where the
+        plant measures a sway that varies (``Plant.measures_sway``: the
+        unconstrained plant); the reduced and constrained plants have
+        ``eta2 = 0`` by construction and no noise on it.
     noise_dt : float
         Knot spacing [s] of the noise: i.i.d. Gaussian knots every ``noise_dt``,
         linear in between, so that the closed loop stays an ODE.

@@ -166,6 +166,9 @@ class ConstrainedPlant(_BodyPlant):
 
     baumgarte: float = 0.0
     name: ClassVar[str] = "constrained"
+    #: the sway speed is 0 by construction (the constraint): no sensor noise is added to it, as no sensor of a
+    #: vehicle that cannot slip reads a sway that varies (the measured value is the constraint's drift, ~1e-16)
+    measures_sway: ClassVar[bool] = False
     hot_rhs = staticmethod(model.constrained_plant_rhs)
     hot_outputs = staticmethod(model.constrained_outputs)
 
