@@ -79,3 +79,20 @@ def test_sideslip_eso_tolerates_the_sway_model_error():
     old = simulate(UnconstrainedPlant(true), SideslipController(), CircleReference(), (0.0,) * 5, 30.0, **kw)
     assert eso.ok and steady(eso, 20.0) < 0.05
     assert steady(old, 20.0) > 0.3
+
+
+def test_the_point_in_a_current_with_the_hold():
+    """The point (5, -5) in a 0.2 m/s current: with the hold switching only when slow through the water
+    (speed_tol 0.05 m/s), the vehicle faces the current and stays on the point (measured |e1(40)| = 3.6e-15 m, no
+    switch); a hold that freezes the heading at any speed drifts across the current to release * tol (measured
+    9.8e-3 m of the 1 cm)."""
+    from nhtrack import PointReference, TerminalHold
+    kw = dict(dt_out=0.05, plant_options=PlantOptions(current=(-0.16, 0.12)),
+              integrator=ScipyIntegrator(rtol=1e-8, atol=1e-10))
+    slow = simulate(ConstrainedPlant(), ESOController(terminal=TerminalHold(speed_tol=0.05)), PointReference(),
+                    (0.0,) * 5, 40.0, **kw)
+    frozen = simulate(ConstrainedPlant(), ESOController(terminal=TerminalHold()), PointReference(), (0.0,) * 5,
+                      40.0, **kw)
+    assert slow.ok and np.hypot(*slow.e1[-1]) < 2e-3 and not slow.mode.any()
+    e = np.hypot(*frozen.e1.T)[frozen.t >= 30.0]
+    assert e.max() > 5e-3 and frozen.mode.any()

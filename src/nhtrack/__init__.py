@@ -20,6 +20,7 @@ from .control.baselines import BacksteppingController, DFLController, KanayamaCo
 from .control.nmpc import NMPCController
 from .errors import ConfigError, InvalidReferenceError, NhtrackError, ParameterError, SimulationError
 from .loop.compose import ClosedLoop, compose
+from .loop.currents import ExpressionCurrent, FunctionCurrent
 from .loop.options import PlantOptions
 from .references import (CallableReference, CircleReference, ExpressionReference, LemniscateReference, NumbaReference,
                          PointReference, SplineReference, SquareReference, differentiate)
@@ -31,13 +32,13 @@ from .solvers.scipy_ivp import ScipyIntegrator, SimulationInterrupted
 from .solvers.simulate import run, simulate
 from .vehicles.auv import AUVParams, ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
 
-__version__ = "0.5.0"
+__version__ = "0.6.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal", "TerminalHold",
            "KanayamaController", "SamsonController", "DFLController", "BacksteppingController", "NMPCController",
            "PointReference", "CircleReference", "LemniscateReference", "SquareReference", "SplineReference", "CallableReference",
            "NumbaReference", "ExpressionReference", "differentiate", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "PlantOptions",
-           "compose", "ClosedLoop", "simulate", "run", "simulate_fast", "simulate_batch", "EngineOptions",
+           "ExpressionCurrent", "FunctionCurrent", "compose", "ClosedLoop", "simulate", "run", "simulate_fast", "simulate_batch", "EngineOptions",
            "ScipyIntegrator", "IdasIntegrator", "SimResult", "BatchResult", "Status", "SimulationInterrupted",
            "CONTROLLERS", "PLANTS", "REFERENCES", "register_controller", "register_plant", "register_reference",
            "NhtrackError", "ParameterError", "ConfigError", "InvalidReferenceError", "SimulationError",
