@@ -55,18 +55,23 @@ def test_nominal_accuracy_on_the_circle():
     assert np.hypot(*r.e1[-1]) < 1e-6
 
 
-def test_the_observer_follows_a_turning_current():
-    """A 0.2 m/s current turning at 0.05 rad/s (c'' = 5e-4 m/s^2): the estimate's steady error is 3 c''/omega^2
-    = 3.75e-4 m/s at omega = 2 (measured max 3.75e-4 over [20, 30] s); the tracking error follows (measured
-    5.3e-4 m RMS)."""
+@pytest.mark.parametrize("law", ["eso", "robust"])
+def test_the_observers_follow_a_turning_current(law):
+    """A 0.2 m/s current turning at 0.05 rad/s (|c'| = 0.01 m/s^2, |c''| = 5e-4 m/s^2). The eso law's
+    current-and-rate observer lags by 3 |c''| / omega^2 = 3.75e-4 m/s at omega = 2 (measured max 3.75e-4 over
+    [20, 30] s; tracking 5.3e-4 m RMS); the robust law's current observer by 2 |c'| / omega = 1e-2 m/s
+    (measured 9.99e-3; tracking 1.28e-2 m)."""
+    from nhtrack.control.robust import RobustController
     cur = ExpressionCurrent.parse("0.2*cos(0.05*t); 0.2*sin(0.05*t)")
-    r = simulate(ConstrainedPlant(), ESOController(), CircleReference(), (0.0,) * 5, 30.0, dt_out=0.05,
+    ctrl, lag, track = {"eso": (ESOController(), 3 * 5e-4 / 4, 1e-3), "robust": (RobustController(), 2 * 0.01 / 2,
+                                                                             2e-2)}[law]
+    r = simulate(ConstrainedPlant(), ctrl, CircleReference(), (0.0,) * 5, 30.0, dt_out=0.05,
                  plant_options=PlantOptions(current=cur), integrator=SCIPY)
     w = r.t >= 20.0
     true = np.array([cur.evaluate(t) for t in r.t[w]])
     err = np.hypot(*(r.c_hat[w] - true).T)
-    assert err.max() < 4.5e-4
-    assert steady(r, 20.0) < 1e-3
+    assert 0.95 * lag < err.max() < 1.05 * lag
+    assert steady(r, 20.0) < track
 
 
 def test_sideslip_eso_tolerates_the_sway_model_error():
