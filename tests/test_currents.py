@@ -1,7 +1,7 @@
 """Currents that vary in time and space (nhtrack.loop.currents), on every path.
 
-* the engine against SciPy, both at rtol 1e-10 with DOP853, a current of time and position (a
-  FunctionCurrent): states within 1e-8 over 10 s (measured 8.9e-14);
+* the engine against SciPy, both at rtol 1e-10 with DOP853, a formula current (6 s) and a current of time and
+  position (a FunctionCurrent, 10 s): states within 1e-8 (measured 6.4e-14 and 8.9e-14);
 * a batch whose runs differ in the current's parameters: each row bitwise its single run;
 * the DAE plant on IDAS against the constrained ODE plant on SciPy, a formula current: 1e-6 (measured 2.0e-9);
 * a study that varies a formula current's parameter, and the one-line refusals of bad currents.
@@ -30,19 +30,22 @@ def jet(t, x, y, p):
 JET = FunctionCurrent(jet, {"a": 0.1, "w": 0.3, "c": 0.25, "width": 4.0})
 
 
-def test_the_engine_matches_scipy_with_a_current_of_time_and_position():
-    opts = PlantOptions(current=JET)
-    args = dict(plant_options=opts, dt_out=0.1)
-    ref = simulate(ReducedPlant(), GeometricController(), CircleReference(), (1.0, -1.0, 0.5, 0.0, 0.0), 10.0,
+#: the formula current of the engine test and of the study below (one loop, one compile)
+FORMULA = ExpressionCurrent("a*sin(w*t)", "c", {"a": 0.1, "w": 0.3, "c": 0.25})
+DOP853 = EngineOptions(method="dop853", rtol=1e-10, atol=1e-12)
+
+
+def test_the_engine_matches_scipy_with_a_current_that_varies():
+    args = dict(plant_options=PlantOptions(current=FORMULA), dt_out=0.1)
+    x0 = (1.0, -1.0, 0.5, 0.0, 0.0)
+    ref = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0, 6.0,
                    integrator=ScipyIntegrator(rtol=1e-10, atol=1e-12), **args)
-    eng = simulate(ReducedPlant(), GeometricController(), CircleReference(), (1.0, -1.0, 0.5, 0.0, 0.0), 10.0,
-                   integrator=EngineOptions(method="dop853", rtol=1e-10, atol=1e-12), **args)
-    still = simulate(ReducedPlant(), GeometricController(), CircleReference(), (1.0, -1.0, 0.5, 0.0, 0.0), 10.0,
+    eng = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0, 6.0, integrator=DOP853, **args)
+    still = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0, 6.0,
                      integrator=ScipyIntegrator(rtol=1e-10, atol=1e-12), dt_out=0.1)
     assert ref.ok and eng.ok
     assert np.max(np.abs(ref.x - eng.x)) < 1e-8
     assert np.max(np.abs(ref.x - still.x)) > 0.1            # the current does act
-    assert JET.evaluate(2.0, 0.0, 0.0) == pytest.approx((0.1 * np.sin(0.6), 0.25), rel=1e-15)
 
 
 def test_a_batch_varies_the_current_and_each_row_is_its_single_run():
@@ -56,6 +59,10 @@ def test_a_batch_varies_the_current_and_each_row_is_its_single_run():
         one = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0[i], 10.0, dt_out=0.1,
                        plant_options=PlantOptions(current=cur), integrator=opts)
         assert np.array_equal(one.x, b.X[i])
+    ref = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0[1], 10.0, dt_out=0.1,
+                   plant_options=PlantOptions(current=currents[1]), integrator=ScipyIntegrator(rtol=1e-10, atol=1e-12))
+    assert np.max(np.abs(ref.x - b.X[1])) < 1e-8             # the function of t and position, compiled
+    assert JET.evaluate(2.0, 0.0, 0.0) == pytest.approx((0.1 * np.sin(0.6), 0.25), rel=1e-15)
     assert np.max(np.abs(b.X[0] - b.X[2])) > 0.1
     with pytest.raises(ParameterError, match="same kind of plant, controller, reference and current"):
         loop.args_for(options=PlantOptions(current=(0.1, 0.0)))
@@ -105,11 +112,9 @@ def test_a_study_varies_a_formula_current(tmp_path):
     spec = StudySpec.from_mapping(tomllib.loads(STUDY))
     df = run_study(spec, tmp_path / "s.parquet").table
     assert list(df["current.c"]) == [0.0, 0.25]
-    opts = EngineOptions(method="dop853", rtol=1e-10, atol=1e-12)
     for c, rms in zip((0.0, 0.25), df["rms_e1"]):
-        cur = ExpressionCurrent("a*sin(w*t)", "c", {"a": 0.1, "w": 0.3, "c": c})
         one = simulate(ReducedPlant(), GeometricController(), CircleReference(), (1.0, -1.0, 0.5, 0.0, 0.0), 6.0,
-                       dt_out=0.1, plant_options=PlantOptions(current=cur), integrator=opts)
+                       dt_out=0.1, plant_options=PlantOptions(current=FORMULA.with_params(c=c)), integrator=DOP853)
         e = np.hypot(*one.e1.T)[one.t >= 3.0]
         assert rms == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=1e-9)
     with pytest.raises(ParameterError, match="unknown field 'k'"):

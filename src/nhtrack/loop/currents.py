@@ -84,10 +84,10 @@ class _CurrentBase:
         ts = np.linspace(0.0, _RATE_SPAN, _RATE_POINTS)
         h = 1e-4
         rate = 0.0
-        for t in ts:
+        for t in ts.tolist():
             a, b = self.evaluate(t + h), self.evaluate(max(t - h, 0.0))
             dt = t + h - max(t - h, 0.0)
-            rate = max(rate, math.hypot(a[0] - b[0], a[1] - b[1]) / dt)
+            rate = max(rate, math.hypot(a[0] - b[0], a[1] - b[1]) / float(dt))
         return round(rate, 9)
 
     def parameters(self) -> dict[str, float]:
