@@ -33,6 +33,7 @@ def test_compare_writes_the_table_the_csv_and_three_figures(table):
     md = (out / "compare.md").read_text()
     assert "## circle" in md and "## point" in md and md.count("not run") == 6      # no Monte-Carlo at the point
     assert "Solve time per sample" in md and "nmpc on circle" in md
+    assert "{" not in md and "Wall time " in md and " worker(s)" in md            # every field formatted
 
 
 def test_the_nominal_metrics_are_those_of_a_plain_run(table):

@@ -121,6 +121,12 @@ def test_a_study_varies_a_formula_current(tmp_path):
         StudySpec.from_mapping(tomllib.loads(STUDY.replace('"current.c"', '"current.k"')))
     with pytest.raises(ParameterError, match=r"options.current.expr.*two formulas"):
         StudySpec.from_mapping(tomllib.loads(STUDY.replace('expr = ["a*sin(w*t)", "c"]', 'expr = "a"')))
+    with pytest.raises(ParameterError, match=r"no formula current with parameters; give one in \[base\] options"):
+        StudySpec.from_mapping(tomllib.loads(STUDY.replace("options = { current", "# options = { current")))
+    with pytest.raises(ParameterError, match=r"unknown name 'k'.*\[base\] options.current.params k=VALUE"):
+        StudySpec.from_mapping(tomllib.loads(STUDY.replace('"c"]', '"k"]')))
+    with pytest.raises(ParameterError, match=r"terminal_speed.*give terminal_tol > 0 too"):
+        StudySpec.from_mapping(tomllib.loads(STUDY.replace('plant = "reduced"', 'plant = "reduced"\nterminal_speed = 0.05')))
 
 
 @pytest.mark.parametrize("make, match", [

@@ -214,3 +214,19 @@ def test_every_option_of_simulate_is_a_key(tmp_path):
     sub = build_parser()._subparsers._group_actions[0].choices["simulate"]     # noqa: SLF001
     options = {a.dest for a in sub._actions if a.option_strings}              # noqa: SLF001
     assert set(_actions(sub)) == options - set(CONFIG_FREE)
+
+
+def test_the_command_lines_current_replaces_the_files(files, capsys):
+    """A config's formula current and its parameters give way to --current, and one parameter to --current-param."""
+    cfg = files / "cur.toml"
+    cfg.write_text('scenario = "circle"\nt_final = 2.0\ncurrent_expr = ["a*sin(t)", "0"]\ncurrent_param = { a = 0.1 }\n')
+    outs = {}
+    for tag, extra in (("file", []), ("constant", ["--current", "0.1,0"]), ("param", ["--current-param", "a=0.3"])):
+        saved = files / f"{tag}.toml"
+        rc, _, err = _run(["simulate", "--config", str(cfg), *extra, "--out", str(files / f"{tag}.csv"),
+                           "--save-config", str(saved), "--no-progress"], capsys)
+        assert rc == 0, err
+        outs[tag] = tomllib.loads(saved.read_text())
+    assert outs["file"]["current_param"] == {"a": 0.1} and "current" not in outs["file"]
+    assert outs["constant"]["current"] == [0.1, 0.0] and "current_expr" not in outs["constant"]
+    assert outs["param"]["current_expr"] == "a*sin(t); 0" and outs["param"]["current_param"] == {"a": 0.3}

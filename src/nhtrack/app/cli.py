@@ -167,6 +167,20 @@ def _assignment(text: str) -> tuple[str, float]:
 
 _assignment.__name__ = "NAME=VALUE"
 
+
+def _speed(text: str) -> float:
+    """An argparse type: a speed > 0 [m/s], or inf."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not x > 0:
+        raise argparse.ArgumentTypeError(f"must be a speed > 0 in m/s, or inf for any speed (got {text})")
+    return x
+
+
+_speed.__name__ = "--terminal-speed"
+
 #: the paper's gains as ``--gains`` writes them (what a sidecar records when the option is not given)
 DEFAULT_GAINS_TEXT = "1,5,25,10"
 #: the choices of ``simulate --integrator``
@@ -273,7 +287,7 @@ def _add_simulate(sub) -> None:
                    help="none = the law as printed; hold = nhtrack's terminal hold (points only)")
     s.add_argument("--terminal-tol", type=_number("--terminal-tol"), default=None, metavar="TOL",
                    help="|e1| [m] at which --terminal hold switches to hold; default 1e-3")
-    s.add_argument("--terminal-speed", type=_number("--terminal-speed"), default=None, metavar="V",
+    s.add_argument("--terminal-speed", type=_speed, default=None, metavar="V",
                    help="--terminal hold switches only while the forward speed through the water is at most V "
                         "[m/s] (in a current the vehicle on station swims at the current's speed: 0.05 keeps "
                         "eso and robust tracking there); default: any speed")
@@ -422,10 +436,12 @@ def _add_compare(sub) -> None:
                    metavar="N", help="of these, the ones NMPC runs (SciPy path, seconds each)")
     c.add_argument("--sway-factor", type=_number("--sway-factor"), default=100.0, metavar="K",
                    help="the unconstrained plant's sway damping, times the paper's")
-    c.add_argument("--current", type=_number("--current", positive=False), default=0.2, metavar="C",
-                   help="cross current along y [m/s]")
+    c.add_argument("--current", type=_number("--current", positive=False), default=None, metavar="C",
+                   help="cross current along y [m/s]; default 0.2")
     c.add_argument("--current-expr", default=None, metavar="'CX(t); CY(t)'",
                    help="the current variant's current as two formulas in t [m/s], instead of --current")
+    c.add_argument("--current-param", action="append", type=_assignment, default=None, metavar="NAME=VALUE",
+                   help="a parameter of --current-expr, e.g. w=0.1 (repeat for more)")
     c.add_argument("--seed", type=_number("--seed", positive=False, integer=True), default=0, metavar="K",
                    help="seed of the Monte-Carlo draws (default: 0)")
     c.add_argument("--t-transient", type=_number("--t-transient", positive=False), default=10.0, metavar="T",
@@ -477,7 +493,10 @@ def _current(a: argparse.Namespace) -> "tuple[float, float] | ExpressionCurrent 
         raise NhtrackError("--current and --current-expr both give the current: give one (a constant cx,cy or "
                            "two formulas)")
     if a.current_expr is not None:
-        return ExpressionCurrent.parse(a.current_expr, _reference_params(a.current_param, "--current-param"))
+        try:
+            return ExpressionCurrent.parse(a.current_expr, _reference_params(a.current_param, "--current-param"))
+        except ParameterError as exc:
+            raise ParameterError(f"--current-expr: {exc}") from None
     return None if a.current is None else parse_floats(a.current, 2, "--current")
 
 
@@ -881,13 +900,22 @@ def _cmd_animate(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _compare_current(a: argparse.Namespace) -> dict:
+    """The current variant's settings: ``--current C`` (default 0.2 m/s along y) or ``--current-expr`` with its
+    ``--current-param`` values, not both."""
+    if a.current is not None and a.current_expr is not None:
+        raise NhtrackError("--current and --current-expr both give the current variant's current: give one")
+    params = tuple(_reference_params(a.current_param, "--current-param").items())
+    return dict(current=0.2 if a.current is None else a.current, current_expr=a.current_expr, current_params=params)
+
+
 def _cmd_compare(a: argparse.Namespace) -> int:
     from .compare import CompareSettings, compare, default_workers
     params = _params_without_table(a.params, "--params", _DEFAULT_OPTIONS.format(command="compare")) or AUVParams()
     settings = CompareSettings(controllers=a.controllers, scenarios=a.scenarios, plant=a.plant, params=params,
                                mc_runs=a.mc_runs, mc_spread=a.mc_spread, mc_scenarios=a.mc_scenarios,
-                               nmpc_mc_runs=a.nmpc_mc_runs, sway_factor=a.sway_factor, current=a.current,
-                               current_expr=a.current_expr, seed=a.seed, workers=a.workers or default_workers(), t_final=a.t_final,
+                               nmpc_mc_runs=a.nmpc_mc_runs, sway_factor=a.sway_factor,
+                               **_compare_current(a), seed=a.seed, workers=a.workers or default_workers(), t_final=a.t_final,
                                t_transient=a.t_transient)
     with output_dir(a.out, "--out"):
         rep = compare(a.out, settings, progress=not a.no_progress and sys.stderr.isatty())

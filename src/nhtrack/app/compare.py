@@ -89,6 +89,7 @@ class CompareSettings:
     sway_factor: float = 100.0
     current: float = 0.2
     current_expr: str | None = None
+    current_params: tuple[tuple[str, float], ...] = ()
     dt_out: float = 0.05
     t_transient: float = 10.0
     tol: float = 1e-2
@@ -101,7 +102,7 @@ class CompareSettings:
         """The current variant's current: the formula ``current_expr``, or ``current`` m/s along y."""
         if self.current_expr is None:
             return (0.0, self.current)
-        return ExpressionCurrent.parse(self.current_expr)
+        return ExpressionCurrent.parse(self.current_expr, dict(self.current_params))
 
     def horizon(self, scenario) -> float:
         """The runs' horizon: ``t_final``, or the scenario's own."""
@@ -126,8 +127,11 @@ class CompareSettings:
                                  f"{', '.join(sorted(p for p in PLANTS if p != 'dae'))} (ODE plants)")
         if not isinstance(self.params, AUVParams):
             raise ParameterError("compare params must be an AUVParams (--params FILE)")
+        if self.current_params and self.current_expr is None:
+            raise ParameterError("compare current_params are the parameters of current_expr (--current-param "
+                                 "names one of --current-expr): give --current-expr too")
         if self.current_expr is not None:
-            ExpressionCurrent.parse(self.current_expr)    # a formula that does not parse is refused here
+            ExpressionCurrent.parse(self.current_expr, dict(self.current_params))   # refused here, not in a worker
         for name, lo, hi in (("mc_runs", 0, MAX_MC_RUNS), ("nmpc_mc_runs", 0, MAX_MC_RUNS),
                              ("workers", 1, MAX_WORKERS), ("seed", 0, 2 ** 63 - 1)):
             integer_in(f"compare {name}", getattr(self, name), lo, hi)
@@ -421,7 +425,8 @@ def _markdown(settings: CompareSettings, rows: list[dict[str, Any]], seconds: fl
              f"{s.tol:g} m); Monte-Carlo: {s.mc_runs} vehicles with every parameter scaled by U[1 ± {s.mc_spread:g}] "
              f"(NMPC: the first {min(s.nmpc_mc_runs, s.mc_runs)}), on {', '.join(s.mc_scenarios) or 'no scenario'}; "
              f"sway×k: the unconstrained plant at {s.sway_factor:g}× the sway damping; current: "
-             + (f"{s.current:g} m/s along y" if s.current_expr is None else f"`{s.current_expr}` m/s") + ". Wall time {seconds:.1f} s on {workers} worker(s); task seconds by controller: "
+             + (f"{s.current:g} m/s along y" if s.current_expr is None else f"`{s.current_expr}` m/s")
+             + f". Wall time {seconds:.1f} s on {workers} worker(s); task seconds by controller: "
              + ", ".join(f"{k} {v:.1f}" for k, v in sorted(task_seconds.items(), key=lambda kv: -kv[1])) + ".", ""]
     for sc in s.scenarios:
         body = []

@@ -26,6 +26,9 @@ Relative paths are relative to the file's folder. A command-line source of the
 reference (``--scenario``, ``--reference``, ``--reference-expr``) replaces the
 file's, with its companions (``reference_param``, ``differentiate``); a
 ``--reference-param`` alone replaces that parameter of the file's and keeps the others.
+The current works the same way: ``--current`` or ``--current-expr`` replaces the
+file's current (``current``, or ``current_expr`` with its ``current_param``), and a
+``--current-param`` alone replaces that parameter.
 
 ``--save-config FILE`` writes the effective configuration of a run: every
 option with the value the run used (the scenario's start and horizon, the
@@ -58,6 +61,8 @@ __all__ = ["CONFIG_FREE", "SOURCES", "ANIMATION", "given_options", "apply_config
 CONFIG_FREE = ("help", "config", "save_config", "no_progress")
 #: the mutually exclusive sources of the reference, each with the options that belong to it
 SOURCES = {"scenario": (), "reference": ("differentiate",), "reference_expr": ("reference_param",)}
+#: the mutually exclusive forms of the current, each with the options that belong to it
+CURRENTS = {"current": (), "current_expr": ("current_param",)}
 #: the options given as comma-separated numbers on the command line, and lists in a file
 _LISTS = {"gains": 4, "x0": 5, "current": 2, "noise": 4}
 #: the options that are files, relative to the config file's folder
@@ -164,16 +169,18 @@ def apply_config(parser: argparse.ArgumentParser, a: argparse.Namespace, path: P
         if dest in values:
             raise ConfigError(f"{source}: {key!r} is given twice (as {key} and {key.replace('_', '-')})")
         values[dest] = _value(actions[dest], key, value, source, base)
-    in_file = [s for s in SOURCES if s in values]
-    if len(in_file) > 1:
-        raise ConfigError(f"{source}: {' and '.join(in_file)} are both given; give one source of the reference")
-    if given & set(SOURCES):                                           # the command line's source wins
-        for s in in_file:
-            for dest in (s, *SOURCES[s]):
-                values.pop(dest, None)
-    elif "reference_param" in given and "reference_param" in values:  # the file's parameters, some replaced
-        mine = {k for k, _ in a.reference_param}
-        a.reference_param = [(k, v) for k, v in values.pop("reference_param") if k not in mine] + a.reference_param
+    for group, what, param in ((SOURCES, "source of the reference", "reference_param"),
+                               (CURRENTS, "form of the current", "current_param")):
+        in_file = [s for s in group if s in values]
+        if len(in_file) > 1:
+            raise ConfigError(f"{source}: {' and '.join(in_file)} are both given; give one {what}")
+        if given & set(group):                                         # the command line's wins
+            for s in in_file:
+                for dest in (s, *group[s]):
+                    values.pop(dest, None)
+        elif param in given and param in values:                       # the file's parameters, some replaced
+            mine = {k for k, _ in getattr(a, param)}
+            setattr(a, param, [(k, v) for k, v in values.pop(param) if k not in mine] + getattr(a, param))
     if "plugins" in given and "plugins" in values:                  # the file's plugins, and the command line's
         a.plugins = list(dict.fromkeys(values.pop("plugins") + a.plugins))
     for dest, value in values.items():

@@ -48,10 +48,20 @@ from ..validate import finite
 __all__ = ["ExpressionCurrent", "FunctionCurrent", "StillWater", "NO_CURRENT", "still_water"]
 
 _AXES = ("CX(t)", "CY(t)")
+#: the fastest current a current object may give at the start [m/s] (ocean currents stay below 3 m/s): a
+#: parameter that makes it 1e300 m/s is a mistake, refused before a run spends its step budget on it
+MAX_START_SPEED = 100.0
+#: ... and the fastest change of a formula current at the start [m/s^2]
+MAX_START_RATE = 100.0
 #: how far in t the rate bound is sampled [s], and on how many points (``max_rate``, a documentation aid)
 _RATE_SPAN, _RATE_POINTS = 120.0, 2401
 
 NoCurrentParams = struct("NoCurrentParams", ("unused",))
+
+
+def _brief(text: str, n: int = 60) -> str:
+    """``repr(text)``, cut to about ``n`` characters for a message."""
+    return repr(text) if len(text) <= n else repr(text[:n]) + f" (... {len(text)} characters)"
 
 
 def still_water(t, x, y, p):
@@ -95,14 +105,18 @@ class _CurrentBase:
         return dict(self.params)
 
     def _check_start(self) -> None:
+        where = "at t = 0 at the origin (x, y) = (0, 0)"
         try:
             out = self.evaluate(0.0)
         except (ValueError, ZeroDivisionError, OverflowError, TypeError) as exc:
-            raise ParameterError(f"current {self.name!r} has no finite value at t = 0, (0, 0) ({exc}); shift it "
+            raise ParameterError(f"current {_brief(self.name)} has no finite value {where} ({exc}); shift it "
                                  "(t -> t + 1) or change the formula or its parameters") from None
         if not all(math.isfinite(v) for v in out):
-            raise ParameterError(f"current {self.name!r} is not finite at t = 0 (got {out}); change the formula "
-                                 "or its parameters")
+            raise ParameterError(f"current {_brief(self.name)} is not finite {where} (got {out}); change the "
+                                 "formula or its parameters")
+        if math.hypot(*out) > MAX_START_SPEED:
+            raise ParameterError(f"current {_brief(self.name)} is {math.hypot(*out):.3g} m/s {where}, more than "
+                                 f"{MAX_START_SPEED:g} m/s (ocean currents stay below 3 m/s); check its parameters")
 
 
 class ExpressionCurrent(_CurrentBase):
@@ -124,26 +138,27 @@ class ExpressionCurrent(_CurrentBase):
     """
 
     def __init__(self, cx: str, cy: str, params: Mapping[str, float] | None = None, *,
-                 name: str | None = None) -> None:
+                 name: str | None = None, flag: str = "--current-param") -> None:
         import sympy as sp
         from ..references.expression import check_parameter_names, parse_formula
         if params is not None and not isinstance(params, Mapping):
             raise ParameterError(f"current params must be a mapping of names to numbers (got {type(params).__name__})")
         values = check_parameter_names(dict(params or {}), "current", "ExpressionCurrent")
         texts = (cx, cy)
-        exprs = tuple(parse_formula(text, values, f"{axis} = {text!r}" if isinstance(text, str) else axis,
-                                    kind="current", flag="--current-param")
+        exprs = tuple(parse_formula(text, values, f"{axis} = {_brief(text)}" if isinstance(text, str) else axis,
+                                    kind="current", flag=flag)
                       for axis, text in zip(_AXES, texts))
         t = sp.Symbol("t", real=True)
         for axis, text, e in zip(_AXES, texts, exprs):
             rough = sorted({type(f).__name__ for f in e.atoms(sp.Abs, sp.sign, sp.Heaviside, sp.DiracDelta)})
             if rough:
-                raise ParameterError(f"current expression {axis} = {text!r}: SymPy reads it as {e}, which uses "
-                                     f"{', '.join(rough)}: not smooth; write a smooth formula (sqrt(t**2) is |t|)")
+                raise ParameterError(f"current expression {axis} = {_brief(text)}: SymPy reads it as "
+                                     f"{_brief(str(e))}, which uses {', '.join(rough)}: not smooth; write a smooth "
+                                     "formula (sqrt(t**2) is |t|)")
         unused = sorted(set(values) - {s.name for e in exprs for s in e.free_symbols})
         if unused:
-            raise ParameterError(f"current parameter(s) {', '.join(unused)} not used by CX(t) = {cx!r}, "
-                                 f"CY(t) = {cy!r}; drop them or fix the formula")
+            raise ParameterError(f"current parameter(s) {', '.join(unused)} not used by CX(t) = {_brief(cx)}, "
+                                 f"CY(t) = {_brief(cy)}; drop them or fix the formula")
         self.cx, self.cy, self.params = cx.strip(), cy.strip(), values
         both = f"{self.cx}; {self.cy}"
         self.name = name or (both if len(both) <= 60 else "current_expr")
@@ -157,14 +172,15 @@ class ExpressionCurrent(_CurrentBase):
         self._check_rate(t)
 
     @classmethod
-    def parse(cls, text: str, params: Mapping[str, float] | None = None, *, name: str | None = None
-              ) -> ExpressionCurrent:
+    def parse(cls, text: str, params: Mapping[str, float] | None = None, *, name: str | None = None,
+              flag: str = "--current-param") -> ExpressionCurrent:
         """From ``"CX(t); CY(t)"``, the two formulas separated by ``;``."""
         parts = text.split(";") if isinstance(text, str) else ()
         if len(parts) != 2 or not all(p.strip() for p in parts):
+            got = _brief(text) if isinstance(text, str) else repr(text)
             raise ParameterError(f"a current expression is two formulas separated by ';', 'CX(t); CY(t)' such as "
-                                 f"'0.1*sin(0.1*t); 0.05' (got {text!r})")
-        return cls(parts[0].strip(), parts[1].strip(), params, name=name)
+                                 f"'0.1*sin(0.1*t); 0.05' (got {got})")
+        return cls(parts[0].strip(), parts[1].strip(), params, name=name, flag=flag)
 
     def _check_rate(self, t) -> None:
         """The first derivative is finite at t = 0 too (the current's rate enters the observers)."""
@@ -176,8 +192,12 @@ class ExpressionCurrent(_CurrentBase):
             except (ValueError, ZeroDivisionError, OverflowError, TypeError):
                 value = math.nan
             if not math.isfinite(value):
-                raise ParameterError(f"current expression {axis} = {text!r}: its rate is not finite at t = 0; "
+                raise ParameterError(f"current expression {axis} = {_brief(text)}: its rate is not finite at t = 0; "
                                      "shift it (t -> t + 1) or change the formula")
+            if abs(value) > MAX_START_RATE:
+                raise ParameterError(f"current expression {axis} = {_brief(text)}: its rate is {value:.3g} m/s^2 at "
+                                     f"t = 0, more than {MAX_START_RATE:g} m/s^2 (a current changes over minutes); "
+                                     "check its parameters")
 
     def with_params(self, **values: float) -> ExpressionCurrent:
         """The same formulas with some parameter values replaced (a study's run); the code is shared."""
@@ -260,13 +280,14 @@ class FunctionCurrent(_CurrentBase):
         self._hot = struct(f"{tag}_current_params", tuple(params) or ("unused",))(
             *(self.params.values() or (0.0,)))
         self.name = name or py.__name__
+        how = "it returns (cx, cy) and reads its parameters as p.NAME"
         try:
             out = py(0.0, 0.0, 0.0, self._hot)
-            ok = len(out) == 2
-        except (TypeError, ValueError, ZeroDivisionError, OverflowError, AttributeError) as exc:
-            raise ParameterError(f"current {self.name!r} fails at t = 0, (0, 0): {type(exc).__name__}: {exc}") from None
-        if not ok:
-            raise ParameterError(f"current {self.name!r} must return two numbers (cx, cy) (got {out!r})")
+        except (TypeError, ValueError, ZeroDivisionError, OverflowError, AttributeError, IndexError) as exc:
+            raise ParameterError(f"current {self.name!r} fails at t = 0 at (x, y) = (0, 0): {type(exc).__name__}: "
+                                 f"{exc}; {how}") from None
+        if not (isinstance(out, (tuple, list)) and len(out) == 2):
+            raise ParameterError(f"current {self.name!r} must return two numbers (cx, cy) (got {out!r}); {how}")
         self._check_start()
 
     def with_params(self, **values: float) -> FunctionCurrent:

@@ -72,7 +72,7 @@ class PlantOptions:
     u_max: float = math.inf
     delta_max: float = math.pi
     tau: float = 0.0
-    current: tuple[float, float] = (0.0, 0.0)
+    current: tuple[float, float] | Current = (0.0, 0.0)
     noise_q: float = 0.0
     noise_theta: float = 0.0
     noise_v: float = 0.0

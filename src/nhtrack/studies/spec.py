@@ -18,6 +18,10 @@ A study is a TOML file (or a mapping of the same shape)::
     reference = "circle"       # "point", "circle", "lemniscate", "square" (+ their fields), or formulas:
     # reference = { expr = ["a*sin(t/2)", "3*sin(t)"], params = { a = 4.0 } }   (ExpressionReference)
     plant = "constrained"      # "reduced", "constrained", "unconstrained"
+    controller = "geometric"   # any registered controller (nhtrack list)
+    # terminal_tol = 1e-3      # a point only: the terminal hold at |e1| <= terminal_tol [m] (0: none),
+    # release = 10.0           #   back to tracking past release * terminal_tol across the held axis,
+    # terminal_speed = 0.05    #   and switching only while slower through the water than this [m/s]
 
     [engine]                   # EngineOptions
     rtol = 1e-7
@@ -335,6 +339,10 @@ def _dimension(source: str, key: str, d: Any, design_kind: str, groups: Mapping[
     if group == "reference" and group not in groups:
         raise _err(source, where, "this reference has no parameters to vary; a formula reference's have "
                                   "(reference = { expr = [...], params = { a = 1.0 } }, then \"reference.a\")")
+    if group == "current" and group not in groups:
+        raise _err(source, where, "the study has no formula current with parameters; give one in [base] options "
+                                  "(current = { expr = [\"CX(t)\", \"CY(t)\"], params = { w = 0.1 } }, then "
+                                  "\"current.w\")")
     if group not in groups:
         raise _err(source, where, f"unknown group {group!r}; choose one of {', '.join(groups)}")
     if fld not in groups[group]:
@@ -620,6 +628,9 @@ class StudySpec:
             raise _err(source, "[scenario] terminal_tol", f"must be >= 0 (got {tt}); 0 disables the terminal hold")
         if rel <= 1:
             raise _err(source, "[scenario] release", f"must be > 1 (got {rel})")
+        if tt == 0 and (speed != math.inf or rel != 10.0):
+            raise _err(source, "[scenario] terminal_speed" if speed != math.inf else "[scenario] release",
+                       "sets the terminal hold: give terminal_tol > 0 too (a point only)")
         if fields is not None:
             _unknown(source, f"[scenario] ({name if isinstance(name, str) else 'expr'})", sc,
                      ("reference", "plant", "controller", "terminal_tol", "release", "terminal_speed") + fields)
@@ -911,7 +922,7 @@ def _formula_current(source: str, table: Mapping[str, Any]) -> Any:
     if not isinstance(params, Mapping):
         raise _err(source, "[base] options.current.params", f"must be a table such as {{ w = 0.1 }} (got {params!r})")
     try:
-        return ExpressionCurrent(expr[0], expr[1], dict(params))
+        return ExpressionCurrent(expr[0], expr[1], dict(params), flag="[base] options.current.params")
     except NhtrackError as e:
         raise _err(source, "[base] options.current", str(e)) from None
 
