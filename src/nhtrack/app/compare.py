@@ -184,8 +184,10 @@ class Case:
 
 
 #: the terminal policy a law runs with at a constant reference (the others have none): the geometric law as
-#: printed is undefined at its target (docs/paper-notes.md §16)
-POINT_TERMINAL = {"geometric": TerminalHold}
+#: printed is undefined at its target (docs/paper-notes.md §16); the current-aware laws hold only when slow through
+#: the water, so that in the current variant they keep station (docs/robust.md §7)
+POINT_TERMINAL = {"geometric": TerminalHold, "robust": lambda: TerminalHold(speed_tol=0.05),
+                  "eso": lambda: TerminalHold(speed_tol=0.05)}
 
 
 def _controller(name: str, reference, settings: CompareSettings):
