@@ -144,11 +144,12 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     laws = a.laws.split(",")
-    if "mc" in a.kinds:
+    kinds = a.kinds.split(",")
+    if "mc" in kinds:
         print(mc_table(a.out, laws, a.n), flush=True)
-    if "current" in a.kinds.split(","):
+    if "current" in kinds:
         print(current_table(a.out, laws), flush=True)
-    if "sideslip" in a.kinds:
+    if "sideslip" in kinds:
         print(sideslip_table(a.out, min(a.n, 200)), flush=True)
 
 

@@ -80,6 +80,9 @@ def test_the_dae_plant_takes_a_formula_current():
                    plant_options=opts, integrator=ScipyIntegrator(rtol=1e-11, atol=1e-13))
     assert dae.ok and ode.ok
     assert np.max(np.abs(dae.q - ode.q)) < 1e-6
+    with pytest.raises(ParameterError, match="cannot trace FunctionCurrent 'jet'; give it as formulas"):
+        simulate(DAEPlant(), GeometricController(), CircleReference(), x0, 1.0, plant_options=PlantOptions(current=JET),
+                 integrator=IdasIntegrator())
     with pytest.raises(ParameterError, match="limits, lag, noise"):
         simulate(DAEPlant(), GeometricController(), CircleReference(), x0, 1.0,
                  plant_options=PlantOptions(current=cur, u_max=50.0), integrator=IdasIntegrator())
@@ -143,6 +146,11 @@ def test_a_study_varies_a_formula_current(tmp_path):
     (lambda: FunctionCurrent(lambda t, x, y, p: (0.0, 0.0, 1.0)), r"must return two numbers"),
     (lambda: FunctionCurrent(lambda t, x, y, p: (float("inf"), 0.0)), r"is not finite at t = 0"),
     (lambda: PlantOptions(current=(0.1,)), r"PlantOptions.current must be two finite numbers"),
+    (lambda: PlantOptions(current=CircleReference()), r"CircleReference is not a current: its hot_eval must be"),
+    (lambda: FunctionCurrent(jet, "abc"), r"params must be a mapping"),
+    (lambda: FunctionCurrent(jet, {"class": 1.0}), r"current parameter 'class' must be a name"),
+    (lambda: FunctionCurrent(lambda t, x, y, p: (undefined_name, 0.0)), r"fails at t = 0.*NameError"),  # noqa: F821
+    (lambda: ExpressionCurrent.parse("0.1*sin(a*t); 0", {"a": 1.0}).with_params(a=1e6), r"its rate is 1e\+05"),
     (lambda: PlantOptions(current=object()), r"PlantOptions.current must be two finite numbers"),
 ])
 def test_a_bad_current_is_refused_in_one_line(make, match):

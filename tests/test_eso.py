@@ -59,7 +59,7 @@ def test_nominal_accuracy_on_the_circle():
 def test_the_observers_follow_a_turning_current(law):
     """A 0.2 m/s current turning at 0.05 rad/s (|c'| = 0.01 m/s^2, |c''| = 5e-4 m/s^2). The eso law's
     current-and-rate observer lags by 3 |c''| / omega^2 = 3.75e-4 m/s at omega = 2 (measured max 3.75e-4 over
-    [20, 30] s; tracking 5.3e-4 m RMS); the robust law's current observer by 2 |c'| / omega = 1e-2 m/s
+    [20, 30] s; tracking 4.7e-4 m RMS); the robust law's current observer by 2 |c'| / omega = 1e-2 m/s
     (measured 9.99e-3; tracking 1.28e-2 m)."""
     from nhtrack.control.robust import RobustController
     cur = ExpressionCurrent.parse("0.2*cos(0.05*t); 0.2*sin(0.05*t)")
@@ -88,9 +88,9 @@ def test_sideslip_eso_tolerates_the_sway_model_error():
 
 def test_the_point_in_a_current_with_the_hold():
     """The point (5, -5) in a 0.2 m/s current: with the hold switching only when slow through the water
-    (speed_tol 0.05 m/s), the vehicle faces the current and stays on the point (measured |e1(40)| = 3.6e-15 m, no
+    (speed_tol 0.05 m/s), the vehicle faces the current and stays on the point (measured |e1(40)| = 1.8e-15 m, no
     switch); a hold that freezes the heading at any speed drifts across the current to release * tol (measured
-    9.8e-3 m of the 1 cm)."""
+    9.6e-3 m of the 1 cm)."""
     from nhtrack import PointReference, TerminalHold
     kw = dict(dt_out=0.05, plant_options=PlantOptions(current=(-0.16, 0.12)),
               integrator=ScipyIntegrator(rtol=1e-8, atol=1e-10))
@@ -99,5 +99,6 @@ def test_the_point_in_a_current_with_the_hold():
     frozen = simulate(ConstrainedPlant(), ESOController(terminal=TerminalHold()), PointReference(), (0.0,) * 5,
                       40.0, **kw)
     assert slow.ok and np.hypot(*slow.e1[-1]) < 2e-3 and not slow.mode.any()
+    assert TerminalHold(speed_tol=np.float32(0.05)).speed_tol == pytest.approx(0.05)      # numpy numbers too
     e = np.hypot(*frozen.e1.T)[frozen.t >= 30.0]
     assert e.max() > 5e-3 and frozen.mode.any()

@@ -173,6 +173,11 @@ def test_current_observer_error_and_outer_loop():
         assert sp.simplify(rates[4 + i] - sp.diff(cf[i], t, 2) - (o.l3 * qt - sp.diff(cf[i], t, 2))) == 0
     s = sp.Symbol("s")
     assert sp.expand(s ** 3 + o.l1 * s ** 2 + o.l2 * s + o.l3 - (s + omega) ** 3) == 0
+    # under a steady c'' the errors settle at q~ = c''/l3: the law's c_hat'' is then c'' exactly (the
+    # certainty-equivalent (l3 - l1 l2) q~ would give -8 c'')
+    cdd = 1e-3
+    _, (_, _, c2dot, _) = rate_observer((cdd / o.l3, 0.0, 0.3, 5.0, 1.0, 0.0), (0.0,) * 6, o)
+    assert c2dot == pytest.approx(cdd, rel=1e-14)
 
 
 def test_outer_loop_on_the_manifold():

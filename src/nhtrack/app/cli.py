@@ -311,7 +311,7 @@ def _add_simulate(sub) -> None:
                    help="also draw the run as an animation (.gif; .mp4 with nhtrack[video])")
     an = s.add_argument_group("animation (with --animate; also nhtrack animate)")
     _add_animation_options(an, defaults=False)
-    po = s.add_argument_group("plant options (real actuators and sensors; not with --plant dae)")
+    po = s.add_argument_group("plant options (real actuators and sensors; --plant dae takes a current only)")
     po.add_argument("--u-max", type=_number("--u-max"), default=None, metavar="N", help="thrust limit [N]")
     po.add_argument("--delta-max", type=_number("--delta-max"), default=None, metavar="RAD",
                     help="thruster deflection limit [rad], at most pi")

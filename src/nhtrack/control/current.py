@@ -1,4 +1,7 @@
-"""A current observer: the estimate of a constant, irrotational ocean current that the robust laws use.
+"""Current observers: the estimate of an irrotational ocean current that the robust laws use.
+
+:func:`current_observer` (the ``robust`` and ``sideslip`` laws) assumes a constant current;
+:func:`rate_observer` (``eso``, ``sideslip_eso``) estimates its rate too, for currents that vary.
 
 The plant's velocity states are relative to the water, and a current ``c`` adds
 to the inertial position: ``q' = R(q3) eta + c`` (:mod:`nhtrack.loop.hot`). The
@@ -112,16 +115,17 @@ def rate_observer(m, xo, o):
     With ``c~ = c_hat - c``, ``r~ = r_hat - c'``: ``q~' = -l1 q~ - c~``, ``c~' = l2 q~ + r~``,
     ``r~' = l3 q~ - c''``, a linear system of characteristic polynomial ``s^3 + l1 s^2 + l2 s + l3``
     driven by the current's second derivative ``c''`` alone: it is ISS in ``c''``, exact for a constant
-    current and for one that changes at a constant rate. ``c_hat''`` is the certainty-equivalent
-    ``l3 q~ + l2 (-l1 q~)`` (exact once ``c~ = 0``).
+    current and for one that changes at a constant rate. ``c_hat''`` is taken as ``r_hat' = l3 q~``, the
+    rate estimate's own rate: under a steady ``c''`` the errors settle, ``q~ = c'' / l3``, and it is ``c''``
+    exactly (the certainty-equivalent ``(l3 - l1 l2) q~`` would be ``-8 c''`` there).
     """
     c, s = cos(m[2]), sin(m[2])
     qt1, qt2 = m[0] - xo[0], m[1] - xo[1]
     qhd1 = m[3] * c - m[5] * s + xo[2] + o.l1 * qt1
     qhd2 = m[3] * s + m[5] * c + xo[3] + o.l1 * qt2
     cd1, cd2 = xo[4] + o.l2 * qt1, xo[5] + o.l2 * qt2
-    g = o.l3 - o.l1 * o.l2
-    return (qhd1, qhd2, cd1, cd2, o.l3 * qt1, o.l3 * qt2), (cd1, cd2, g * qt1, g * qt2)
+    rd1, rd2 = o.l3 * qt1, o.l3 * qt2
+    return (qhd1, qhd2, cd1, cd2, rd1, rd2), (cd1, cd2, rd1, rd2)
 
 
 @dataclass(frozen=True)

@@ -10,29 +10,28 @@ persistently exciting reference, by observers that need none
   6 states). The law runs on the reference as seen from the water:
   ``y_r' - c_hat``, ``y_r'' - c_hat'``, ``y_r''' - c_hat''``. Its error is
   driven by the current's second derivative alone.
-* an extended-state observer per inner channel (4 states). Whatever the
+* an extended-state observer per inner channel (3 states each). Whatever the
   vehicle is, each channel reads ``v_i' = u_i + sigma_i`` with ``u_i`` the
   acceleration the law asks of the controller's model (the feedback (22)) and
   ``sigma_i`` the lumped disturbance: parameter error in every term, input
-  gain included, and anything else. The observer ::
+  gain included, and anything else. The third-order observer ::
 
-      v_hat_i' = u_i + sigma_hat_i + k_v,i (v_i - v_hat_i),   sigma_hat_i' = k_s,i (v_i - v_hat_i)
+      v_hat' = u + sigma_hat + k1 v~,   sigma_hat' = dsigma_hat + k2 v~,   dsigma_hat' = k3 v~
 
-  estimates it, and the law commands ``u_i = uhat_i - sigma_hat_i``. With
+  (``v~ = v - v_hat``) estimates it, and the law commands ``u_i = uhat_i - sigma_hat_i``. With
   ``e_i = sigma_i - sigma_hat_i`` the inner loops' function
-  ``V_i = V (35) + z1^2 / 2`` has, exactly (``tests/test_robust_lyapunov.py``),
+  ``V_i = V (35) + z1^2 / 2`` has, exactly (``tests/test_eso_lyapunov.py``),
 
       V_i' = -W - k2 z1^2 + (z1 + h s) e_1 + s e_2
 
   (W of (37), ``h`` how a surge error reaches ``q3r''``), so the inner loops
   are input-to-state stable in the observers' errors on every set where
   ``theta`` stays away from pi, and the observers' errors are ISS in the
-  disturbances' rates (``sigma_i'``, ``c''``).
+  disturbances' second derivatives (``sigma_i''``, ``c''``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from math import cos, sin  # noqa: F401  (rebound by the symbolic backends)
 from typing import Any, ClassVar
 
 import numpy as np
@@ -54,7 +53,7 @@ from .terminal import NoTerminal, TerminalHot
 model_feedback: Any = Slot("model_feedback")
 
 __all__ = ["ESOController", "ChannelObservers", "ChannelHot", "eso_law", "channel_eso",
-           "ESO_DIAG_NAMES", "ESO_ESTIMATES"]
+           "ESO_DIAG_NAMES", "ESO_ESTIMATES", "ESO_STATES"]
 
 #: the controller's states, in order: the current observer's (q_hat, c_hat, r_hat), then (v_hat, sigma_hat,
 #: sigma_hat's rate) of surge and of yaw

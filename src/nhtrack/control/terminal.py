@@ -149,8 +149,10 @@ class TerminalHold(TerminalPolicy):
             raise ParameterError(f"TerminalHold.release must be > 1 (got {self.release})")
         object.__setattr__(self, "tol", tol)
         object.__setattr__(self, "release", rel)
-        v = float(self.speed_tol) if isinstance(self.speed_tol, (int, float)) and not isinstance(
-            self.speed_tol, bool) else math.nan
+        try:
+            v = math.nan if isinstance(self.speed_tol, bool) else float(self.speed_tol)
+        except (TypeError, ValueError, OverflowError):
+            v = math.nan
         if not v > 0:
             raise ParameterError(f"TerminalHold.speed_tol must be a positive speed in m/s or inf (got "
                                  f"{self.speed_tol!r})")

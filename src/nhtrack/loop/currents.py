@@ -12,13 +12,13 @@ is one of
   generated hot code;
 * :class:`FunctionCurrent`: a hot function ``f(t, x, y, p) -> (cx, cy)`` of
   the user's (plain Python over floats, as numba compiles it), through the
-  Python API.
+  Python API; on the SciPy path and the engine (the DAE path refuses it).
 
 ``PlantOptions(current=ExpressionCurrent(...))`` puts one in the loop; the
 options' constant ``current_x, current_y`` are then 0 and a study may still
-add to them. Every form runs on the SciPy path, the compiled engine (single
-runs and batches, the parameters per run) and the DAE path (rebound to
-CasADi). The contract is :class:`nhtrack.protocols.Current`.
+add to them. Every form runs on the SciPy path and the compiled engine (single
+runs and batches, the parameters per run); constants and formulas on the DAE
+path too (rebound to CasADi). The contract is :class:`nhtrack.protocols.Current`.
 
 Examples
 --------
@@ -43,7 +43,6 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..structs import struct
-from ..validate import finite
 
 __all__ = ["ExpressionCurrent", "FunctionCurrent", "StillWater", "NO_CURRENT", "still_water"]
 
@@ -99,10 +98,6 @@ class _CurrentBase:
             dt = t + h - max(t - h, 0.0)
             rate = max(rate, math.hypot(a[0] - b[0], a[1] - b[1]) / float(dt))
         return round(rate, 9)
-
-    def parameters(self) -> dict[str, float]:
-        """The named parameters (what a study varies as ``current.NAME``)."""
-        return dict(self.params)
 
     def _check_start(self) -> None:
         where = "at t = 0 at the origin (x, y) = (0, 0)"
@@ -210,11 +205,9 @@ class ExpressionCurrent(_CurrentBase):
         out.params = check_parameter_names({**self.params, **values}, "current", "ExpressionCurrent")
         out._hot = type(self._hot)(**out.params) if out.params else self._hot
         out._check_start()
+        import sympy as sp
+        out._check_rate(sp.Symbol("t", real=True))
         return out
-
-    def fields(self) -> dict[str, Any]:
-        """``{"expr": [CX, CY], "params": {...}}``, as a run config or a study file writes it."""
-        return {"expr": [self.cx, self.cy], "params": dict(self.params)}
 
     def _key(self) -> tuple:
         return (self.cx, self.cy, tuple(self.params.items()), self.name)
@@ -262,6 +255,10 @@ class FunctionCurrent(_CurrentBase):
     (0.0, 0.3)
     """
 
+    #: the DAE path rebinds a current's math to CasADi symbols; a user's function may branch or call what
+    #: CasADi cannot trace, so it runs on the SciPy path and the engine only
+    rebinds: ClassVar[bool] = False
+
     def __init__(self, func: Callable[..., Any], params: Mapping[str, float] | None = None, *,
                  name: str | None = None) -> None:
         py = getattr(func, "py_func", func)
@@ -270,20 +267,22 @@ class FunctionCurrent(_CurrentBase):
         if py.__code__.co_argcount != 4:
             raise ParameterError(f"FunctionCurrent's function {py.__name__} must take (t, x, y, p) (it takes "
                                  f"{py.__code__.co_argcount} arguments)")
-        params = dict(params or {})
-        for k in params:
-            if not (isinstance(k, str) and k.isidentifier()):
-                raise ParameterError(f"FunctionCurrent parameter {k!r} must be a Python identifier")
-        self.params = {k: finite("FunctionCurrent", k, v) for k, v in params.items()}
+        from ..references.expression import check_parameter_names
+        if params is not None and not isinstance(params, Mapping):
+            raise ParameterError(f"FunctionCurrent params must be a mapping of names to numbers such as "
+                                 f"{{'c': 0.3}} (got {type(params).__name__})")
+        if name is not None and not isinstance(name, str):
+            raise ParameterError(f"FunctionCurrent name must be a string (got {type(name).__name__})")
+        self.params = check_parameter_names(dict(params or {}), "current", "FunctionCurrent")
         self._func = py
         tag = "".join(ch if ch.isalnum() else "_" for ch in py.__name__)          # a lambda's name is '<lambda>'
-        self._hot = struct(f"{tag}_current_params", tuple(params) or ("unused",))(
+        self._hot = struct(f"{tag}_current_params", tuple(self.params) or ("unused",))(
             *(self.params.values() or (0.0,)))
         self.name = name or py.__name__
         how = "it returns (cx, cy) and reads its parameters as p.NAME"
         try:
             out = py(0.0, 0.0, 0.0, self._hot)
-        except (TypeError, ValueError, ZeroDivisionError, OverflowError, AttributeError, IndexError) as exc:
+        except Exception as exc:                 # a user's function may raise anything: one line, not a traceback
             raise ParameterError(f"current {self.name!r} fails at t = 0 at (x, y) = (0, 0): {type(exc).__name__}: "
                                  f"{exc}; {how}") from None
         if not (isinstance(out, (tuple, list)) and len(out) == 2):

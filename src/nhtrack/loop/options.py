@@ -137,6 +137,11 @@ def _current(value: Any) -> Any:
     """A current as the options keep it: a pair of finite floats, or an object of the Current protocol."""
     if hasattr(value, "hot_eval") or hasattr(value, "hot_params"):
         check(value, Current, "PlantOptions.current")
+        code = getattr(getattr(value.hot_eval, "py_func", value.hot_eval), "__code__", None)
+        if code is None or code.co_argcount != 4 or not hasattr(value.hot_params(), "_fields"):
+            raise ParameterError(f"PlantOptions.current: {type(value).__name__} is not a current: its hot_eval must "
+                                 "be f(t, x, y, p) -> (cx, cy) on the struct p = hot_params() (a reference is no "
+                                 "current; see nhtrack.protocols.Current)")
         return value
     try:
         cur = tuple(finite("PlantOptions", "current", x) for x in value)

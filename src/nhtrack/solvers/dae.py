@@ -124,6 +124,10 @@ def run_dae(loop, x0, grid: np.ndarray, integ: IdasIntegrator | None = None, *, 
     if loop.options.replace(current=(0.0, 0.0)) != PlantOptions():
         raise ParameterError("plant options (limits, lag, noise) need an ODE plant, not the DAE plant (a current "
                              "it takes)")
+    if not getattr(loop.options.current_field, "rebinds", True):
+        raise ParameterError(f"the DAE path traces the current on CasADi symbols and cannot trace "
+                             f"{type(loop.options.current_field).__name__} {loop.options.current_field.name!r}; give "
+                             "it as formulas (ExpressionCurrent) or use ConstrainedPlant on the SciPy path or the engine")
     if not loop.controller.compilable:
         raise ParameterError(f"the DAE path cannot run controller {loop.controller.name!r} (it calls Python "
                              "objects); use ConstrainedPlant on the SciPy path")

@@ -1093,8 +1093,11 @@ def _check_current_starts(current: Any, records: np.ndarray, keys: list[str]) ->
             values = current.hot_eval(0.0, 0.0, 0.0, Params(*(float(rec[f]) for f in Params._fields)))
         except (ValueError, ZeroDivisionError, OverflowError):
             values = (math.nan,)
+        from ..loop.currents import MAX_START_SPEED
         if not all(math.isfinite(v) for v in values):
             raise _BadRows(", ".join(keys), "makes the current not finite at t = 0")
+        if math.hypot(*values) > MAX_START_SPEED:
+            raise _BadRows(", ".join(keys), f"makes the current faster than {MAX_START_SPEED:g} m/s at t = 0")
 
 
 def _check_reference_starts(ref: Reference, records: np.ndarray, keys: list[str]) -> None:
