@@ -2,7 +2,8 @@
 
 * the engine against SciPy, both at rtol 1e-10 with DOP853, a formula current (6 s) and a current of time and
   position (a FunctionCurrent, 10 s): states within 1e-8 (measured 6.4e-14 and 8.9e-14);
-* a batch whose runs differ in the current's parameters: each row bitwise its single run;
+* a batch whose runs differ in the current's parameters: each row bitwise its single run (-m slow: the
+  FunctionCurrent's loop compiles apart; the default run has it on SciPy);
 * the DAE plant on IDAS against the constrained ODE plant on SciPy, a formula current: 1e-6 (measured 2.0e-9);
 * a study that varies a formula current's parameter, and the one-line refusals of bad currents.
 """
@@ -48,6 +49,19 @@ def test_the_engine_matches_scipy_with_a_current_that_varies():
     assert np.max(np.abs(ref.x - still.x)) > 0.1            # the current does act
 
 
+def test_a_function_of_time_and_position_on_scipy():
+    """The FunctionCurrent on the SciPy path (the engine and a batch: the -m slow test below): the jet moves
+    the vehicle off its still-water path by more than 0.1 m."""
+    x0 = (1.0, -1.0, 0.5, 0.0, 0.0)
+    scipy = ScipyIntegrator(rtol=1e-10, atol=1e-12)
+    jet_run = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0, 10.0, dt_out=0.1,
+                       plant_options=PlantOptions(current=JET), integrator=scipy)
+    still = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0, 10.0, dt_out=0.1, integrator=scipy)
+    assert jet_run.ok and np.max(np.abs(jet_run.x - still.x)) > 0.1
+    assert JET.evaluate(2.0, 0.0, 0.0) == pytest.approx((0.1 * np.sin(0.6), 0.25), rel=1e-15)
+
+
+@pytest.mark.slow                                # compiles a loop of its own (20 s cold): with -m slow
 def test_a_batch_varies_the_current_and_each_row_is_its_single_run():
     loop = compose(ReducedPlant(), GeometricController(), CircleReference(), PlantOptions(current=JET))
     currents = [JET.with_params(c=c) for c in (0.0, 0.25, -0.4)]
@@ -62,7 +76,6 @@ def test_a_batch_varies_the_current_and_each_row_is_its_single_run():
     ref = simulate(ReducedPlant(), GeometricController(), CircleReference(), x0[1], 10.0, dt_out=0.1,
                    plant_options=PlantOptions(current=currents[1]), integrator=ScipyIntegrator(rtol=1e-10, atol=1e-12))
     assert np.max(np.abs(ref.x - b.X[1])) < 1e-8             # the function of t and position, compiled
-    assert JET.evaluate(2.0, 0.0, 0.0) == pytest.approx((0.1 * np.sin(0.6), 0.25), rel=1e-15)
     assert np.max(np.abs(b.X[0] - b.X[2])) > 0.1
     with pytest.raises(ParameterError, match="same kind of plant, controller, reference and current"):
         loop.args_for(options=PlantOptions(current=(0.1, 0.0)))
