@@ -45,7 +45,7 @@ from ..validate import finite, positive
 from ..vehicles.auv.params import AUVParams
 from .current import CurrentRateObserver, RateObserverHot, rate_observer
 from .gains import DEFAULT_GAINS, Gains, GainsHot
-from .geometric import DIAG_NAMES, SIGNAL_NAMES, geometric_law, geometric_signals
+from .geometric import DIAG_NAMES, SIGNAL_NAMES, geometric_initial, geometric_law, geometric_signals
 from .modelled import ModelledController
 from .terminal import NoTerminal, TerminalHot
 
@@ -97,11 +97,6 @@ def eso_control(t, m, r, xc, cs, p):
     """The controller's hot law: :func:`eso_law`, then the model's feedback (22) on its inputs."""
     u1, u2, dxc, diag = eso_law(m, r, xc, cs, p.gains, p.observer, p.channels)
     return model_feedback(m, u1, u2, p.model), dxc, diag
-
-
-def eso_initial(p):
-    """Tracking mode, no held heading (as the geometric law)."""
-    return 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -183,7 +178,7 @@ class ESOController(ModelledController, StartsFromMeasurement):
     requires_unicycle: ClassVar[bool] = True
     heading_cosine: ClassVar[str] = "cos_th"
     heading_reference: ClassVar[tuple[str, ...]] = ("c3r", "s3r")
-    hot_initial = staticmethod(eso_initial)
+    hot_initial = staticmethod(geometric_initial)
 
     def __post_init__(self) -> None:
         own = "ESOController"

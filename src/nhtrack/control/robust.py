@@ -47,7 +47,7 @@ from ..validate import finite, positive
 from ..vehicles.auv.params import AUVParams
 from .current import CurrentObserver, ObserverHot, current_observer, projected_rate
 from .gains import DEFAULT_GAINS, Gains, GainsHot
-from .geometric import DIAG_NAMES, SIGNAL_NAMES, geometric_law, geometric_signals
+from .geometric import DIAG_NAMES, SIGNAL_NAMES, geometric_initial, geometric_law, geometric_signals
 from .modelled import ModelledController
 from .terminal import MODE_HOLD, NoTerminal, TerminalHot
 
@@ -100,11 +100,6 @@ def robust_control(t, m, r, xc, cs, p):
     """The controller's hot law: :func:`robust_law`, then the model's feedback (22) on the adapted inputs."""
     u1, u2, dxc, diag = robust_law(m, r, xc, cs, p.gains, p.observer, p.adapt)
     return model_feedback(m, u1, u2, p.model), dxc, diag
-
-
-def robust_initial(p):
-    """Tracking mode, no held heading (as the geometric law)."""
-    return 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -212,7 +207,7 @@ class RobustController(ModelledController, StartsFromMeasurement):
     requires_unicycle: ClassVar[bool] = True
     heading_cosine: ClassVar[str] = "cos_th"           # the geometric law's cos(q3 - q3r), for visited_pi
     heading_reference: ClassVar[tuple[str, ...]] = ("c3r", "s3r")   # q3r = angle(w) of (30): x0.theta0
-    hot_initial = staticmethod(robust_initial)
+    hot_initial = staticmethod(geometric_initial)
 
     def __post_init__(self) -> None:
         if not isinstance(self.gains, Gains):

@@ -42,6 +42,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import ParameterError
+from ..references.expression import brief
 from ..structs import struct
 
 __all__ = ["ExpressionCurrent", "FunctionCurrent", "StillWater", "NO_CURRENT", "still_water"]
@@ -57,10 +58,6 @@ _RATE_SPAN, _RATE_POINTS = 120.0, 2401
 
 NoCurrentParams = struct("NoCurrentParams", ("unused",))
 
-
-def _brief(text: str, n: int = 60) -> str:
-    """``repr(text)``, cut to about ``n`` characters for a message."""
-    return repr(text) if len(text) <= n else repr(text[:n]) + f" (... {len(text)} characters)"
 
 
 def still_water(t, x, y, p):
@@ -104,13 +101,13 @@ class _CurrentBase:
         try:
             out = self.evaluate(0.0)
         except (ValueError, ZeroDivisionError, OverflowError, TypeError) as exc:
-            raise ParameterError(f"current {_brief(self.name)} has no finite value {where} ({exc}); shift it "
+            raise ParameterError(f"current {brief(self.name)} has no finite value {where} ({exc}); shift it "
                                  "(t -> t + 1) or change the formula or its parameters") from None
         if not all(math.isfinite(v) for v in out):
-            raise ParameterError(f"current {_brief(self.name)} is not finite {where} (got {out}); change the "
+            raise ParameterError(f"current {brief(self.name)} is not finite {where} (got {out}); change the "
                                  "formula or its parameters")
         if math.hypot(*out) > MAX_START_SPEED:
-            raise ParameterError(f"current {_brief(self.name)} is {math.hypot(*out):.3g} m/s {where}, more than "
+            raise ParameterError(f"current {brief(self.name)} is {math.hypot(*out):.3g} m/s {where}, more than "
                                  f"{MAX_START_SPEED:g} m/s (ocean currents stay below 3 m/s); check its parameters")
 
 
@@ -140,20 +137,20 @@ class ExpressionCurrent(_CurrentBase):
             raise ParameterError(f"current params must be a mapping of names to numbers (got {type(params).__name__})")
         values = check_parameter_names(dict(params or {}), "current", "ExpressionCurrent")
         texts = (cx, cy)
-        exprs = tuple(parse_formula(text, values, f"{axis} = {_brief(text)}" if isinstance(text, str) else axis,
+        exprs = tuple(parse_formula(text, values, f"{axis} = {brief(text)}" if isinstance(text, str) else axis,
                                     kind="current", flag=flag)
                       for axis, text in zip(_AXES, texts))
         t = sp.Symbol("t", real=True)
         for axis, text, e in zip(_AXES, texts, exprs):
             rough = sorted({type(f).__name__ for f in e.atoms(sp.Abs, sp.sign, sp.Heaviside, sp.DiracDelta)})
             if rough:
-                raise ParameterError(f"current expression {axis} = {_brief(text)}: SymPy reads it as "
-                                     f"{_brief(str(e))}, which uses {', '.join(rough)}: not smooth; write a smooth "
+                raise ParameterError(f"current expression {axis} = {brief(text)}: SymPy reads it as "
+                                     f"{brief(str(e))}, which uses {', '.join(rough)}: not smooth; write a smooth "
                                      "formula (sqrt(t**2) is |t|)")
         unused = sorted(set(values) - {s.name for e in exprs for s in e.free_symbols})
         if unused:
-            raise ParameterError(f"current parameter(s) {', '.join(unused)} not used by CX(t) = {_brief(cx)}, "
-                                 f"CY(t) = {_brief(cy)}; drop them or fix the formula")
+            raise ParameterError(f"current parameter(s) {', '.join(unused)} not used by CX(t) = {brief(cx)}, "
+                                 f"CY(t) = {brief(cy)}; drop them or fix the formula")
         self.cx, self.cy, self.params = cx.strip(), cy.strip(), values
         both = f"{self.cx}; {self.cy}"
         self.name = name or (both if len(both) <= 60 else "current_expr")
@@ -172,7 +169,7 @@ class ExpressionCurrent(_CurrentBase):
         """From ``"CX(t); CY(t)"``, the two formulas separated by ``;``."""
         parts = text.split(";") if isinstance(text, str) else ()
         if len(parts) != 2 or not all(p.strip() for p in parts):
-            got = _brief(text) if isinstance(text, str) else repr(text)
+            got = brief(text) if isinstance(text, str) else repr(text)
             raise ParameterError(f"a current expression is two formulas separated by ';', 'CX(t); CY(t)' such as "
                                  f"'0.1*sin(0.1*t); 0.05' (got {got})")
         return cls(parts[0].strip(), parts[1].strip(), params, name=name, flag=flag)
@@ -187,10 +184,10 @@ class ExpressionCurrent(_CurrentBase):
             except (ValueError, ZeroDivisionError, OverflowError, TypeError):
                 value = math.nan
             if not math.isfinite(value):
-                raise ParameterError(f"current expression {axis} = {_brief(text)}: its rate is not finite at t = 0; "
+                raise ParameterError(f"current expression {axis} = {brief(text)}: its rate is not finite at t = 0; "
                                      "shift it (t -> t + 1) or change the formula")
             if abs(value) > MAX_START_RATE:
-                raise ParameterError(f"current expression {axis} = {_brief(text)}: its rate is {value:.3g} m/s^2 at "
+                raise ParameterError(f"current expression {axis} = {brief(text)}: its rate is {value:.3g} m/s^2 at "
                                      f"t = 0, more than {MAX_START_RATE:g} m/s^2 (a current changes over minutes); "
                                      "check its parameters")
 

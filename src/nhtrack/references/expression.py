@@ -60,7 +60,7 @@ MAX_NESTING = 20
 _AXES = ("X(t)", "Y(t)")
 
 
-def _brief(text: str, n: int = 60) -> str:
+def brief(text: str, n: int = 60) -> str:
     """``repr(text)``, cut to about ``n`` characters for a message."""
     return repr(text) if len(text) <= n else repr(text[:n]) + f" (... {len(text)} characters)"
 
@@ -112,7 +112,7 @@ class _Formula:
             except OverflowError:
                 finite_value = False
             if not finite_value:
-                raise self.fail(f"the number {_brief(str(node.value), 20)} is not finite as a double")
+                raise self.fail(f"the number {brief(str(node.value), 20)} is not finite as a double")
             return sp.Integer(node.value) if type(node.value) is int else sp.Float(node.value, 17)
         if isinstance(node, ast.Name):
             return self.name(node.id)
@@ -190,7 +190,7 @@ def parse_formula(text: str, params: Mapping[str, Any] | tuple[str, ...] = (), w
     nhtrack.errors.ParameterError: reference expression "__import__('os')": unknown function '__import__'; the functions are sin, cos, tan, asin, acos, atan, atan2, sinh, cosh, tanh, exp, log, sqrt
     """
     import sympy as sp
-    where = where or (_brief(text) if isinstance(text, str) else "")
+    where = where or (brief(text) if isinstance(text, str) else "")
     if not isinstance(text, str):
         raise ParameterError(f"{kind} expression {where}: must be a string (got {type(text).__name__})")
     if not text.strip():
@@ -250,13 +250,13 @@ class ExpressionReference(Reference):
         if params is not None and not isinstance(params, Mapping):
             raise ParameterError(f"reference params must be a mapping of names to numbers (got {type(params).__name__})")
         values = check_parameter_names(dict(params or {}))
-        exprs = tuple(parse_formula(text, values, f"{axis} = {_brief(text)}" if isinstance(text, str) else axis)
+        exprs = tuple(parse_formula(text, values, f"{axis} = {brief(text)}" if isinstance(text, str) else axis)
                       for axis, text in zip(_AXES, (x, y)))
         t = sp.Symbol("t", real=True)
         for axis, text, e in zip(_AXES, (x, y), exprs):
             rough = sorted({type(f).__name__ for f in e.atoms(sp.Abs, sp.sign, sp.Heaviside, sp.DiracDelta)})
             if rough:
-                raise ParameterError(f"reference expression {axis} = {_brief(text)}: SymPy reads it as {_brief(str(e))}, "
+                raise ParameterError(f"reference expression {axis} = {brief(text)}: SymPy reads it as {brief(str(e))}, "
                                      f"which uses {', '.join(rough)}: not three times differentiable; write a "
                                      "smooth formula (sqrt(t**2) is |t|)")
         unused = sorted(set(values) - {s.name for e in exprs for s in e.free_symbols})
@@ -272,7 +272,7 @@ class ExpressionReference(Reference):
             self.source = _module_source(self.derivatives, t, tuple(sp.Symbol(k, real=True) for k in values))
             self._func = _load(self.source)
         except (RecursionError, NotImplementedError, MemoryError) as exc:
-            raise ParameterError(f"reference expression X(t) = {_brief(x)}, Y(t) = {_brief(y)}: its derivatives "
+            raise ParameterError(f"reference expression X(t) = {brief(x)}, Y(t) = {brief(y)}: its derivatives "
                                  f"cannot be generated as code ({type(exc).__name__}); simplify it") from None
         key = hashlib.sha256(self.source.encode()).hexdigest()[:12]
         Params = struct(f"expr_{key}_params", tuple(values) or ("unused",))
@@ -323,15 +323,15 @@ class ExpressionReference(Reference):
             if not math.isfinite(value(e, 0.0)):
                 axis, text = _AXES[i % 2], (self.x, self.y)[i % 2]
                 order = ("value", "first derivative", "second derivative", "third derivative")[i // 2]
-                where = f"{order} is not finite at t = 0 ({_brief(str(e), 50)} there, in doubles)"
+                where = f"{order} is not finite at t = 0 ({brief(str(e), 50)} there, in doubles)"
                 if self.params and not any(math.isfinite(value(e, t1)) for t1 in (0.37, 1.0, 2.9)):
                     values = ", ".join(f"{k} = {v:g}" for k, v in self.params.items())
-                    raise ParameterError(f"reference expression {axis} = {_brief(text)}: its {where}, nor at t = "
+                    raise ParameterError(f"reference expression {axis} = {brief(text)}: its {where}, nor at t = "
                                          f"0.37, 1 or 2.9: with {values} it has no value; change the parameters "
                                          "(--reference-param) or the formula")
-                raise ParameterError(f"reference expression {axis} = {_brief(text)}: its {where}; shift it "
+                raise ParameterError(f"reference expression {axis} = {brief(text)}: its {where}; shift it "
                                      "(t -> t + 1), scale it or change the formula")
-        raise ParameterError(f"reference expression X(t) = {_brief(self.x)}, Y(t) = {_brief(self.y)} is not finite "
+        raise ParameterError(f"reference expression X(t) = {brief(self.x)}, Y(t) = {brief(self.y)} is not finite "
                              "at t = 0")
 
     def with_params(self, **values: float) -> ExpressionReference:
@@ -478,10 +478,10 @@ def differentiate(func: Callable[[float], Any], *, name: str | None = None) -> E
             raise ParameterError(f"reference {label!r} gives four values, as y and its three derivatives are "
                                  "given: use it as it is (CallableReference, or --reference without "
                                  "--differentiate); differentiate takes a callable t -> (y1, y2)")
-        raise ParameterError(f"reference {label!r} must give two numbers y1(t), y2(t) (got {_brief(str(out))}); "
+        raise ParameterError(f"reference {label!r} must give two numbers y1(t), y2(t) (got {brief(str(out))}); "
                              f"{how}")
     try:
         return ExpressionReference(_exact_text(y1), _exact_text(y2), name=label)
     except ParameterError as exc:
-        raise ParameterError(f"reference {label!r} traced to ({_brief(str(y1), 40)}, {_brief(str(y2), 40)}), which "
+        raise ParameterError(f"reference {label!r} traced to ({brief(str(y1), 40)}, {brief(str(y2), 40)}), which "
                              f"nhtrack cannot differentiate three times: {exc}") from None
