@@ -15,9 +15,9 @@ Examples
 >>> print("\\n".join(tree_lines(trace(lambda x, hi: (hi if x > hi else x) ** 2, (x, hi)), ["y"],
 ...                            {x: "in[0]", hi: "in[1]"}, Names("a"))))
 if (in[0] > in[1]) {
-    y = in[1]*in[1];
+    y = (in[1]*in[1]);
 } else {
-    y = in[0]*in[0];
+    y = (in[0]*in[0]);
 }
 """
 from __future__ import annotations
@@ -67,8 +67,7 @@ def literal(value: float) -> str:
         return "NH_R(NAN)"
     if math.isinf(v):
         return "NH_R(HUGE_VAL)" if v > 0 else "NH_R(-HUGE_VAL)"
-    text = repr(v)
-    return f"NH_R({text})" if v >= 0 else f"NH_R({text})"
+    return f"NH_R({v!r})"
 
 
 class Printer(C99CodePrinter):
@@ -109,13 +108,13 @@ class Printer(C99CodePrinter):
         base, e = expr.base, expr.exp
         b = self.parenthesize(base, 50)                   # tighter than a product
         if e.is_Integer and 1 <= abs(int(e)) <= 8:
-            prod = "*".join([b] * abs(int(e)))
-            return prod if e > 0 else f"{literal(1.0)}/({prod})"
-        if e.is_Rational and e.q == 2 and abs(e.p) <= 9:
-            root = f"nh_sqrt({self._print(base)})"
-            prod = "*".join([b] * (abs(int(e.p)) // 2) + [root])
-            return prod if e > 0 else f"{literal(1.0)}/({prod})"
-        return f"nh_pow({self._print(base)}, {self._print(e)})"
+            factors = [b] * abs(int(e))
+        elif e.is_Rational and e.q == 2 and abs(e.p) <= 9:
+            factors = [b] * (abs(int(e.p)) // 2) + [f"nh_sqrt({self._print(base)})"]
+        else:
+            return f"nh_pow({self._print(base)}, {self._print(e)})"
+        prod = factors[0] if len(factors) == 1 else f"({'*'.join(factors)})"     # a product is one operand
+        return prod if e > 0 else f"({literal(1.0)}/{prod})"
 
     def _print_Equality(self, expr: Any) -> str:
         return f"{self.parenthesize(expr.lhs, 40)} == {self.parenthesize(expr.rhs, 40)}"

@@ -173,13 +173,14 @@ class CLaw:
 
     def _initial_xc(self) -> str:
         x0, J = self.initial_map()
-        lines = ["static void nh_initial_xc(const nhtrack_real *m, nhtrack_real *xc)", "{", "    (void)m;",
+        lines = ["/* the continuous states at the start: from the first measurement m, or (m NULL) fixed */",
+                 "static void nh_initial_xc(const nhtrack_real *m, nhtrack_real *xc)", "{", "    (void)m;",
                  "    (void)xc;"]
         for j in range(x0.size):
-            terms = [literal(x0[j])] + [f"{literal(J[j, i])}*m[{i}]" for i in range(J.shape[1]) if J[j, i] != 0]
-            if len(terms) > 1 and x0[j] == 0:
-                terms = terms[1:]
-            lines.append(f"    xc[{j}] = {' + '.join(terms)};")
+            terms = [f"{literal(J[j, i])}*m[{i}]" for i in range(J.shape[1]) if J[j, i] != 0]
+            fixed = literal(x0[j])
+            value = f"m ? {' + '.join(([fixed] if x0[j] else []) + terms)} : {fixed}" if terms else fixed
+            lines.append(f"    xc[{j}] = {value};")
         return "\n".join(lines + ["}"])
 
     # -- the files ------------------------------------------------------------------------------------

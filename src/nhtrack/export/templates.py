@@ -83,16 +83,17 @@ typedef struct {
     nhtrack_real xc[@NC1@];         /* continuous states */
     nhtrack_real cs[@NCS1@];        /* discrete state */
     nhtrack_real guard;           /* the terminal guard at the last sample */
-    int started;                  /* 0 until the first step sets xc from the measurement */
     int ready;                    /* 1 after a successful init */
 } @P@_state;
 
 /* The parameters nhtrack exported (gains, model, terminal policy, reference, sample time). */
 void @P@_default_params(@P@_params *p);
-/* Check the parameters and start the law at t0; NHTRACK_ERR_PARAMS for a NaN or a sample time <= 0. */
-int @P@_init(@P@_state *s, const @P@_params *p, nhtrack_real t0);
-/* Start again at t0 (after a fault, a new mission), with the parameters init checked. */
-int @P@_reset(@P@_state *s, const @P@_params *p, nhtrack_real t0);
+/* Check the parameters and start the law at t0 from the measurement m0 (the observers start there; NULL:
+ * at the law's fixed start); NHTRACK_ERR_PARAMS for a NaN or a sample time <= 0, NHTRACK_ERR_INPUT for a
+ * non-finite m0. */
+int @P@_init(@P@_state *s, const @P@_params *p, const @P@_measurement *m0, nhtrack_real t0);
+/* Start again at t0 from m0 (after a fault, a new mission), with the parameters init checked. */
+int @P@_reset(@P@_state *s, const @P@_params *p, const @P@_measurement *m0, nhtrack_real t0);
 /* One sample at t0 + k sample_time: the measurement m, the reference r (NULL: the built-in one),
  * the commanded inputs and the diagnostics in out. The inputs are held until the next step. */
 int @P@_step(@P@_state *s, const @P@_params *p, const @P@_measurement *m,
@@ -170,8 +171,9 @@ static int nh_params_ok(const @P@_params *p)
     return isfinite(p->sample_time) && p->sample_time > NH_R(0.0);
 }
 
-int @P@_reset(@P@_state *s, const @P@_params *p, nhtrack_real t0)
+int @P@_reset(@P@_state *s, const @P@_params *p, const @P@_measurement *m0, nhtrack_real t0)
 {
+    nhtrack_real m[@NM@];
     int j;
     if (!s || !p) {
         return NHTRACK_ERR_NULL;
@@ -179,29 +181,38 @@ int @P@_reset(@P@_state *s, const @P@_params *p, nhtrack_real t0)
     if (!s->ready) {
         return NHTRACK_ERR_NOT_READY;
     }
+    if (!isfinite(t0)) {
+        return NHTRACK_ERR_PARAMS;
+    }
+    if (m0) {
+@READ_M0@
+        if (!nh_all_finite(m, @NM@)) {
+            return NHTRACK_ERR_INPUT;
+        }
+    }
     s->t0 = t0;
     s->k = 0UL;
     for (j = 0; j < @NC1@; ++j) {
         s->xc[j] = NH_R(0.0);
     }
     s->cs[0] = NH_R(0.0);
+    nh_initial_xc(m0 ? m : 0, s->xc);
     nh_initial_cs(p, s->cs);
     s->guard = NH_R(1.0);         /* a start inside the terminal set fires at the first sample */
-    s->started = 0;
     return NHTRACK_OK;
 }
 
-int @P@_init(@P@_state *s, const @P@_params *p, nhtrack_real t0)
+int @P@_init(@P@_state *s, const @P@_params *p, const @P@_measurement *m0, nhtrack_real t0)
 {
     if (!s || !p) {
         return NHTRACK_ERR_NULL;
     }
     s->ready = 0;
-    if (!nh_params_ok(p) || !isfinite(t0)) {
+    if (!nh_params_ok(p)) {
         return NHTRACK_ERR_PARAMS;
     }
     s->ready = 1;
-    return @P@_reset(s, p, t0);
+    return @P@_reset(s, p, m0, t0);
 }
 
 int @P@_law(nhtrack_real t, const nhtrack_real *m, const nhtrack_real *r, const nhtrack_real *xc,
@@ -267,9 +278,6 @@ int @P@_step(@P@_state *s, const @P@_params *p, const @P@_measurement *meas,
         cs[j] = s->cs[j];
         cj[j] = s->cs[j];
     }
-    if (!s->started) {
-        nh_initial_xc(m, xc);
-    }
     g = nh_guard(t, m, r, cs, p);
     if (s->guard > NH_R(0.0) && g <= NH_R(0.0)) {       /* the terminal event: a crossing from above */
         nh_jump(t, m, r, cs, p, cj);
@@ -290,7 +298,6 @@ int @P@_step(@P@_state *s, const @P@_params *p, const @P@_measurement *meas,
         s->cs[j] = cs[j];
     }
     s->guard = g;
-    s->started = 1;
     s->k += 1UL;
 @WRITE_OUT@
     return NHTRACK_OK;
@@ -333,6 +340,7 @@ def source(lib: Any) -> str:
     values = dict(_macros(lib), NAME=lib.name, SHIMS=MATH_SHIMS, FUNCTIONS=lib.functions(), DEFAULTS=defaults,
                   PCHECKS=checks, REFVALUES=refvalues, RK=_rk_lines(lib),
                   READ_M="\n".join(f"    m[{i}] = meas->{n};" for i, n in enumerate(meas)),
+                  READ_M0="\n".join(f"        m[{i}] = m0->{n};" for i, n in enumerate(meas)),
                   READ_R="\n".join(f"        r[{i}] = ref->{n};" for i, n in enumerate(
                       f.name for f in lib.reference_field().children)),
                   WRITE_OUT="\n".join([f"    out->{n} = u[{i}];" for i, n in enumerate(outs[:nu])]
@@ -396,7 +404,7 @@ void control_start(double t0)
 {
     @P@_default_params(&params);    /* the exported gains, model and reference */
     params.sample_time = 0.01;          /* the task's period [s] */
-    if (@P@_init(&state, &params, t0) != NHTRACK_OK) {
+    if (@P@_init(&state, &params, NULL, t0) != NHTRACK_OK) {   /* or &m0, the first measurement */
         /* a bad parameter: do not run the law */
     }
 }

@@ -235,13 +235,15 @@ class ClosedLoop:
         return self._loop_outputs
 
     def python_functions(self) -> SimpleNamespace:
-        """``rhs``, ``guard``, ``jump``, ``outputs`` for the SciPy path: the bound loop, with the sensor's
+        """``rhs``, ``guard``, ``jump``, ``outputs`` for the SciPy path, and ``sample``, ``held_rhs``,
+        ``output_row`` for a sampled law (:mod:`nhtrack.solvers.sampled`): the bound loop, with the sensor's
         noise generator compiled when noise is on (its 64-bit hashing is slow in Python)."""
         names = self._names
         if self.noise:
             names = dict(names, sense=jit(names["sense"]))
-        return SimpleNamespace(**{k: bind_used(getattr(hot, f"loop_{k}"), names)
-                                  for k in ("rhs", "guard", "jump", "outputs")})
+        fns = {k: bind_used(getattr(hot, f"loop_{k}"), names)
+               for k in ("rhs", "guard", "jump", "outputs", "sample", "held_rhs")}
+        return SimpleNamespace(**fns, output_row=bind_used(hot.output_row, names))
 
     def initial_cs(self, a=None) -> tuple[float, ...]:
         return tuple(float(v) for v in self._loop_initial_cs(self.args if a is None else a))

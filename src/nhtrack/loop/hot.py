@@ -67,7 +67,7 @@ terminal_guard: Any = Slot("terminal_guard")
 terminal_jump: Any = Slot("terminal_jump")
 
 
-__all__ = ["loop_rhs", "loop_current", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
+__all__ = ["loop_rhs", "loop_current", "loop_sample", "loop_held_rhs", "output_row", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
            "loop_thrust_limit", "loop_resolved", "EPS", "RESOLUTION_CAP", "RESOLUTION_CAP_M", "SETTLE_RATE"]
 
 #: the spacing of doubles at 1.0
@@ -167,10 +167,17 @@ def loop_thrust_limit(a):
 def loop_outputs(t, y, cs, a, row):
     """One output row: ``e1`` (true), commanded ``u``, applied ``u``, plant outputs, controller diagnostics
     and signals, the true measurement."""
-    x_true = plant_measure(y, a.plant)
-    m = sense(t, x_true, a.options)
+    m = sense(t, plant_measure(y, a.plant), a.options)
     r = reference_eval(t, a.reference)
     u, _dxc, diag = controller_law(t, m, r, controller_states(y), cs, a.controller)
+    output_row(t, y, u, diag, a, row)
+
+
+def output_row(t, y, u, diag, a, row):
+    """:func:`loop_outputs` for the commanded ``u`` and the diagnostics ``diag`` of the law (the sampled loop
+    gives those it held)."""
+    x_true = plant_measure(y, a.plant)
+    r = reference_eval(t, a.reference)
     ua, _dxa = actuate(u, actuator_states(y), a.options)
     po = plant_outputs(y, ua, a.plant)
     row[0] = x_true[0] - r[0]
@@ -190,6 +197,20 @@ def loop_outputs(t, y, cs, a, row):
             row[2 + 2 * NU + NPO + ND + j] = sig[j]
     for j in range(NM):                                  # the true measurement (q, v, ...)
         row[2 + 2 * NU + NPO + ND + NS + j] = x_true[j]
+
+
+def loop_sample(t, y, a):
+    """What a sampled law reads at ``t``: the measurement (with the sensors' noise) and the reference."""
+    return sense(t, plant_measure(y, a.plant), a.options), reference_eval(t, a.reference)
+
+
+def loop_held_rhs(t, y, u, a):
+    """The loop's derivative between two samples of a sampled law: the plant and the actuators under the
+    held command ``u``; the law's states (advanced by the law at its samples) stand still."""
+    ua, dxa = actuate(u, actuator_states(y), a.options)
+    dx = plant_rhs(t, y, ua, a.plant)
+    cx, cy = loop_current(t, y, a)
+    return (dx[0] + cx, dx[1] + cy) + dx[2:] + (0.0 * t,) * NC + dxa
 
 
 # These are compiled once and called by the stepper, not inlined at each of its call sites (the
