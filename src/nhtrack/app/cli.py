@@ -25,6 +25,7 @@ import math
 import re
 import signal
 import sys
+import tempfile
 import threading
 import textwrap
 import time
@@ -36,6 +37,11 @@ from pathlib import Path
 from .. import __version__, plugins
 from ..control.gains import Gains
 from ..control.terminal import TERMINAL_POLICIES
+from ..export.binding import CompiledLaw
+from ..export.fmu import FMULaw, write_fmu
+from ..export.layout import c_name
+from ..export.library import CLaw
+from ..export.write import check_target, write_library
 from ..errors import ConfigError, InvalidReferenceError, NhtrackError, OutputError, ParameterError
 from ..fileio import OutputSet, check_output_path, output_dir
 from ..loop.currents import ExpressionCurrent
@@ -47,7 +53,8 @@ from ..registry import CONTROLLERS, PLANTS, REFERENCES, create_controller
 from ..results import DEFAULT_TRACKING_TOL, SimResult
 from ..solvers.compiled import EngineOptions
 from ..solvers.dae import IdasIntegrator
-from ..solvers.grid import MAX_SAMPLES
+from ..solvers.grid import MAX_SAMPLES, output_grid
+from ..solvers.sampled import SampledIntegrator, sample_indices
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
 from ..solvers.simulate import simulate
 from ..status import Status
@@ -185,6 +192,8 @@ _speed.__name__ = "--terminal-speed"
 DEFAULT_GAINS_TEXT = "1,5,25,10"
 #: the choices of ``simulate --integrator``
 INTEGRATORS = ("scipy", "engine", "idas")
+#: what --sil runs in the loop
+SIL_KINDS = ("c", "fmu")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -198,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare(sub)
     _add_animate(sub)
     _add_derive(sub)
+    _add_export(sub)
     _add_list(sub)
     for command in sub.choices.values():
         command.add_argument("--plugin", dest="plugins", action="append", default=None, metavar="MODULE",
@@ -298,6 +308,14 @@ def _add_simulate(sub) -> None:
                    help="relative tolerance of the integrator (DOP853, or IDAS for --plant dae)")
     s.add_argument("--atol", type=_number("--atol"), default=1e-12, metavar="A",
                    help="absolute tolerance of the integrator")
+    s.add_argument("--sample-time", type=_number("--sample-time"), default=None, metavar="DT",
+                   help="run the law sampled every DT seconds with a zero-order hold (its states by RK4 at DT), "
+                        "the plant by RK4 substeps between samples; --dt-out a multiple of DT")
+    s.add_argument("--substeps", type=_number("--substeps", integer=True), default=None, metavar="N",
+                   help="RK4 steps of the plant per sample (with --sample-time); default 4")
+    s.add_argument("--sil", choices=SIL_KINDS, default=None,
+                   help="software in the loop (with --sample-time): c = the law exported as C, compiled and "
+                        "called through ctypes; fmu = its FMU, driven through fmpy (nhtrack[fmu])")
     s.add_argument("--max-steps", type=_number("--max-steps", integer=True), default=DEFAULT_MAX_STEPS,
                    metavar="N", help="step budget: a run that needs more stops with status MAX_STEPS "
                                      "(the default ends a hopeless run in about a minute)")
@@ -467,6 +485,59 @@ def _add_derive(sub) -> None:
     d.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode")
 
 
+def _add_export(sub) -> None:
+    common = argparse.ArgumentParser(add_help=False)
+    common.set_defaults(reference=None, differentiate=False, config=None)
+    common.add_argument("--controller", default="geometric", metavar="NAME",
+                        help=f"a registered controller ({', '.join(sorted(CONTROLLERS))}; nmpc cannot be exported)")
+    common.add_argument("--plant", default="constrained", metavar="NAME",
+                        help="the plant whose vehicle model the law's feedback uses (nhtrack list)")
+    common.add_argument("--params", type=_path("--params"), default=None, metavar="FILE.toml",
+                        help="the AUV parameters of the law's model, and a [controller] table of its own options")
+    common.add_argument("--gains", default=None, metavar="k1,k2,k3,k4", help="as for simulate (default 1,5,25,10)")
+    common.add_argument("--terminal", choices=sorted(TERMINAL_POLICIES), default="none",
+                        help="none = the law as printed; hold = the terminal hold (a point reference)")
+    common.add_argument("--terminal-tol", type=_number("--terminal-tol"), default=None, metavar="TOL",
+                        help="|e1| [m] of the hold's switch; default 1e-3")
+    common.add_argument("--terminal-speed", type=_speed, default=None, metavar="V",
+                        help="the hold switches only below this forward speed [m/s]; default any")
+    src = common.add_mutually_exclusive_group()
+    src.add_argument("--scenario", metavar="NAME",
+                     help=f"build this reference into the library ({', '.join(scenario_names())}); without a "
+                          "reference the caller passes one to every step")
+    src.add_argument("--reference-expr", metavar="'X(t); Y(t)'",
+                     help="build these formulas into the library, with their three derivatives")
+    common.add_argument("--reference-param", action="append", type=_assignment, default=None, metavar="NAME=VALUE",
+                        help="a parameter of --reference-expr (repeat for more); a parameter of the C library")
+    common.add_argument("--sample-time", type=_number("--sample-time"), default=0.01, metavar="DT",
+                        help="the law's default sample time [s] (params.sample_time in C)")
+    common.add_argument("--name", default=None, metavar="NAME",
+                        help="the C name: files and functions nhtrack_NAME_* (default: the controller's)")
+    e = sub.add_parser("export-c", parents=[common], epilog=EXIT_CODES,
+                       help="write a law (and its reference) as a C99 library: header, source, Makefile",
+                       description=_wrap("Write DIR/nhtrack_NAME.h and .c (no heap, no mutable static data, "
+                                         "<math.h> only), a Makefile, a README and a golden-vector check, "
+                                         "generated from the law's hot functions; compiled with -Werror in "
+                                         "double and float before DIR is written."))
+    e.add_argument("--golden", type=_number("--golden", integer=True), default=None, metavar="N",
+                   help="also write DIR/golden.txt, N random states with the Python law's outputs, and run the "
+                        "check on them (make check)")
+    e.add_argument("--seed", type=_number("--seed", positive=False, integer=True), default=0, metavar="K",
+                   help="seed of the golden draws")
+    e.add_argument("--no-build", action="store_true",
+                   help="write the sources without compiling them (a machine without a C compiler)")
+    e.add_argument("--out", type=_path("--out", folder=True), required=True, metavar="DIR",
+                   help="the library's folder: new, empty, or one nhtrack export-c wrote (replaced whole)")
+    f = sub.add_parser("export-fmu", parents=[common], epilog=EXIT_CODES,
+                       help="build a law as an FMI 2.0 co-simulation FMU from its C (needs nhtrack[fmu])",
+                       description=_wrap("Build LAW.fmu: the law's C library with an FMI 2.0 co-simulation "
+                                         "wrapper, compiled with the machine's C compiler, its sources inside. "
+                                         "Inputs: the measurement (and the reference, with the parameter "
+                                         "use_reference_input); outputs: the commanded inputs and the "
+                                         "diagnostics; parameters: the gains, the model, the sample time."))
+    f.add_argument("--out", type=_path("--out"), required=True, metavar="LAW.fmu", help="the FMU to write")
+
+
 def _add_list(sub) -> None:
     sub.add_parser("list", help="print the registered controllers, references and plants, one line each",
                    description=_wrap("Print the names that --controller, --plant, --scenario and study files "
@@ -545,6 +616,34 @@ def _integrator(a: argparse.Namespace, name: str):
     cls, kw = kinds[name]
     with _named_option(_INTEGRATOR_OPTIONS, cls.__name__):
         return cls(rtol=a.rtol, atol=a.atol, **kw)
+
+
+def _sampled(a: argparse.Namespace, plant, ctrl, ref):
+    """``--sample-time`` (with ``--substeps`` and ``--sil``): the sampled loop, or None for the continuous one."""
+    if a.sample_time is None:
+        for given, option in ((a.substeps, "--substeps"), (a.sil, "--sil")):
+            if given is not None:
+                raise NhtrackError(f"{option} belongs to the sampled law: give --sample-time DT too")
+        return None
+    if plant.is_dae or a.integrator in ("engine", "idas"):
+        raise NhtrackError("--sample-time runs the sampled loop on its own fixed steps: drop --integrator "
+                           f"{a.integrator or 'idas'} (and use an ODE plant, not --plant dae)")
+    try:
+        sample_indices(output_grid(_horizon(a), a.dt_out, max_samples=a.max_samples), a.sample_time)
+    except ParameterError as exc:
+        raise NhtrackError(f"--sample-time {a.sample_time:g}: {exc}") from None
+    law = _sil_law(a.sil, ctrl, ref, a.sample_time) if a.sil else None
+    return SampledIntegrator(a.sample_time, 4 if a.substeps is None else a.substeps, law=law)
+
+
+def _sil_law(kind: str, ctrl, ref, dt: float):
+    """The exported law of ``--sil``: its C through ctypes, or its FMU through fmpy (built in a temporary
+    folder)."""
+    lib = CLaw(ctrl, ref if getattr(ref, "compilable", True) else None, dt)
+    if kind == "c":
+        return CompiledLaw(lib)
+    folder = tempfile.mkdtemp(prefix="nhtrack-sil-")
+    return FMULaw(write_fmu(lib, Path(folder) / f"{lib.prefix}.fmu"), lib)
 
 
 def _load_reference(spec: str, differentiate_it: bool = False, folders: Sequence[Path] = ()):
@@ -773,13 +872,14 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
         raise NhtrackError("plant options (--u-max, --tau, --noise, ...) need an ODE plant, not --plant dae (a "
                            "current it takes)")
     integrator = _integrator_name(a, plant.is_dae)
+    path = _sampled(a, plant, ctrl, ref) or _integrator(a, integrator)
     resolved = {"x0": list(x0), "t_final": t_final, "integrator": integrator,
                 "gains": (a.gains or DEFAULT_GAINS_TEXT) if "gains" in given else None,
                 "plugins": list(a.plugins) if a.plugins else None,
                 "params": params_table(params, options_table),
                 "plant_params": params_table(plant_params) if a.plant_params is not None else None}
     try:
-        res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=_integrator(a, integrator),
+        res = simulate(plant, ctrl, ref, x0, t_final, dt_out=a.dt_out, integrator=path,
                        plant_options=options, max_samples=a.max_samples,
                        progress=not a.no_progress and sys.stderr.isatty())
     except SimulationInterrupted as stop:
@@ -954,6 +1054,57 @@ def _cmd_derive(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _export_law(a: argparse.Namespace) -> CLaw:
+    """The law of ``export-c`` / ``export-fmu``, with the reference it builds in (or none)."""
+    _load_plugins(a)
+    _registered(a)
+    params, options_table = _read_params(a.params, "--params", None)
+    ref = _reference(a)[0] if (a.scenario or a.reference_expr is not None) else None
+    if a.reference_param and a.reference_expr is None:
+        raise NhtrackError("--reference-param names a parameter of --reference-expr: give --reference-expr too")
+    given = _law_options(a)
+    try:
+        ctrl = create_controller(a.controller, a.plant, params, reference=ref, **given, **options_table)
+    except ParameterError:
+        if ref is None and _plans_ahead(a, params, given, options_table):
+            raise NhtrackError(f"--controller {a.controller}: the law cannot be exported as C: it calls Python "
+                               "objects at each step (NMPC solves an optimisation with IPOPT)") from None
+        raise
+    return CLaw(ctrl, ref, a.sample_time, c_name(a.name, "--name") if a.name is not None else "")
+
+
+def _plans_ahead(a: argparse.Namespace, params, given: dict, options_table: dict) -> bool:
+    """Whether the controller, given a reference (it refused to build without one), calls Python objects."""
+    try:
+        ctrl = create_controller(a.controller, a.plant, params, reference=get_scenario("circle").reference,
+                                 **given, **options_table)
+    except ParameterError:
+        return False
+    return not getattr(ctrl, "compilable", True)
+
+
+def _cmd_export_c(a: argparse.Namespace) -> int:
+    check_target(a.out)
+    if a.golden is not None and a.no_build:
+        raise NhtrackError("--golden runs the check, which compiles: drop --no-build")
+    lib = _export_law(a)
+    checks = write_library(lib, a.out, golden=a.golden or 0, build=not a.no_build, seed=a.seed)
+    print(f"wrote {a.out}: {lib.prefix}.h, {lib.prefix}.c, Makefile, README.md, test_golden.c"
+          + (", golden.txt" if a.golden else ""))
+    for line in checks:
+        print(f"  {line}")
+    return EXIT_OK
+
+
+def _cmd_export_fmu(a: argparse.Namespace) -> int:
+    check_output_path(a.out, "--out")
+    lib = _export_law(a)
+    write_fmu(lib, a.out)
+    print(f"wrote {a.out}: FMI 2.0 co-simulation, {lib.sizes['NM']} measurement inputs, {lib.sizes['NU']} "
+          f"commanded outputs, sample time {lib.sample_time:g} s")
+    return EXIT_OK
+
+
 def _cmd_list(a: argparse.Namespace) -> int:
     for title, reg in (("controllers", CONTROLLERS), ("references", REFERENCES), ("plants", PLANTS)):
         print(f"{title}:")
@@ -966,7 +1117,8 @@ def _cmd_list(a: argparse.Namespace) -> int:
 
 
 _COMMANDS = {"simulate": _cmd_simulate, "reproduce": _cmd_reproduce, "compare": _cmd_compare, "derive": _cmd_derive,
-             "study": _cmd_study, "list": _cmd_list, "animate": _cmd_animate}
+             "study": _cmd_study, "list": _cmd_list, "animate": _cmd_animate, "export-c": _cmd_export_c,
+             "export-fmu": _cmd_export_fmu}
 _INTERRUPTED = {"study": "interrupted; finished study chunks are kept, run the same command to resume"}
 
 
