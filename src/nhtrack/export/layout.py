@@ -41,6 +41,8 @@ _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 def c_name(name: str, what: str) -> str:
     """``name`` as a C identifier (other characters become ``_``; a keyword gets a trailing ``_``)."""
+    if not re.search(r"[A-Za-z0-9]", str(name)):
+        raise ParameterError(f"{what} {name!r} cannot be a C name: give letters, digits and _")
     out = re.sub(r"[^A-Za-z0-9_]", "_", str(name))
     if not out or out[0].isdigit():
         out = "_" + out

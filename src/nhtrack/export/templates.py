@@ -395,6 +395,7 @@ includes only `<math.h>`. `make` builds `lib@P@.a`, `lib@P@.so` and `test_golden
 ## A 100 Hz control task
 
 ```c
+#include <stddef.h>
 #include "@P@.h"
 
 static @P@_params params;   /* the task's own memory */
@@ -411,10 +412,11 @@ void control_start(double t0)
 
 void control_task(void)                 /* every 10 ms */
 {
-    @P@_measurement m;               /* @MEAS@ */
+    @P@_measurement m;
     @P@_output out;
-    /* ... fill m from the navigation filter ... */
-    int status = @P@_step(&state, &params, &m, NULL, &out);   /* NULL: the built-in reference */
+    int status;
+@FILL@
+    status = @P@_step(&state, &params, &m, NULL, &out);   /* NULL: the built-in reference */
     if (status != NHTRACK_OK) {
         /* NHTRACK_ERR_INPUT: a non-finite measurement; NHTRACK_ERR_NONFINITE: the law has no value
            here. The state is unchanged: hold the last command or stop. */
@@ -441,8 +443,10 @@ Python law's outputs. `make check` runs `test_golden`, which prints the largest 
 
 def readme(lib: Any) -> str:
     c = lib.controller
+    fill = "\n".join(f"    m.{f.name} = 0.0;    /* {n}: from the navigation filter */"
+                     for f, n in zip(lib.measurement_field().children, c.requires))
     return _fill(_README, dict(_macros(lib), NAME=lib.name, PROVENANCE=lib.provenance(), CFLAGS=CFLAGS,
-                               MEAS=", ".join(c.requires), U0=lib.output_field().children[0].name))
+                               FILL=fill, U0=lib.output_field().children[0].name))
 
 
 _GOLDEN = """/* test_golden.c: the C law against the vectors nhtrack wrote (generated; do not edit).

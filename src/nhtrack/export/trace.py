@@ -69,13 +69,19 @@ class Input(sp.Symbol):
             return not _EXPLORER.decide(sp.Eq(self, other, evaluate=False))
         return super().__ne__(other)
 
+    def __bool__(self) -> bool:
+        if _EXPLORER is not None and _from_hot_code():
+            raise TypeError(f"the truth value of the input {self.name} is not known (compare it: x > 0)")
+        return True
+
     __hash__ = sp.Symbol.__hash__
 
 
 def _from_hot_code() -> bool:
-    """Whether the comparison was written in hot code (the caller's caller is not SymPy's)."""
+    """Whether the comparison was written in hot code (the caller's caller is neither SymPy's nor this
+    module's)."""
     name = sys._getframe(2).f_globals.get("__name__", "")     # noqa: SLF001 (the only way to ask)
-    return not name.startswith("sympy")
+    return not (name.startswith("sympy") or name == __name__)
 
 
 @dataclass(frozen=True)

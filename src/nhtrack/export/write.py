@@ -78,6 +78,7 @@ def write_library(lib: CLaw, out: str | Path, golden: int = 0, build: bool = Tru
         files["golden.txt"] = golden_text(lib, golden, seed)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:
+        os.chmod(tmp, 0o777 & ~_umask())                # a folder as mkdir makes it, not mkdtemp's 0700
         for name, text in files.items():
             (tmp / name).write_text(text)
         (tmp / MARKER).write_text(json.dumps({"files": sorted(files), "by": lib.provenance()}, indent=1) + "\n")
@@ -87,6 +88,12 @@ def write_library(lib: CLaw, out: str | Path, golden: int = 0, build: bool = Tru
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return done
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _put_in_place(tmp: Path, target: Path) -> None:
