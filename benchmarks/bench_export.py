@@ -10,7 +10,7 @@ the constrained plant, from rest) are replayed, in the same process, through
   same ``-O2`` and called through its C API at the same inputs (the strongest peer that generates C
   from a symbolic law; the discrete state is fixed at the track mode, as CasADi cannot branch on it);
 * ``numba law``: ``nhtrack.backend.jit`` of the hot law, called in a compiled loop;
-* ``Python step``: :class:`nhtrack.loop.sampled.SampledLaw`, the library's Python twin.
+* ``Python step``: :class:`nhtrack.solvers.sampled.SampledLaw`, the library's Python twin.
 
 Every figure is the median of ``--repeat`` passes (each pass takes the mean over the samples); the
 ratios are to ``C step`` and to ``C law``. The machine is noisy: compare ratios from one run.
@@ -35,7 +35,7 @@ from nhtrack.export.binding import compiler
 from nhtrack.export.library import CLaw
 from nhtrack.export.templates import CFLAGS
 from nhtrack.export.write import write_library
-from nhtrack.loop.sampled import SampledLaw
+from nhtrack.solvers.sampled import SampledLaw
 from nhtrack.registry import CONTROLLERS, create_controller
 from nhtrack.solvers.sampled import SampledIntegrator
 from nhtrack.vehicles.auv.params import AUVParams
@@ -239,7 +239,7 @@ def _tuple_maker(n: int):
 
 
 def python_time(ctrl, rows, repeat: int, n: int = 1000) -> float:
-    m, r = rows[0][:n], rows[1][:n]
+    m = rows[0][:n]
     ts = []
     for _ in range(repeat):
         law = SampledLaw(ctrl, REF, DT)

@@ -11,7 +11,7 @@ from nhtrack.app.cli import main
 from nhtrack.errors import ParameterError
 from nhtrack.export.binding import CompiledLaw
 from nhtrack.export.library import CLaw
-from nhtrack.loop.sampled import SampledLaw
+from nhtrack.solvers.sampled import SampledLaw
 from nhtrack.references.expression import ExpressionReference
 from nhtrack.registry import create_controller
 from nhtrack.solvers.sampled import SampledIntegrator

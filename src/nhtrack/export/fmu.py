@@ -15,7 +15,7 @@ C library's codes). ``fmi2DoStep`` needs a communication step equal to the
 sample time. The law samples once per communication point, at the first
 read of an output after the inputs are set (or at ``fmi2DoStep``), so a
 master that sets the measurement, reads the command and steps the plant
-gets the zero-order hold of :class:`~nhtrack.loop.sampled.SampledLaw`.
+gets the zero-order hold of :class:`~nhtrack.solvers.sampled.SampledLaw`.
 """
 from __future__ import annotations
 

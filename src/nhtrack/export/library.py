@@ -5,7 +5,7 @@
 reference's ``hot_eval`` through the SymPy backend (:mod:`nhtrack.export.trace`)
 and prints them (:mod:`nhtrack.export.ccode`); the step around them (sample,
 terminal event, the law, the observers' fixed step) is the C twin of
-:class:`nhtrack.loop.sampled.SampledLaw`, whose rules it follows.
+:class:`nhtrack.solvers.sampled.SampledLaw`, whose rules it follows.
 
 The generated code uses no heap, no static or global mutable data, and no
 recursion: every state lives in the caller's ``nhtrack_NAME_state``. Its only
@@ -14,7 +14,6 @@ default, ``-DNHTRACK_REAL=float`` for single precision).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,27 +23,16 @@ import sympy as sp
 from .. import __version__
 from ..errors import ParameterError
 from ..protocols import Controller, Reference, StartsFromMeasurement, check
-from ..solvers.tableaux import RK4, Tableau
-from .ccode import MATH_SHIMS, Names, literal, tree_lines
-from .layout import Field, c_name, describe, flat, symbols, typedefs
-from .trace import Input, trace
+from ..validate import positive
+from .ccode import Names, literal, tree_lines
+from .layout import Field, c_name, describe, flat, symbols
+from .templates import header, makefile, readme, source, test_golden
+from .trace import Input, Leaf, Tree, trace
 
-__all__ = ["CLaw", "REFERENCE_NAMES", "STATUS_CODES", "law_tableau"]
+__all__ = ["CLaw", "REFERENCE_NAMES"]
 
 #: the eight reference values, as the C struct names them
 REFERENCE_NAMES = ("y1", "y2", "y1_d", "y2_d", "y1_dd", "y2_dd", "y1_ddd", "y2_ddd")
-#: the status codes every function returns (0 is success)
-STATUS_CODES = (("OK", 0, "done"),
-                ("ERR_NULL", 1, "a pointer argument is NULL (or no reference: the library has none built in)"),
-                ("ERR_NOT_READY", 2, "step before a successful init"),
-                ("ERR_PARAMS", 3, "a parameter is not finite, or the sample time is not positive"),
-                ("ERR_INPUT", 4, "the measurement or the reference is not finite"),
-                ("ERR_NONFINITE", 5, "the law gives a non-finite value here (its state is left unchanged)"))
-
-
-def law_tableau() -> Tableau:
-    """The fixed-step method of the law's continuous states: the classical RK4 at the sample time."""
-    return RK4
 
 
 @dataclass(frozen=True)
@@ -75,10 +63,8 @@ class CLaw:
             if not getattr(self.reference, "compilable", True):
                 raise ParameterError(f"the reference {self.reference.name!r} cannot be exported as C: it is a "
                                      "Python callable; give formulas (--reference-expr) or a family")
-        dt = float(self.sample_time) if not isinstance(self.sample_time, bool) else math.nan
-        if not (math.isfinite(dt) and dt > 0):
-            raise ParameterError(f"the sample time must be a positive number of seconds (got {self.sample_time!r})")
-        object.__setattr__(self, "sample_time", dt)
+        object.__setattr__(self, "sample_time", positive("CLaw", "sample_time", self.sample_time,
+                                                         "the law's period in seconds"))
         object.__setattr__(self, "name", c_name(self.name or self.controller.name, "the law's name"))
 
     # -- what the library is made of ----------------------------------------------------------------
@@ -186,7 +172,6 @@ class CLaw:
     # -- the files ------------------------------------------------------------------------------------
     def files(self) -> dict[str, str]:
         """The library's files by name."""
-        from .templates import header, makefile, readme, source, test_golden
         return {f"{self.prefix}.h": header(self), f"{self.prefix}.c": source(self), "Makefile": makefile(self),
                 "README.md": readme(self), "test_golden.c": test_golden(self)}
 
@@ -216,8 +201,6 @@ def _function(ret: str, name: str, args: str, tree: Any, targets: list[str], nam
 
 def _integral_floats(tree: Any) -> Any:
     """``tree`` with every whole-number Float an Integer (``1.0*x`` prints as ``x``; the value is the same)."""
-    from .trace import Leaf, Tree
-
     def fix(e: Any) -> Any:
         floats = {f: sp.Integer(int(f)) for f in e.atoms(sp.Float) if float(f).is_integer() and abs(f) < 2**53}
         return e.xreplace(floats) if floats else e

@@ -1,18 +1,19 @@
 """The text of the exported library's files around the generated functions (:class:`~nhtrack.export.library.CLaw`).
 
-The step written here is the C twin of :class:`nhtrack.loop.sampled.SampledLaw`
+The step written here is the C twin of :class:`nhtrack.solvers.sampled.SampledLaw`
 (its docstring gives the rules both follow); the fixed-step method of the
 law's states is printed from the tableau's numbers
-(:func:`nhtrack.export.library.law_tableau`).
+(:func:`nhtrack.solvers.sampled.law_tableau`).
 """
 from __future__ import annotations
 
 from typing import Any
 
+from ..solvers.sampled import STATUS_CODES, law_tableau
 from .ccode import MATH_SHIMS, literal
 from .layout import typedefs
 
-__all__ = ["header", "source", "makefile", "readme", "test_golden"]
+__all__ = ["header", "source", "makefile", "readme", "test_golden", "CFLAGS"]
 
 CFLAGS = "-std=c99 -O2 -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Werror"
 
@@ -32,7 +33,6 @@ def _fill(text: str, values: dict[str, str]) -> str:
 
 
 def _status_lines() -> str:
-    from .library import STATUS_CODES
     return "\n".join(f"#define NHTRACK_{n} {v}    /* {why} */" for n, v, why in STATUS_CODES)
 
 
@@ -307,7 +307,6 @@ int @P@_step(@P@_state *s, const @P@_params *p, const @P@_measurement *meas,
 
 def _rk_lines(lib: Any) -> str:
     """The law's states advanced over one sample by the tableau's stages, ``m``, ``r`` and ``cs`` held."""
-    from .library import law_tableau
     nc = lib.sizes["NC"]
     if nc == 0:
         return "    (void)xn;"

@@ -33,6 +33,7 @@ Examples
 """
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -46,6 +47,7 @@ from ..errors import ParameterError
 
 __all__ = ["trace", "Tree", "Leaf", "Input", "EXPORT_MATH", "symbols_like", "MAX_PATHS"]
 
+_SYMPY_DIR = os.path.dirname(sp.__file__)
 #: a function with more paths than this is refused (its C would be that many copies)
 MAX_PATHS = 256
 
@@ -80,8 +82,8 @@ class Input(sp.Symbol):
 def _from_hot_code() -> bool:
     """Whether the comparison was written in hot code (the caller's caller is neither SymPy's nor this
     module's)."""
-    name = sys._getframe(2).f_globals.get("__name__", "")     # noqa: SLF001 (the only way to ask)
-    return not (name.startswith("sympy") or name == __name__)
+    where = sys._getframe(2).f_code.co_filename                # noqa: SLF001 (the only way to ask)
+    return not (where.startswith(_SYMPY_DIR) or where == __file__)
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@
 (``simulate(..., integrator=SampledIntegrator(0.01))``, the CLI's
 ``--sample-time``). At each sample ``t_k = k dt`` the law reads the
 measurement (with the sensors' noise, if any) and commands the inputs
-(:class:`~nhtrack.loop.sampled.SampledLaw`, or the exported C law of
+(:class:`~nhtrack.solvers.sampled.SampledLaw`, or the exported C law of
 :class:`~nhtrack.export.binding.CompiledLaw`: software in the loop); the
 plant, its actuators and the current then run over ``[t_k, t_k+1]`` under the
 held command, by ``substeps`` fixed steps of the classical RK4
@@ -15,21 +15,143 @@ be made of samples (``dt_out`` a multiple of the sample time).
 A sampled law is an object with ``start(t0, m0)``, ``step(m, r) -> (status,
 u, diag)``, its states ``xc`` and ``cs``, and ``has_reference`` (it evaluates
 its own reference: the loop passes ``r = None``).
+
+**The sampled law.** A :class:`SampledLaw` runs a controller as an embedded computer does: it reads
+the measurement at ``t_k = t0 + k dt``, commands the inputs, and holds them
+until ``t_{k+1}``. Its rules, which the C library of ``nhtrack export-c``
+(:mod:`nhtrack.export.templates`) follows line for line:
+
+1. ``start(t0, m0)`` sets the law's continuous states from the first
+   measurement (``initial_state_from``; ``initial_state()`` for a law that
+   does not start from one, or ``m0 = None``), its discrete state from
+   ``hot_initial`` and the last guard to ``+1``.
+2. ``step(m, r)`` at ``t = t0 + k dt`` (``r`` None: the built-in reference at
+   ``t``): a non-finite ``m`` or ``r`` is :data:`ERR_INPUT`.
+3. The terminal guard ``g``; if the last guard was positive and ``g <= 0``, the
+   jump gives the new discrete state, and ``g`` is taken again with it.
+4. The law gives ``(u, xc', diag)``; its continuous states advance over the
+   sample by the classical RK4 (:func:`law_tableau`)
+   with ``m``, ``r`` and the discrete state held.
+5. A non-finite ``u``, diagnostic, new state or guard is :data:`ERR_NONFINITE`,
+   and the law's state is left as it was; otherwise the state is committed and
+   ``k`` advances.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
 from ..errors import ParameterError
-from ..loop.sampled import STEP_ERRORS, SampledLaw
+from ..protocols import Controller, StartsFromMeasurement, check, reference_values
 from ..status import Status
-from .tableaux import RK4
+from ..validate import integer, positive
+from .tableaux import RK4, Tableau
 
-__all__ = ["SampledIntegrator", "sample_indices"]
+__all__ = ["SampledIntegrator", "SampledLaw", "sample_indices", "law_tableau", "STATUS_CODES", "STEP_ERRORS", "OK",
+           "ERR_INPUT", "ERR_NONFINITE"]
+
+#: the status codes every function returns (0 is success), the C library's and this module's
+STATUS_CODES = (("OK", 0, "done"),
+                ("ERR_NULL", 1, "a pointer argument is NULL (or no reference: the library has none built in)"),
+                ("ERR_NOT_READY", 2, "step before a successful init"),
+                ("ERR_PARAMS", 3, "a parameter is NaN, or the sample time is not positive"),
+                ("ERR_INPUT", 4, "the measurement or the reference is not finite"),
+                ("ERR_NONFINITE", 5, "the law gives a non-finite value here (its state is left unchanged)"))
+
+
+OK, ERR_INPUT, ERR_NONFINITE = 0, 4, 5
+#: what a failed step means, by its status
+STEP_ERRORS = {code: why for _, code, why in STATUS_CODES if code}
+
+
+def law_tableau() -> Tableau:
+    """The fixed-step method of a sampled law's continuous states: the classical RK4 at the sample time."""
+    return RK4
+
+
+class SampledLaw:
+    """``controller`` sampled every ``sample_time`` seconds (the rules above), with ``reference`` built in
+    (or None: each step is given its reference values)."""
+
+    def __init__(self, controller: Any, reference: Any = None, sample_time: float = 0.01) -> None:
+        check(controller, Controller, "controller")
+        dt = positive("SampledLaw", "sample_time", sample_time, "the law's period in seconds")
+        self.controller, self.reference, self.dt = controller, reference, dt
+        self.has_reference = reference is not None
+        self.p = controller.hot_params()
+        self.tableau = law_tableau()
+        self.t0, self.k = 0.0, 0
+        self.xc: tuple = ()
+        self.cs: tuple = ()
+        self.guard = 1.0
+
+    def start(self, t0: float = 0.0, m0: Sequence[float] | None = None) -> None:
+        c = self.controller
+        if m0 is not None and isinstance(c, StartsFromMeasurement):
+            xc = c.initial_state_from(tuple(float(v) for v in m0))
+        else:
+            xc = c.initial_state()
+        self.t0, self.k = float(t0), 0
+        self.xc = tuple(float(v) for v in xc)
+        self.cs = tuple(float(v) for v in c.hot_initial(self.p))
+        self.guard = 1.0
+
+    @property
+    def t(self) -> float:
+        """The time of the next sample."""
+        return self.t0 + float(self.k) * self.dt
+
+    def step(self, m: Sequence[float], r: Sequence[float] | None = None) -> tuple[int, tuple, tuple]:
+        """One sample: ``(status, u, diag)`` (``u`` and ``diag`` empty unless the status is :data:`OK`)."""
+        t = self.t
+        m = tuple(float(v) for v in m)
+        r = reference_values(self.reference, t) if r is None else tuple(float(v) for v in r)
+        if not all(math.isfinite(v) for v in m + r):
+            return ERR_INPUT, (), ()
+        try:
+            return self._step(t, m, r)
+        except (ZeroDivisionError, ValueError, OverflowError):     # Python's 1/0: C gives inf, the same status
+            return ERR_NONFINITE, (), ()
+
+    def _step(self, t: float, m: tuple, r: tuple) -> tuple[int, tuple, tuple]:
+        c, p, cs = self.controller, self.p, self.cs
+        g = c.terminal.hot_guard(t, m, r, cs, p.terminal)
+        if self.guard > 0.0 and g <= 0.0:
+            cs = tuple(float(v) for v in c.terminal.hot_jump(t, m, r, cs, p.terminal))
+            g = c.terminal.hot_guard(t, m, r, cs, p.terminal)
+        u, dxc, diag = c.hot_law(t, m, r, self.xc, cs, p)
+        xn = self._advance(t, m, r, cs, dxc)
+        values = tuple(u) + tuple(diag) + xn + (g,)
+        if not all(math.isfinite(float(v)) for v in values):
+            return ERR_NONFINITE, (), ()
+        self.xc, self.cs, self.guard, self.k = xn, cs, float(g), self.k + 1
+        return OK, tuple(float(v) for v in u), tuple(float(v) for v in diag)
+
+    def _advance(self, t: float, m: tuple, r: tuple, cs: tuple, dxc: Sequence[float]) -> tuple:
+        """The continuous states after one sample: the tableau's stages (the C step's order of operations)."""
+        xc, dt, tb = self.xc, self.dt, self.tableau
+        if not xc:
+            return ()
+        k = [tuple(dxc)]
+        for i in range(1, tb.stages):
+            coef = [(float(tb.A[i, j]), j) for j in range(i) if tb.A[i, j] != 0]
+            xs = tuple(x + dt * _combine(coef, k, n) for n, x in enumerate(xc))
+            k.append(tuple(self.controller.hot_law(t + float(tb.C[i]) * dt, m, r, xs, cs, self.p)[1]))
+        coef = [(float(tb.B[j]), j) for j in range(tb.stages) if tb.B[j] != 0]
+        return tuple(float(x + dt * _combine(coef, k, n)) for n, x in enumerate(xc))
+
+
+def _combine(coef: list[tuple[float, int]], k: list[tuple], n: int) -> float:
+    """``sum a_j k_j[n]`` left to right, as the C step writes it."""
+    total = coef[0][0] * k[coef[0][1]][n]
+    for a, j in coef[1:]:
+        total = total + a * k[j][n]
+    return total
+
 
 
 def sample_indices(grid: np.ndarray, dt: float) -> np.ndarray:
@@ -52,7 +174,7 @@ class SampledIntegrator:
     substeps : int
         RK4 steps of the plant per sample (default 4).
     law : sampled law, optional
-        The law to step in place of a :class:`~nhtrack.loop.sampled.SampledLaw` of the loop's controller:
+        The law to step in place of a :class:`~nhtrack.solvers.sampled.SampledLaw` of the loop's controller:
         a :class:`~nhtrack.export.binding.CompiledLaw` (the exported C) or an FMU's.
 
     Examples
@@ -70,13 +192,9 @@ class SampledIntegrator:
     solves_dae: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
-        dt = math.nan if isinstance(self.sample_time, bool) else float(self.sample_time)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ParameterError(f"SampledIntegrator.sample_time must be a positive number of seconds (got "
-                                 f"{self.sample_time!r})")
-        object.__setattr__(self, "sample_time", dt)
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
-            raise ParameterError(f"SampledIntegrator.substeps must be a whole number >= 1 (got {self.substeps!r})")
+        object.__setattr__(self, "sample_time", positive("SampledIntegrator", "sample_time", self.sample_time,
+                                                         "the law's period in seconds"))
+        object.__setattr__(self, "substeps", integer("SampledIntegrator", "substeps", self.substeps))
 
     def integrate(self, loop: Any, x0: Any, grid: np.ndarray, *, divergence_bound: float = 1e6,
                   progress: bool = False, meta: dict[str, Any] | None = None) -> Any:
