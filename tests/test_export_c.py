@@ -305,3 +305,16 @@ def test_ctypes_binding_is_the_c_law(tmp_path):
     with pytest.raises(ParameterError) as e:
         CompiledLaw(GeometricController())
     assert "needs a CLaw" in one_line(e)
+
+
+@pytest.mark.skipif(shutil.which("cppcheck") is None, reason="cppcheck is not installed (Debian: cppcheck)")
+@pytest.mark.parametrize("name", ("geometric", "eso"))
+def test_cppcheck_finds_nothing(name, tmp_path):
+    """cppcheck --enable=all on the generated source: no finding (unusedFunction is off: a library's API is
+    called by its user, not by itself)."""
+    lib = CLaw(law(name), CircleReference())
+    write_library(lib, tmp_path / "lib", build=False)
+    done = subprocess.run(["cppcheck", "--enable=all", "--std=c99", "--suppress=missingIncludeSystem",
+                           "--suppress=unusedFunction", "--quiet", "--error-exitcode=1",
+                           str(tmp_path / "lib" / f"{lib.prefix}.c")], capture_output=True, text=True)
+    assert done.returncode == 0 and not done.stderr.strip(), done.stderr

@@ -1,9 +1,9 @@
 """Traced hot functions (:mod:`nhtrack.export.trace`) printed as C99, with common-subexpression elimination.
 
 The printer writes every number as ``NH_R(...)`` and every math function as
-``nh_NAME``, both defined by the generated library (:data:`MATH_SHIMS`), so
+``nh_NAME``, both defined by the generated library (:func:`math_shims`), so
 the same source compiles warning-free with ``nhtrack_real`` a ``double`` or
-a ``float`` (``-Wconversion``): the shims call the double functions of
+a ``float`` (``-Wconversion``): the shims (:func:`math_shims`) call the double functions of
 ``<math.h>`` and cast back. Integer powers become products, half-integer
 powers products and one ``sqrt``, as Python computes them.
 
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -32,28 +33,43 @@ from sympy.printing.c import C99CodePrinter
 
 from .trace import Leaf
 
-__all__ = ["Printer", "Names", "tree_lines", "MATH_SHIMS", "literal"]
+__all__ = ["Printer", "Names", "tree_lines", "math_shims", "literal"]
 
 #: the functions hot math may call, each with its C definition (double math, cast back to nhtrack_real)
 _UNARY = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "sqrt", "exp", "log", "floor",
           "fabs")
-MATH_SHIMS = "\n".join(
-    [f"static inline nhtrack_real nh_{f}(nhtrack_real x) {{ return (nhtrack_real){f}((double)x); }}"
-     for f in _UNARY]
-    + ["static inline nhtrack_real nh_atan2(nhtrack_real y, nhtrack_real x) "
-       "{ return (nhtrack_real)atan2((double)y, (double)x); }",
-       "static inline nhtrack_real nh_pow(nhtrack_real x, nhtrack_real y) "
-       "{ return (nhtrack_real)pow((double)x, (double)y); }",
-       "static inline nhtrack_real nh_copysign(nhtrack_real x, nhtrack_real y) "
-       "{ return (nhtrack_real)copysign((double)x, (double)y); }",
-       "/* nhtrack.backend.fmax, sinc and dsinc, as Python defines them */",
-       "static inline nhtrack_real nh_fmax(nhtrack_real a, nhtrack_real b) { return a > b ? a : b; }",
-       "static inline nhtrack_real nh_sinc(nhtrack_real x)\n{\n    if (nh_fabs(x) < NH_R(1e-8)) {\n"
-       "        return NH_R(1.0) - x * x / NH_R(6.0);\n    }\n    return nh_sin(x) / x;\n}",
-       "static inline nhtrack_real nh_dsinc(nhtrack_real x)\n{\n    if (nh_fabs(x) < NH_R(1e-2)) {\n"
-       "        const nhtrack_real x2 = x * x;\n"
-       "        return x * (NH_R(-1.0) / NH_R(3.0) + x2 * (NH_R(1.0) / NH_R(30.0) - x2 / NH_R(840.0)));\n    }\n"
-       "    return (x * nh_cos(x) - nh_sin(x)) / (x * x);\n}"])
+_SHIMS = {f"nh_{f}": f"static inline nhtrack_real nh_{f}(nhtrack_real x) {{ return (nhtrack_real){f}((double)x); }}"
+          for f in _UNARY}
+_SHIMS.update({
+    "nh_atan2": "static inline nhtrack_real nh_atan2(nhtrack_real y, nhtrack_real x) "
+                "{ return (nhtrack_real)atan2((double)y, (double)x); }",
+    "nh_pow": "static inline nhtrack_real nh_pow(nhtrack_real x, nhtrack_real y) "
+              "{ return (nhtrack_real)pow((double)x, (double)y); }",
+    "nh_copysign": "static inline nhtrack_real nh_copysign(nhtrack_real x, nhtrack_real y) "
+                   "{ return (nhtrack_real)copysign((double)x, (double)y); }",
+    "nh_fmax": "/* nhtrack.backend.fmax */\n"
+               "static inline nhtrack_real nh_fmax(nhtrack_real a, nhtrack_real b) { return a > b ? a : b; }",
+    "nh_sinc": "/* nhtrack.backend.sinc */\nstatic inline nhtrack_real nh_sinc(nhtrack_real x)\n{\n"
+               "    if (nh_fabs(x) < NH_R(1e-8)) {\n        return NH_R(1.0) - x * x / NH_R(6.0);\n    }\n"
+               "    return nh_sin(x) / x;\n}",
+    "nh_dsinc": "/* nhtrack.backend.dsinc */\nstatic inline nhtrack_real nh_dsinc(nhtrack_real x)\n{\n"
+                "    if (nh_fabs(x) < NH_R(1e-2)) {\n        const nhtrack_real x2 = x * x;\n"
+                "        return x * (NH_R(-1.0) / NH_R(3.0) + x2 * (NH_R(1.0) / NH_R(30.0) - x2 / NH_R(840.0)));\n"
+                "    }\n    return (x * nh_cos(x) - nh_sin(x)) / (x * x);\n}",
+})
+
+
+def math_shims(code: str) -> str:
+    """The shims ``code`` calls (and those they call), in dependency order: double math, cast back to
+    nhtrack_real, and nhtrack's own ``fmax``, ``sinc``, ``dsinc`` as Python defines them."""
+    used: set[str] = set()
+    todo = set(re.findall(r"\bnh_\w+", code)) & set(_SHIMS)
+    while todo:
+        name = todo.pop()
+        used.add(name)
+        todo |= (set(re.findall(r"\bnh_\w+", _SHIMS[name])) & set(_SHIMS)) - used
+    return "\n".join(text for name, text in _SHIMS.items() if name in used)
+
 
 #: the SymPy function names and their shims
 _FUNCTIONS = {**{f: f"nh_{f}" for f in _UNARY if f != "fabs"}, "Abs": "nh_fabs", "atan2": "nh_atan2",

@@ -7,10 +7,11 @@ law's states is printed from the tableau's numbers
 """
 from __future__ import annotations
 
+import textwrap
 from typing import Any
 
 from ..solvers.sampled import STATUS_CODES, law_tableau
-from .ccode import MATH_SHIMS, literal
+from .ccode import literal, math_shims
 from .layout import typedefs
 
 __all__ = ["header", "source", "makefile", "readme", "test_golden", "CFLAGS"]
@@ -121,7 +122,8 @@ int @P@_reference_values(nhtrack_real t, const @P@_params *p, nhtrack_real *r);
 
 def header(lib: Any) -> str:
     c = lib.controller
-    values = dict(_macros(lib), NAME=lib.name, PROVENANCE=lib.provenance(), STATUS=_status_lines(),
+    provenance = "\n * ".join(textwrap.wrap(lib.provenance(), 100, break_on_hyphens=False))
+    values = dict(_macros(lib), NAME=lib.name, PROVENANCE=provenance, STATUS=_status_lines(),
                   MEAS=", ".join(c.requires), INPUTS=", ".join(c.input_names),
                   HASREF="1" if lib.reference is not None else "0", DT=repr(lib.sample_time),
                   TYPEDEFS="\n\n".join([typedefs(lib.params_field(), lib.prefix),
@@ -219,11 +221,16 @@ int @P@_law(nhtrack_real t, const nhtrack_real *m, const nhtrack_real *r, const 
                 const nhtrack_real *cs, const @P@_params *p, nhtrack_real *u, nhtrack_real *dxc,
                 nhtrack_real *diag)
 {
-    nhtrack_real dummy[1];
-    if (!m || !r || !p || !u || (@NC@ > 0 && (!xc || !dxc)) || (@NCS@ > 0 && !cs) || (@ND@ > 0 && !diag)) {
+    nhtrack_real dummy[1] = {NH_R(0.0)};
+    (void)dummy;
+    (void)xc;
+    (void)cs;
+    (void)dxc;
+    (void)diag;
+    if (@NULLS@) {
         return NHTRACK_ERR_NULL;
     }
-    nh_law(t, m, r, xc ? xc : dummy, cs ? cs : dummy, p, u, dxc ? dxc : dummy, diag ? diag : dummy);
+    nh_law(t, m, r, @LAWARGS@);
     return NHTRACK_OK;
 }
 
@@ -336,7 +343,14 @@ def source(lib: Any) -> str:
                     "    return NHTRACK_OK;"
     else:
         refvalues = "    (void)t;\n    (void)p;\n    (void)r;\n    return NHTRACK_ERR_NULL;"
-    values = dict(_macros(lib), NAME=lib.name, SHIMS=MATH_SHIMS, FUNCTIONS=lib.functions(), DEFAULTS=defaults,
+    functions = lib.functions()
+    sizes = lib.sizes
+    needed = (["!m", "!r", "!p", "!u"] + (["!xc", "!dxc"] if sizes["NC"] else []) + (["!cs"] if sizes["NCS"] else [])
+              + (["!diag"] if sizes["ND"] else []))
+    values = dict(_macros(lib), NAME=lib.name, SHIMS=math_shims(functions + _SOURCE), FUNCTIONS=functions,
+                  NULLS=" || ".join(needed), DEFAULTS=defaults,
+                  LAWARGS=", ".join(["xc" if sizes["NC"] else "dummy", "cs" if sizes["NCS"] else "dummy", "p", "u",
+                                     "dxc" if sizes["NC"] else "dummy", "diag" if sizes["ND"] else "dummy"]),
                   PCHECKS=checks, REFVALUES=refvalues, RK=_rk_lines(lib),
                   READ_M="\n".join(f"    m[{i}] = meas->{n};" for i, n in enumerate(meas)),
                   READ_M0="\n".join(f"        m[{i}] = m0->{n};" for i, n in enumerate(meas)),

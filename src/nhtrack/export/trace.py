@@ -158,7 +158,7 @@ def trace(func: Callable[..., Any], args: tuple, what: str = "") -> Any:
             outputs, taken = _run(hot, args, prefix)
         except TypeError as exc:
             raise ParameterError(f"{what or func.__qualname__} cannot be exported: {exc} (a branch on something "
-                                 "other than a comparison; see nhtrack.export.trace)") from None
+                                 "other than a comparison, or a table indexed by an input; see nhtrack.export.trace)") from None
         paths.append((taken, outputs))
         if len(paths) > MAX_PATHS:
             raise ParameterError(f"{what or func.__qualname__} has more than {MAX_PATHS} paths; it cannot be "
