@@ -94,7 +94,7 @@ def _outputs_of_readme() -> set[str]:
     for argv in COMMANDS:
         for opt in ("--out", "--animate", "--save-config"):
             if opt in argv and "FILE" not in argv[argv.index(opt) + 1]:
-                folder = opt == "--out" and argv[0] in ("compare", "reproduce")
+                folder = opt == "--out" and argv[0] in ("compare", "reproduce", "export-c")
                 names.add(argv[argv.index(opt) + 1] + ("/" if folder else ""))
         if argv[0] == "simulate" and "--out" in argv:
             names.add(argv[argv.index("--out") + 1] + ".toml")        # the CSV's sidecar

@@ -29,17 +29,18 @@ from .results import BatchResult, SimResult, Status
 from .solvers.compiled import EngineOptions, simulate_batch, simulate_fast
 from .solvers.dae import IdasIntegrator
 from .solvers.scipy_ivp import ScipyIntegrator, SimulationInterrupted
+from .solvers.sampled import SampledIntegrator, SampledLaw
 from .solvers.simulate import run, simulate
 from .vehicles.auv import AUVParams, ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
 
-__version__ = "0.6.0"
+__version__ = "0.7.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal", "TerminalHold",
            "KanayamaController", "SamsonController", "DFLController", "BacksteppingController", "NMPCController",
            "PointReference", "CircleReference", "LemniscateReference", "SquareReference", "SplineReference", "CallableReference",
            "NumbaReference", "ExpressionReference", "differentiate", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "PlantOptions",
            "ExpressionCurrent", "FunctionCurrent", "compose", "ClosedLoop", "simulate", "run", "simulate_fast", "simulate_batch", "EngineOptions",
-           "ScipyIntegrator", "IdasIntegrator", "SimResult", "BatchResult", "Status", "SimulationInterrupted",
+           "ScipyIntegrator", "IdasIntegrator", "SampledIntegrator", "SampledLaw", "SimResult", "BatchResult", "Status", "SimulationInterrupted",
            "CONTROLLERS", "PLANTS", "REFERENCES", "register_controller", "register_plant", "register_reference",
            "NhtrackError", "ParameterError", "ConfigError", "InvalidReferenceError", "SimulationError",
            "__version__"]
