@@ -2,15 +2,18 @@
 matches the Python law on random states (golden vectors); the tracer's rules; the CLI's refusals."""
 import ctypes
 import math
+import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
 
+import nhtrack
 from nhtrack import CircleReference, GeometricController, PointReference, TerminalHold
 from nhtrack.app.cli import main
 from nhtrack.errors import ParameterError
@@ -286,13 +289,16 @@ def test_cli_export_c_without_a_compiler(tmp_path, capsys, monkeypatch):
     assert "nhtrack_geometric.c" in listing(out)
 
 
-def test_cli_exports_a_plugin_law(tmp_path, monkeypatch, capsys):
-    """A plugin's law, on a plugin's robot (a generated vehicle model), with a plugin's reference."""
-    monkeypatch.chdir(ROOT / "examples" / "plugin")
-    monkeypatch.syspath_prepend(str(ROOT / "examples" / "plugin"))
-    assert main(["export-c", "--plugin", "nhtrack_pursuit", "--controller", "pursuit", "--plant", "diffdrive",
-                 "--scenario", "wave", "--golden", "500", "--out", str(tmp_path / "pursuit")]) == 0
-    assert "500 rows" in capsys.readouterr().out
+def test_cli_exports_a_plugin_law(tmp_path):
+    """A plugin's law, on a plugin's robot (a generated vehicle model), with a plugin's reference (in a process
+    of its own: the plugin registers its names there, not in this one)."""
+    shutil.copy(ROOT / "examples" / "plugin" / "nhtrack_pursuit.py", tmp_path)
+    env = dict(os.environ, PYTHONPATH=str(Path(nhtrack.__file__).resolve().parents[1]))
+    env.pop("NHTRACK_PLUGINS", None)
+    done = subprocess.run([sys.executable, "-m", "nhtrack", "export-c", "--plugin", "nhtrack_pursuit", "--controller",
+                           "pursuit", "--plant", "diffdrive", "--scenario", "wave", "--golden", "500", "--out",
+                           "pursuit"], cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0 and "500 rows" in done.stdout, done.stderr[-2000:]
 
 
 def test_ctypes_binding_is_the_c_law(tmp_path):

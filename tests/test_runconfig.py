@@ -55,6 +55,8 @@ EVERY_OPTION = ["--reference-expr", "a*sin(t/2); 3*sin(t)", "--reference-param",
                 "--u-max", "80", "--delta-max", "1.4", "--tau", "0.05", "--current", "0.1,0",
                 "--noise", "0.001,0.0005,0.001,0.001", "--noise-dt", "0.02", "--seed", "3"]
 VARIANTS["every_option"] = EVERY_OPTION
+VARIANTS["sampled"] = ["--scenario", "circle", "--plant", "constrained", "--t-final", "2", "--sample-time", "0.01",
+                       "--substeps", "2", "--controller", "eso"]
 
 
 @pytest.mark.parametrize("variant", [slow(v) if v == "point_hold_model_error_engine" else v for v in sorted(VARIANTS)])
@@ -75,7 +77,7 @@ def test_a_saved_configuration_repeats_the_run_bit_for_bit(files, capsys, varian
         from nhtrack.app.cli import build_parser
         sub = build_parser()._subparsers._group_actions[0].choices["simulate"]      # noqa: SLF001
         other_sources = {"scenario", "reference", "differentiate", "terminal_tol", "terminal_speed", "plugins", "current_expr",
-                         "current_param"}
+                         "current_param", "sample_time", "substeps", "sil"}      # the sampled loop: a variant of its own
         assert set(saved) - {"provenance"} == set(_actions(sub)) - set(CONFIG_FREE) - other_sources - set(ANIMATION)
         assert saved["dt_out"] == 0.02 and saved["noise_dt"] == 0.02 and saved["delta_max"] == 1.4
     assert "params" in saved and saved["params"]["l"] == nhtrack.AUVParams().l      # the parameters inline

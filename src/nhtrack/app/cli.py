@@ -18,11 +18,13 @@ configuration and provenance (:mod:`nhtrack.app.runconfig`).
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import importlib
 import os
 import math
 import re
+import shutil
 import signal
 import sys
 import tempfile
@@ -643,6 +645,7 @@ def _sil_law(kind: str, ctrl, ref, dt: float):
     if kind == "c":
         return CompiledLaw(lib)
     folder = tempfile.mkdtemp(prefix="nhtrack-sil-")
+    atexit.register(shutil.rmtree, folder, True)
     return FMULaw(write_fmu(lib, Path(folder) / f"{lib.prefix}.fmu"), lib)
 
 
