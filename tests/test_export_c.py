@@ -173,6 +173,13 @@ def test_the_makefile_builds_and_checks(tmp_path):
     done = subprocess.run(["make", "-s", "-C", str(tmp_path / "lib"), "all", "check"], capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout.strip().endswith("OK"), done.stdout + done.stderr
     assert (tmp_path / "lib" / "libnhtrack_geometric.a").is_file()
+    # another REAL rebuilds (the float law differs from Python by float's rounding, not double's)
+    subprocess.run(["make", "-s", "-C", str(tmp_path / "lib"), "REAL=float", "test_golden"], check=True)
+    ran = subprocess.run([str(tmp_path / "lib" / "test_golden"), str(tmp_path / "lib" / "golden.txt"), "1e-3"],
+                         capture_output=True, text=True)
+    law_err = float(re.search(r"law ([0-9.e+-]+)", ran.stdout).group(1))
+    assert ran.returncode == 0 and 1e-9 < law_err < 1e-3, ran.stdout
+    assert main(["export-c", "--out", str(tmp_path / "lib")]) == 0           # make's products are ours too
 
 
 @pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
@@ -245,7 +252,7 @@ def test_cli_export_c_writes_a_checked_library(tmp_path, capsys):
     assert "REAL=float" in said and "300 rows" in said
     assert {"nhtrack_geometric.h", "nhtrack_geometric.c", "Makefile", "README.md", "test_golden.c", "golden.txt",
             MARKER} == set(listing(out))
-    assert main(["export-c", "--controller", "eso", "--name", "auv law", "--out", str(out)]) == 0   # ours: replaced
+    assert main(["export-c", "--controller", "eso", "--name", "auv_law", "--out", str(out)]) == 0   # ours: replaced
     assert "nhtrack_auv_law.h" in listing(out) and "nhtrack_geometric.h" not in listing(out)
 
 
@@ -259,6 +266,15 @@ def test_cli_export_c_writes_a_checked_library(tmp_path, capsys):
     (["--name", "..."], "cannot be a C name"),
     (["--reference-param", "a=1"], "--reference-param names a parameter of --reference-expr"),
     (["--reference-expr", "t; abs(t)"], "abs"),
+    (["--reference-expr", "exp(exp(exp(t))); t", "--golden", "100"], "only"),
+    (["--gains", "1e308,5,25,10", "--golden", "10"], "only 0 of"),
+    (["--golden", "1000000000000"], "from 1 to 100,000"),
+    (["--golden", "5", "--seed", "-1"], "--seed"),
+    (["--terminal", "hold", "--scenario", "circle"], "needs a constant reference"),
+    (["--name", "\u00f1ame"], "cannot be a C name"),
+    (["--name", "a" * 300], "at most 48"),
+    (["--sample-time", "1e308"], "between 1e-06 s and 3600 s"),
+    (["--controller", "nmpc", "--scenario", "circle"], "cannot be exported as C"),
 ])
 def test_cli_export_c_bad_input(argv, message, tmp_path, capsys):
     out = tmp_path / "lib"
@@ -277,14 +293,28 @@ def test_cli_export_c_leaves_others_folders_alone(tmp_path, capsys):
     assert listing(mine) == ["notes.txt"]
     assert main(["export-c", "--out", str(mine / "notes.txt")]) == 2
     assert "is a file" in capsys.readouterr().err
+    ours = tmp_path / "ours"
+    assert main(["export-c", "--no-build", "--out", str(ours)]) == 0
+    (ours / "main.c").write_text("int main(void) { return 0; }\n")         # the user's file beside the library
+    assert main(["export-c", "--no-build", "--out", str(ours)]) == 2
+    assert "holds files nhtrack export did not write (main.c)" in capsys.readouterr().err
+    assert (ours / "main.c").is_file()
 
 
 def test_cli_export_c_without_a_compiler(tmp_path, capsys, monkeypatch):
     """No compiler: one line, nothing written; --no-build still writes the sources."""
-    monkeypatch.setattr(binding.shutil, "which", lambda name: None)
+    monkeypatch.setenv("CC", "false")
     out = tmp_path / "lib"
     assert main(["export-c", "--out", str(out)]) == 2
+    assert "the C compiler 'false' failed on nhtrack_geometric.c (exit 1)" in capsys.readouterr().err
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    assert main(["export-c", "--out", str(out)]) == 2
+    assert "is not a program on this machine" in capsys.readouterr().err
+    monkeypatch.delenv("CC")
+    monkeypatch.setattr(binding.shutil, "which", lambda name: None)
+    assert main(["export-c", "--out", str(out)]) == 2
     assert "no C compiler found" in capsys.readouterr().err and not out.exists()
+    assert listing(tmp_path) == []
     assert main(["export-c", "--no-build", "--out", str(out)]) == 0
     assert "nhtrack_geometric.c" in listing(out)
 

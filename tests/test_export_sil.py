@@ -62,13 +62,40 @@ def test_a_sampled_run_writes_the_held_command():
         assert status == 0 and np.allclose(u, res.ubar[k], rtol=1e-13, atol=1e-13)
 
 
+class _StopsAfter:
+    """A sampled law that Ctrl-C interrupts at its fifth step."""
+
+    has_reference, xc, cs = True, (), (0.0, 0.0)
+
+    def __init__(self):
+        self.law, self.k = SampledLaw(GeometricController(), CircleReference(), 0.01), 0
+
+    def start(self, t0, m0):
+        self.law.start(t0, m0)
+
+    def step(self, m, r=None):
+        self.k += 1
+        if self.k == 5:
+            raise KeyboardInterrupt
+        return self.law.step(m, r)
+
+
+def test_ctrl_c_keeps_the_rows_of_a_sampled_run():
+    from nhtrack import SimulationInterrupted
+    with pytest.raises(SimulationInterrupted) as e:
+        simulate(ReducedPlant(), GeometricController(), CircleReference(), X0, 1.0,
+                 integrator=SampledIntegrator(0.01, law=_StopsAfter()))
+    assert e.value.result.t.size == 4 and e.value.result.t_stop == pytest.approx(0.03)
+
+
 def test_sampled_integrator_refuses_bad_input():
     for bad in (0.0, -1.0, math.nan, True, "x"):
         with pytest.raises(ParameterError) as e:
             SampledIntegrator(bad)
         assert "sample_time" in one_line(e)
-    with pytest.raises(ParameterError, match="substeps"):
-        SampledIntegrator(0.01, substeps=0)
+    for bad in (0, 1001, 2.0, True):
+        with pytest.raises(ParameterError, match="substeps"):
+            SampledIntegrator(0.01, substeps=bad)
     with pytest.raises(ParameterError, match="multiple of the sample time"):
         simulate(ReducedPlant(), GeometricController(), CircleReference(), X0, 1.0, dt_out=0.015,
                  integrator=SampledIntegrator(0.01))
@@ -142,6 +169,11 @@ def test_cli_simulate_sampled_and_sil(tmp_path, capsys):
     (["--sample-time", "0.01", "--dt-out", "0.015"], "multiple of the sample time"),
     (["--sample-time", "-1"], "--sample-time"),
     (["--sample-time", "0.01", "--sil", "cpp"], "--sil"),
+    (["--sample-time", "0.01", "--substeps", "1000000000"], "--substeps"),
+    (["--sample-time", "1e-7"], "exceed 20,000,000"),
+    (["--sample-time", "1e-300"], "too short"),
+    (["--sample-time", "50", "--dt-out", "50"], "longer than the run"),
+    (["--sample-time", "0.01", "--rtol", "1e-6"], "--rtol sets the adaptive integrator"),
 ])
 def test_cli_simulate_sampled_bad_input(argv, message, tmp_path, capsys):
     out = tmp_path / "run.csv"
@@ -159,3 +191,7 @@ def test_cli_export_fmu(tmp_path, capsys):
     assert out.is_file() and "FMI 2.0" in capsys.readouterr().out
     assert main(["export-fmu", "--out", str(tmp_path / "law.zip")]) == 2
     assert "ends in .fmu" in capsys.readouterr().err
+    (tmp_path / "mine.fmu").write_text("precious")
+    assert main(["export-fmu", "--out", str(tmp_path / "mine.fmu")]) == 2
+    assert "is not an FMU" in capsys.readouterr().err and (tmp_path / "mine.fmu").read_text() == "precious"
+    assert main(["export-fmu", "--out", str(out)]) == 0                       # an FMU is replaced

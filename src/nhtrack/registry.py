@@ -343,6 +343,9 @@ def _nmpc(gains=None, model=None, terminal=None, reference=None, vehicle=None, *
     return NMPCController(reference, **fields) if model is None else NMPCController(reference, model=model, **fields)
 
 
+_nmpc.compilable = False      # what it builds calls Python objects (exporters read it before building)
+
+
 register_plant("reduced", _plant(ReducedPlant), "the reduced model (18), (20): (24)-(25) under (22)")
 register_plant("constrained", _plant(ConstrainedPlant), "the constrained model (6) as an ODE, lambda eliminated")
 register_plant("unconstrained", _plant(UnconstrainedPlant), "the AUV without the constraint: sway only damped")

@@ -56,7 +56,7 @@ from ..results import DEFAULT_TRACKING_TOL, SimResult
 from ..solvers.compiled import EngineOptions
 from ..solvers.dae import IdasIntegrator
 from ..solvers.grid import MAX_SAMPLES, output_grid
-from ..solvers.sampled import SampledIntegrator, sample_indices
+from ..solvers.sampled import MAX_PLANT_STEPS, SampledIntegrator, sample_indices
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
 from ..solvers.simulate import simulate
 from ..status import Status
@@ -630,12 +630,22 @@ def _sampled(a: argparse.Namespace, plant, ctrl, ref):
     if plant.is_dae or a.integrator in ("engine", "idas"):
         raise NhtrackError("--sample-time runs the sampled loop on its own fixed steps: drop --integrator "
                            f"{a.integrator or 'idas'} (and use an ODE plant, not --plant dae)")
+    for option, value, default in (("--rtol", a.rtol, 1e-9), ("--atol", a.atol, 1e-12),
+                                   ("--max-steps", a.max_steps, DEFAULT_MAX_STEPS)):
+        if value != default:
+            raise NhtrackError(f"{option} sets the adaptive integrator; the sampled loop runs fixed steps "
+                               "(--substeps per sample): drop it")
+    with _named_option({"substeps": "--substeps", "sample_time": "--sample-time"}, "SampledIntegrator"):
+        path = SampledIntegrator(a.sample_time, 4 if a.substeps is None else a.substeps)
     try:
         sample_indices(output_grid(_horizon(a), a.dt_out, max_samples=a.max_samples), a.sample_time)
+        if _horizon(a) / a.sample_time * path.substeps > MAX_PLANT_STEPS:
+            raise ParameterError(f"{_horizon(a) / a.sample_time:.3g} samples of {path.substeps} plant steps each "
+                                 f"exceed {MAX_PLANT_STEPS:,}: give a longer sample time or fewer --substeps")
     except ParameterError as exc:
         raise NhtrackError(f"--sample-time {a.sample_time:g}: {exc}") from None
     law = _sil_law(a.sil, ctrl, ref, a.sample_time) if a.sil else None
-    return SampledIntegrator(a.sample_time, 4 if a.substeps is None else a.substeps, law=law)
+    return SampledIntegrator(path.sample_time, path.substeps, law=law)
 
 
 def _sil_law(kind: str, ctrl, ref, dt: float):
@@ -1065,25 +1075,13 @@ def _export_law(a: argparse.Namespace) -> CLaw:
     ref = _reference(a)[0] if (a.scenario or a.reference_expr is not None) else None
     if a.reference_param and a.reference_expr is None:
         raise NhtrackError("--reference-param names a parameter of --reference-expr: give --reference-expr too")
+    if not getattr(CONTROLLERS.entry(a.controller).factory, "compilable", True):
+        raise NhtrackError(f"--controller {a.controller}: the law cannot be exported as C: it calls Python objects "
+                           "at each step (NMPC solves an optimisation with IPOPT)")
     given = _law_options(a)
-    try:
-        ctrl = create_controller(a.controller, a.plant, params, reference=ref, **given, **options_table)
-    except ParameterError:
-        if ref is None and _plans_ahead(a, params, given, options_table):
-            raise NhtrackError(f"--controller {a.controller}: the law cannot be exported as C: it calls Python "
-                               "objects at each step (NMPC solves an optimisation with IPOPT)") from None
-        raise
-    return CLaw(ctrl, ref, a.sample_time, c_name(a.name, "--name") if a.name is not None else "")
-
-
-def _plans_ahead(a: argparse.Namespace, params, given: dict, options_table: dict) -> bool:
-    """Whether the controller, given a reference (it refused to build without one), calls Python objects."""
-    try:
-        ctrl = create_controller(a.controller, a.plant, params, reference=get_scenario("circle").reference,
-                                 **given, **options_table)
-    except ParameterError:
-        return False
-    return not getattr(ctrl, "compilable", True)
+    ctrl = create_controller(a.controller, a.plant, params, reference=ref, **given, **options_table)
+    with _named_option({"sample_time": "--sample-time"}, "CLaw"):
+        return CLaw(ctrl, ref, a.sample_time, c_name(a.name, "--name", strict=True) if a.name is not None else "")
 
 
 def _cmd_export_c(a: argparse.Namespace) -> int:

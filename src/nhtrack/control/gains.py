@@ -82,7 +82,9 @@ class Gains:
             raise ParameterError(f"Gains.k1 must be a scalar or 2x2 (got shape {a.shape})")
         if not np.all(np.isfinite(a)):
             raise ParameterError("Gains.k1 must be finite; pass finite entries")
-        if np.linalg.eigvalsh(0.5 * (a + a.T)).min() <= 0:
+        with np.errstate(all="ignore"):                   # huge gains: their sum overflows to inf, no warning
+            lowest = np.linalg.eigvalsh(0.5 * (a + a.T)).min()
+        if lowest <= 0:
             raise ParameterError(
                 "Gains.k1 must be positive definite (its symmetric part has an eigenvalue <= 0); "
                 "pass k1 > 0 or a positive-definite matrix"

@@ -30,9 +30,15 @@ REALS = {"double": ctypes.c_double, "float": ctypes.c_float}
 
 
 def compiler() -> str:
-    """The C compiler: ``$CC``, else ``gcc``, else ``cc``; a one-line error if there is none."""
-    for name in (os.environ.get("CC"), "gcc", "cc"):
-        if name and shutil.which(name.split()[0]):
+    """The C compiler: ``$CC``, else ``gcc``, else ``cc``; a one-line error if there is none (or ``$CC``
+    names none)."""
+    cc = os.environ.get("CC", "").strip()
+    if cc:
+        if not shutil.which(cc.split()[0]):
+            raise ParameterError(f"CC={cc!r} is not a program on this machine: set CC to a C compiler, or unset it")
+        return cc
+    for name in ("gcc", "cc"):
+        if shutil.which(name):
             return name
     raise ParameterError("no C compiler found: install gcc (Debian: apt-get install gcc) or set CC")
 
@@ -46,8 +52,9 @@ def compile_shared(sources: Sequence[Path], out: Path, real: str = "double", inc
            *(f"-I{p}" for p in include), *map(str, sources), "-o", str(out), "-lm"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode:
-        first = " | ".join(done.stderr.strip().splitlines()[:3])
-        raise ParameterError(f"the C compiler failed on {sources[0]}: {first}")
+        first = " | ".join(line.replace(f"{sources[0].parent}/", "") for line in done.stderr.strip().splitlines()[:3])
+        raise ParameterError(f"the C compiler {cmd[0]!r} failed on {sources[0].name} (exit {done.returncode})"
+                             f"{': ' + first if first else ''}")
     return out
 
 

@@ -141,6 +141,14 @@ def _wrapper(lib: CLaw) -> str:
     return text
 
 
+def _is_fmu(path: Path) -> bool:
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "modelDescription.xml" in z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
 def write_fmu(lib: CLaw, out: str | Path) -> Path:
     """Build the FMU of ``lib`` at ``out`` (a ``.fmu`` file, replaced atomically); its path."""
     target = Path(out)
@@ -148,6 +156,9 @@ def write_fmu(lib: CLaw, out: str | Path) -> Path:
         raise ParameterError(f"--out {str(target)!r}: an FMU's file name ends in .fmu")
     if target.exists() and not target.is_file():
         raise ParameterError(f"--out {str(target)!r} exists and is not a file")
+    if target.exists() and not _is_fmu(target):
+        raise ParameterError(f"--out {str(target)!r} exists and is not an FMU (no modelDescription.xml in it): give "
+                             "a new file name")
     if not target.parent.is_dir():
         raise ParameterError(f"--out {str(target)!r}: the folder {str(target.parent)!r} does not exist")
     headers = fmi_headers()

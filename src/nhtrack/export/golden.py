@@ -26,13 +26,16 @@ import math
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..protocols import reference_values
 from .library import CLaw
 
-__all__ = ["golden_text", "golden_rows"]
+__all__ = ["golden_text", "golden_rows", "MAX_ROWS"]
 
 #: the half-width of the uniform draws of the measurement and the reference
 SPREAD = 3.0
+#: the most rows a golden file holds (about 60 MB of text)
+MAX_ROWS = 100_000
 
 
 def golden_rows(lib: CLaw, n: int, seed: int = 0) -> list[tuple[list[float], list[float]]]:
@@ -69,9 +72,18 @@ def golden_rows(lib: CLaw, n: int, seed: int = 0) -> list[tuple[list[float], lis
 
 
 def golden_text(lib: CLaw, n: int, seed: int = 0) -> str:
-    """The golden file: a header line (format 1, the sizes, the row count), then two lines per row."""
+    """The golden file: a header line (format 1, the sizes, the row count), then two lines per row; a
+    one-line error if fewer than ``n`` draws give the Python law (and the reference) finite values."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_ROWS:
+        raise ParameterError(f"--golden: give a number of rows from 1 to {MAX_ROWS:,} (got {n!r})")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"--seed: the golden draws' seed is an integer >= 0 (got {seed!r})")
     s = lib.sizes
     rows = golden_rows(lib, n, seed)
+    if len(rows) < n:
+        raise ParameterError(f"--golden {n}: only {len(rows)} of {20 * n + 100} random draws give the Python law, "
+                             "its terminal policy and its reference finite values (t in [0, 60] s, values in "
+                             "[-3, 3]); the law or the reference has no value on most of that range")
     head = (f"nhtrack-golden 1 {s['NM']} {s['NC']} {s['NCS']} {s['NU']} {s['ND']} "
             f"{int(lib.reference is not None)} {len(rows)}")
     lines = [head]

@@ -39,10 +39,17 @@ volatile while _Bool _Complex _Imaginary""".split())
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
-def c_name(name: str, what: str) -> str:
-    """``name`` as a C identifier (other characters become ``_``; a keyword gets a trailing ``_``)."""
-    if not re.search(r"[A-Za-z0-9]", str(name)):
-        raise ParameterError(f"{what} {name!r} cannot be a C name: give letters, digits and _")
+#: the longest C name a library gives a part (its files and functions carry it)
+MAX_NAME = 48
+
+
+def c_name(name: str, what: str, strict: bool = False) -> str:
+    """``name`` as a C identifier (other characters become ``_``; a keyword gets a trailing ``_``);
+    ``strict``: a name the user chose must be one already."""
+    text = str(name)
+    if not re.search(r"[A-Za-z0-9]", text) or len(text) > MAX_NAME or (strict and not _IDENT.match(text)):
+        raise ParameterError(f"{what} {name!r} cannot be a C name: give at most {MAX_NAME} letters, digits and _, "
+                             "not starting with a digit")
     out = re.sub(r"[^A-Za-z0-9_]", "_", str(name))
     if not out or out[0].isdigit():
         out = "_" + out

@@ -31,6 +31,8 @@ from .trace import Input, Leaf, Tree, trace
 
 __all__ = ["CLaw", "REFERENCE_NAMES"]
 
+#: the sample times a library takes [s]: a microsecond to an hour
+MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 3600.0
 #: the eight reference values, as the C struct names them
 REFERENCE_NAMES = ("y1", "y2", "y1_d", "y2_d", "y1_dd", "y2_dd", "y1_ddd", "y2_ddd")
 
@@ -65,6 +67,14 @@ class CLaw:
                                      "Python callable; give formulas (--reference-expr) or a family")
         object.__setattr__(self, "sample_time", positive("CLaw", "sample_time", self.sample_time,
                                                          "the law's period in seconds"))
+        if not MIN_SAMPLE_TIME <= self.sample_time <= MAX_SAMPLE_TIME:
+            raise ParameterError(f"the sample time must be between {MIN_SAMPLE_TIME:g} s and {MAX_SAMPLE_TIME:g} s "
+                                 f"(got {self.sample_time:g}; in float a period beyond that is lost)")
+        terminal = self.controller.terminal
+        if getattr(terminal, "requires_constant_reference", False) and self.reference is not None \
+                and not self.reference.is_constant:
+            raise ParameterError(f"terminal policy {type(terminal).__name__} needs a constant reference (a point); "
+                                 "use NoTerminal (--terminal none) for moving references")
         object.__setattr__(self, "name", c_name(self.name or self.controller.name, "the law's name"))
 
     # -- what the library is made of ----------------------------------------------------------------

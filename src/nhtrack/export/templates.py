@@ -368,7 +368,12 @@ REAL ?= double
 
 all: lib@P@.a lib@P@.so test_golden
 
-@P@.o: @P@.c @P@.h
+# the scalar type of the last build: another REAL rebuilds everything
+.real-$(REAL):
+\trm -f .real-*
+\ttouch $@
+
+@P@.o: @P@.c @P@.h .real-$(REAL)
 \t$(CC) $(CFLAGS) -DNHTRACK_REAL=$(REAL) -fPIC -c @P@.c -o $@
 
 lib@P@.a: @P@.o
@@ -377,7 +382,7 @@ lib@P@.a: @P@.o
 lib@P@.so: @P@.o
 \t$(CC) -shared -o $@ @P@.o -lm
 
-test_golden: test_golden.c @P@.o
+test_golden: test_golden.c @P@.o .real-$(REAL)
 \t$(CC) $(CFLAGS) -DNHTRACK_REAL=$(REAL) -o $@ test_golden.c @P@.o -lm
 
 # the golden vectors: nhtrack export-c ... --golden N writes golden.txt
@@ -385,7 +390,7 @@ check: test_golden
 \t./test_golden golden.txt
 
 clean:
-\trm -f @P@.o lib@P@.a lib@P@.so test_golden
+\trm -f @P@.o lib@P@.a lib@P@.so test_golden .real-*
 
 .PHONY: all check clean
 """
@@ -450,7 +455,7 @@ one (`@UP@_HAS_REFERENCE` says whether there is one).
 `nhtrack export-c ... --golden N` writes `golden.txt`: N random states and references with the
 Python law's outputs. `make check` runs `test_golden`, which prints the largest relative difference
 `|c - py| / max(1, |py|)` of the law, the guard, the jump and the reference, and fails above 1e-12
-(`./test_golden golden.txt TOL` for another tolerance, e.g. 1e-4 with `REAL=float`).
+(`./test_golden golden.txt TOL` for another tolerance, e.g. 1e-3 with `REAL=float`).
 """
 
 
@@ -533,6 +538,10 @@ int main(int argc, char **argv)
         }
     }
     fclose(f);
+    if (rows < 1) {
+        printf("0 rows: nothing was checked\\nFAILED\\n");
+        return 1;
+    }
     printf("%ld rows; largest relative difference |c - py| / max(1, |py|): law %.3g, guard %.3g, jump %.3g, "
            "reference %.3g (tolerance %.3g)\\n", rows, worst[0], worst[1], worst[2], worst[3], tol);
     for (i = 0; i < 4; ++i) {

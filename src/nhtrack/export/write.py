@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -38,11 +39,31 @@ def check_target(out: str | Path, what: str = "--out") -> Path:
         if entries and MARKER not in entries:
             raise ParameterError(f"{what} {str(path)!r} exists and was not written by nhtrack export (no "
                                  f"{MARKER}); give a new or an empty folder")
+        foreign = sorted(set(entries) - _ours(path))
+        if entries and foreign:
+            raise ParameterError(f"{what} {str(path)!r} holds files nhtrack export did not write ({', '.join(foreign[:3])}"
+                                 f"{', ...' if len(foreign) > 3 else ''}), which replacing it would delete: move them, "
+                                 "or give another folder")
     elif not path.parent.is_dir():
         raise ParameterError(f"{what} {str(path)!r}: the folder {str(path.parent)!r} does not exist")
-    if not os.access(path if path.is_dir() else path.parent, os.W_OK):
-        raise ParameterError(f"{what} {str(path)!r}: not writable here")
+    parent = path.resolve().parent
+    if not (os.access(parent, os.W_OK) and (not path.is_dir() or os.access(path, os.W_OK))):
+        raise ParameterError(f"{what} {str(path)!r}: {str(parent)!r} is not writable (the library is built beside "
+                             "the folder and moved into place)")
     return path
+
+
+#: what ``make`` and the benchmark build beside an export's files
+_BUILT = re.compile(r"(.*\.o|lib.*\.(a|so)|test_golden|\.real-.*)\Z")
+
+
+def _ours(path: Path) -> set[str]:
+    """The names in an export's folder that it wrote (its marker's list) or that its Makefile builds."""
+    try:
+        listed = set(json.loads((path / MARKER).read_text()).get("files", []))
+    except (OSError, ValueError, AttributeError):
+        listed = set()
+    return listed | {MARKER} | {p.name for p in path.iterdir() if _BUILT.match(p.name)}
 
 
 def build_checks(folder: Path, lib: CLaw, golden: bool) -> list[str]:

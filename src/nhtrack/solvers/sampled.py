@@ -49,6 +49,7 @@ from ..errors import ParameterError
 from ..protocols import Controller, StartsFromMeasurement, check, reference_values
 from ..status import Status
 from ..validate import integer, positive
+from .scipy_ivp import SimulationInterrupted
 from .tableaux import RK4, Tableau
 
 __all__ = ["SampledIntegrator", "SampledLaw", "sample_indices", "law_tableau", "STATUS_CODES", "STEP_ERRORS", "OK",
@@ -154,8 +155,17 @@ def _combine(coef: list[tuple[float, int]], k: list[tuple], n: int) -> float:
 
 
 
+#: the most plant steps per sample, and in a run (samples times substeps: about an hour of Python)
+MAX_SUBSTEPS = 1000
+MAX_PLANT_STEPS = 20_000_000
+
+
 def sample_indices(grid: np.ndarray, dt: float) -> np.ndarray:
     """The sample number of each output time (``grid`` from 0 in multiples of ``dt``), or a one-line error."""
+    if dt > grid[-1]:
+        raise ParameterError(f"the sample time {dt:g} s is longer than the run ({grid[-1]:g} s): give a shorter one")
+    if grid[-1] / dt > 2.0 ** 52:
+        raise ParameterError(f"the sample time {dt:g} s is too short for a run of {grid[-1]:g} s")
     k = np.rint(grid / dt)
     if grid[0] != 0.0 or np.any(np.abs(k * dt - grid) > 1e-9 * np.maximum(1.0, np.abs(grid))):
         raise ParameterError(f"the output times must be samples: give an output spacing (--dt-out) that is a "
@@ -194,13 +204,16 @@ class SampledIntegrator:
     def __post_init__(self) -> None:
         object.__setattr__(self, "sample_time", positive("SampledIntegrator", "sample_time", self.sample_time,
                                                          "the law's period in seconds"))
-        object.__setattr__(self, "substeps", integer("SampledIntegrator", "substeps", self.substeps))
+        object.__setattr__(self, "substeps", integer("SampledIntegrator", "substeps", self.substeps, 1, MAX_SUBSTEPS))
 
     def integrate(self, loop: Any, x0: Any, grid: np.ndarray, *, divergence_bound: float = 1e6,
                   progress: bool = False, meta: dict[str, Any] | None = None) -> Any:
         if loop.plant.is_dae:
             raise ParameterError("a sampled law drives an ODE plant; the DAE plant runs on IDAS only")
         ks = sample_indices(np.asarray(grid, dtype=float), self.sample_time)
+        if ks[-1] * self.substeps > MAX_PLANT_STEPS:
+            raise ParameterError(f"the sampled run would take {int(ks[-1]):,} samples of {self.substeps} plant steps "
+                                 f"each, more than {MAX_PLANT_STEPS:,}: give a longer sample time or fewer substeps")
         law = self.law if self.law is not None else SampledLaw(loop.controller, loop.reference, self.sample_time)
         return _SampledRun(loop, law, self, ks, grid).run(loop.initial_state(x0), divergence_bound, meta)
 
@@ -220,7 +233,14 @@ class _SampledRun:
         self.n_rhs = 0
 
     def run(self, y0: np.ndarray, bound: float, meta: dict[str, Any] | None) -> Any:
-        status, message, t_stop = self._advance(list(map(float, y0)), bound)
+        try:
+            status, message, t_stop = self._advance(list(map(float, y0)), bound)
+        except KeyboardInterrupt:                           # Ctrl-C: the rows so far, as the SciPy path
+            t = float(self.grid[self.j - 1]) if self.j else 0.0
+            raise SimulationInterrupted(self._result(Status.FAILED, f"interrupted at t={t:.6g}", t, meta)) from None
+        return self._result(status, message, t_stop, meta)
+
+    def _result(self, status: Status, message: str, t_stop: float, meta: dict[str, Any] | None) -> Any:
         j = self.j
         return self.loop.result(self.grid[:j].copy(), self.X[:j].copy(), self.CS[:j].copy(), self.OUT[:j],
                                 status=status, message=message, t_stop=t_stop, events=[],
