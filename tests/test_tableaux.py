@@ -65,3 +65,67 @@ def test_the_adaptive_methods_are_scipys(method, scipy_name):
     b = simulate(*args, dt_out=0.1, integrator=ScipyIntegrator(scipy_name, rtol=1e-8, atol=1e-10))
     assert abs(a.n_steps - b.n_steps) <= 2, (a.n_steps, b.n_steps)
     assert np.abs(a.q - b.q).max() < 1e-9
+
+
+# -- a tableau checks itself ----------------------------------------------------------------------------
+from nhtrack.errors import ParameterError                                          # noqa: E402
+from nhtrack.solvers.tableaux import (CHECK_TOL, Tableau, _hermite_dense, order_residual,  # noqa: E402
+                                      rooted_trees)
+
+KUTTA3_B = np.array([1 / 6, 2 / 3, 1 / 6])
+
+
+def kutta3(**change):
+    """Kutta's third-order method, fixed step, with the cubic Hermite dense output."""
+    kw = dict(name="kutta3", order=3, C=np.array([0.0, 0.5, 1.0]),
+              A=np.array([[0.0, 0, 0], [0.5, 0, 0], [-1.0, 2.0, 0]]), B=KUTTA3_B, P=_hermite_dense(KUTTA3_B))
+    kw.update(change)
+    return Tableau(**kw)
+
+
+def test_the_rooted_trees_are_butchers():
+    assert [len(rooted_trees(n)) for n in range(1, 9)] == [1, 1, 2, 4, 9, 20, 48, 115]
+
+
+@pytest.mark.parametrize("name", sorted(TABLEAUX))
+def test_each_shipped_tableau_meets_its_order_and_misses_the_next(name):
+    tab = TABLEAUX[name]
+    A = np.zeros((tab.stages, tab.stages))
+    A[:, :min(tab.stages, tab.A.shape[1])] = tab.A[:, :tab.stages]
+    assert max(order_residual(A, tab.B, n) for n in range(1, tab.order + 1)) < 1e-13
+    assert order_residual(A, tab.B, tab.order + 1) > 1e-3
+
+
+@pytest.mark.parametrize("change, says", [
+    (dict(B=np.array([1 / 6, 2 / 3, 1 / 5])), "order condition of order 1"),
+    (dict(B=np.array([1 / 4, 1 / 2, 1 / 4])), "order condition of order 3"),
+    (dict(C=np.array([0.0, 0.5, 0.9])), "the rows of A must sum to C"),
+    (dict(A=np.array([[0.0, 0, 1.0], [0.5, 0, 0], [-1.0, 2.0, 0]]), C=np.array([1.0, 0.5, 1.0])),
+     "strictly lower triangular"),
+    (dict(order=4), "order condition of order 4"),
+    (dict(P=_hermite_dense(KUTTA3_B)[:, ::-1]), "dense output"),
+    (dict(E=np.array([0.1, 0.0, 0.0, 0.0]), error_order=2), "must sum to 0"),
+    (dict(B=np.array([1 / 6, np.nan, 1 / 6])), "finite"),
+])
+def test_a_tableau_refuses_inconsistent_numbers_in_one_line(change, says):
+    with pytest.raises(ParameterError) as e:
+        kutta3(**change)
+    assert says in str(e.value) and "\n" not in str(e.value) and "kutta3" in str(e.value)
+    assert CHECK_TOL == 1e-12
+
+
+def test_a_users_tableau_runs_on_the_engine_at_its_order():
+    """EngineOptions(method=Tableau): Kutta's third order, fixed step; the error falls 8x per halving (8.5
+    measured)."""
+    tab = kutta3()
+    with pytest.raises(ParameterError, match="a Tableau"):
+        EngineOptions(method="kutta3")
+    ref = simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 4.0, dt_out=0.5,
+                   integrator=REF)
+    errs = []
+    for h in (0.01, 0.005):                        # asymptotic there: 8.5 (13.9 and 11.6 at 0.04 and 0.02)
+        r = simulate(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 4.0, dt_out=0.5,
+                     integrator=EngineOptions(method=tab, h=h))
+        assert r.ok and r.meta["engine"] == "numba kutta3"
+        errs.append(np.abs(r.q - ref.q).max())
+    assert 6.5 < errs[0] / errs[1] < 9.5, errs

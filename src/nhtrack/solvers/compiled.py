@@ -27,7 +27,7 @@ from . import engine
 from .engine import INFO_FIELDS
 from ..status import Status
 from .grid import check_grid, output_grid
-from .tableaux import TABLEAUX
+from .tableaux import Tableau, method_tableau
 
 __all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "simulate_batch", "MAX_BATCH_BYTES",
            "SERIAL_RUNS"]
@@ -42,10 +42,11 @@ class EngineOptions:
 
     Parameters
     ----------
-    method : {"dp5", "dop853", "rk4"}
+    method : {"dp5", "dop853", "rk4"} or Tableau
         A method of :data:`nhtrack.solvers.tableaux.TABLEAUX`: adaptive
         Dormand-Prince 5(4) (SciPy RK45's error control), adaptive DOP853, or
-        fixed-step RK4.
+        fixed-step RK4; or a :class:`~nhtrack.solvers.tableaux.Tableau` of
+        your own (it checks itself when built; its kernels compile anew).
     rtol, atol : float
         Tolerances of the adaptive methods.
     h : float
@@ -64,8 +65,7 @@ class EngineOptions:
     bound: float = 1e6
 
     def __post_init__(self) -> None:
-        if self.method not in TABLEAUX:
-            raise ParameterError(f"EngineOptions.method must be one of {sorted(TABLEAUX)} (got {self.method!r})")
+        method_tableau(self.method)
         for k in ("rtol", "atol", "bound"):
             v = getattr(self, k)
             if not (is_real(v) and math.isfinite(v) and v > 0):
@@ -95,7 +95,12 @@ class EngineOptions:
     def h_max(self) -> float:
         if self.h is not None:
             return float(self.h)
-        return math.inf if TABLEAUX[self.method].adaptive else 0.01
+        return math.inf if self.tableau.adaptive else 0.01
+
+    @property
+    def tableau(self) -> Tableau:
+        """The method's :class:`~nhtrack.solvers.tableaux.Tableau` (``method`` is a name or one)."""
+        return method_tableau(self.method)
 
 
 @functools.lru_cache(maxsize=64)
@@ -144,22 +149,23 @@ class Kernels:
             self.run_metrics(X[i], CS[i], NDONE[i], STATUS[i], grid, A[i], t_transient, tol, OUT[i])
 
 
-def kernels(loop: ClosedLoop, method: str = "dp5") -> Kernels:
-    """The engine for ``loop`` and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`): the
-    kernels of :mod:`nhtrack.solvers.engine` with the loop's names (:meth:`ClosedLoop.kernel_names`) and the
-    method's tableau bound, compiled once per process and cached on disk."""
+def kernels(loop: ClosedLoop, method: str | Tableau = "dp5") -> Kernels:
+    """The engine for ``loop`` and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`, or a
+    :class:`~nhtrack.solvers.tableaux.Tableau`): the kernels of :mod:`nhtrack.solvers.engine` with the loop's
+    names (:meth:`ClosedLoop.kernel_names`) and the method's tableau bound, compiled once per process and
+    cached on disk (a tableau's numbers are compiled in, so another tableau compiles anew)."""
     cache = loop.__dict__.setdefault("_kernels", {})
-    if method not in cache:
-        if method not in TABLEAUX:
-            raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(TABLEAUX)}")
-        names = dict(loop.kernel_names(), **TABLEAUX[method].constants(),
-                     RESOLVES=loop.resolves and TABLEAUX[method].adaptive)     # a fixed step does not collapse
-        cache[method] = Kernels(jit(bind_used(engine.integrate, names)),
+    tab = method_tableau(method, "the method")
+    key = tab.fingerprint
+    if key not in cache:
+        names = dict(loop.kernel_names(), **tab.constants(),
+                     RESOLVES=loop.resolves and tab.adaptive)     # a fixed step does not collapse
+        cache[key] = Kernels(jit(bind_used(engine.integrate, names)),
                                 jit(bind_used(engine.integrate_batch, names), parallel=True),
                                 jit(bind_used(engine.outputs, names)),
                                 jit(bind_used(engine.metrics_batch, names), parallel=True),
                                 jit(bind_used(engine.run_metrics, names)))
-    return cache[method]
+    return cache[key]
 
 
 def run_compiled(loop: ClosedLoop, x0, grid: np.ndarray, options: EngineOptions = EngineOptions(),
@@ -179,7 +185,7 @@ def run_compiled(loop: ClosedLoop, x0, grid: np.ndarray, options: EngineOptions 
     st = Status(int(info[0]))
     return loop.result(grid[:n].copy(), X[:n], CS[:n], OUT, status=st, message=status_message(st, float(info[1])),
                        t_stop=float(info[1]), n_steps=int(info[2]), n_rhs=int(info[3]),
-                       meta={"plant": loop.plant.name, "engine": f"numba {options.method}"})
+                       meta={"plant": loop.plant.name, "engine": f"numba {options.tableau.name}"})
 
 
 def simulate_fast(plant, controller, reference, x0, t_final: float, *, dt_out: float = 0.01, t_eval=None,
@@ -294,4 +300,4 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     INFO = np.zeros((N, len(INFO_FIELDS)))
     NDONE = np.zeros(N, np.int64)
     k.batch(Y0, A, grid, options, X, CS, INFO, NDONE)
-    return BatchResult(grid, X, CS, INFO, NDONE, loop, A, options.method, k)
+    return BatchResult(grid, X, CS, INFO, NDONE, loop, A, options.tableau.name, k)

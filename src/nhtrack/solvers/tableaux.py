@@ -23,13 +23,66 @@ True
 """
 from __future__ import annotations
 
+import functools
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.polynomial import polynomial as poly
 from scipy.integrate import DOP853, RK45
 
-__all__ = ["Tableau", "TABLEAUX", "DP5", "DOP853_TABLEAU", "RK4"]
+from ..errors import ParameterError
+
+__all__ = ["Tableau", "TABLEAUX", "DP5", "DOP853_TABLEAU", "RK4", "rooted_trees", "order_residual", "method_tableau",
+           "CHECK_TOL"]
+
+#: how far a tableau's numbers may miss a condition: ``|b . g(t) - 1/gamma(t)| gamma(t)`` for the order
+#: conditions, the same scale for the others (the shipped tableaux miss by 3e-14 at most, DOP853's order 8)
+CHECK_TOL = 1e-12
+
+
+@functools.lru_cache(maxsize=None)
+def rooted_trees(n: int) -> tuple:
+    """The rooted trees of ``n`` nodes, each a sorted tuple of its subtrees (``()`` is the single node):
+    1, 1, 2, 4, 9, 20, 48, 115 of them for n = 1..8, one order condition each (Butcher)."""
+    if n == 1:
+        return ((),)
+    found: set = set()
+
+    def grow(left: int, floor: tuple, children: list) -> None:
+        if left == 0:
+            found.add(tuple(sorted(children)))
+            return
+        for size in range(1, left + 1):
+            for sub in rooted_trees(size):
+                if (size, sub) >= floor:                  # children in order: each multiset once
+                    grow(left - size, (size, sub), children + [sub])
+
+    grow(n - 1, (0, ()), [])
+    return tuple(sorted(found))
+
+
+def _nodes(t: tuple) -> int:
+    return 1 + sum(_nodes(c) for c in t)
+
+
+def _density(t: tuple) -> float:
+    """gamma(t): the tree's order times its subtrees' densities."""
+    return float(_nodes(t) * np.prod([_density(c) for c in t])) if t else 1.0
+
+
+def _weights(t: tuple, A: np.ndarray) -> np.ndarray:
+    """The stage vector of tree ``t``: 1 for the node, the product of ``A g(child)`` over the children."""
+    out = np.ones(A.shape[0])
+    for c in t:
+        out = out * (A @ _weights(c, A))
+    return out
+
+
+def order_residual(A: np.ndarray, b: np.ndarray, n: int) -> float:
+    """The largest ``|b . g(t) - 1/gamma(t)| gamma(t)`` over the trees of ``n`` nodes: how far the weights
+    ``b`` miss the order conditions of order ``n``."""
+    return max(abs(float(b @ _weights(t, A)) - 1.0 / _density(t)) * _density(t) for t in rooted_trees(n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,6 +105,69 @@ class Tableau:
     error_order: int = 0
     A_X: np.ndarray | None = None
     C_X: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for f in ("C", "A", "B", "P", "E", "E3", "A_X", "C_X"):
+            v = getattr(self, f)
+            if v is not None:
+                object.__setattr__(self, f, np.array(v, dtype=float))
+        problem = self._problem()
+        if problem:
+            raise ParameterError(f"Tableau {self.name!r}: {problem}")
+
+    def _problem(self) -> str:
+        """The first condition the numbers break, or "" (shapes, nodes, order, error weights, dense output)."""
+        S, A, tol = self.B.size, self.A, CHECK_TOL
+        if self.B.ndim != 1 or self.C.shape != (S,) or A.ndim != 2 or A.shape[0] != S or A.shape[1] < S - 1:
+            return f"C ({self.C.shape}), A ({A.shape}) and B ({self.B.shape}) must be S, S x (S-1 or more), S"
+        if not all(np.all(np.isfinite(getattr(self, f))) for f in ("C", "A", "B", "P")):
+            return "its numbers must be finite"
+        Asq = np.zeros((S, S))
+        Asq[:, :min(S, A.shape[1])] = A[:, :S]
+        if np.any(np.triu(Asq) != 0) or np.any(A[:, S:] != 0):
+            return "A must be strictly lower triangular (an explicit method)"
+        if np.abs(Asq.sum(axis=1) - self.C).max() > tol:
+            return f"the rows of A must sum to C (off by {np.abs(Asq.sum(axis=1) - self.C).max():.2g})"
+        if not isinstance(self.order, int) or not 1 <= self.order <= 8:
+            return f"order must be a whole number from 1 to 8 (got {self.order!r})"
+        for n in range(1, self.order + 1):
+            worst = order_residual(Asq, self.B, n)
+            if worst > tol:
+                return f"B misses an order condition of order {n} by {worst:.2g}: it is not of order {self.order}"
+        return self._dense_problem(S) or self._error_problem(S)
+
+    def _dense_problem(self, S: int) -> str:
+        P = self.P
+        if P.ndim != 2 or P.shape[0] < S + 1 or P.shape[0] != S + 1 + self.n_extra:
+            return f"P must have a row per stage, K_S and the extra stages ({S + 1 + self.n_extra}), got {P.shape}"
+        b = np.r_[self.B, np.zeros(P.shape[0] - S)]
+        if np.abs(P.sum(axis=1) - b).max() > CHECK_TOL:
+            return "the dense output at the step's end must be B's (the rows of P must sum to B)"
+        if abs(P[0, 0] - 1.0) > CHECK_TOL or np.abs(P[1:, 0]).max() > CHECK_TOL:
+            return "the dense output's slope at the step's start must be f(t, y) (P's first column must be e_0)"
+        if self.C_X is not None and (self.A_X is None or self.A_X.shape[0] != self.C_X.size
+                                     or np.abs(self.A_X.sum(axis=1) - self.C_X).max() > CHECK_TOL):
+            return "the extra stages' rows of A_X must sum to C_X"
+        return ""
+
+    def _error_problem(self, S: int) -> str:
+        if self.E is None:
+            return ""
+        if self.E.ndim != 1 or not S <= self.E.size <= S + 1 or not 1 <= self.error_order < self.order:
+            return f"E must weigh the {S} stages (and K_S), with 1 <= error_order < order"
+        if abs(self.E.sum()) > CHECK_TOL:
+            return f"the error weights E must sum to 0 (a difference of two consistent methods; got {self.E.sum():.2g})"
+        return ""
+
+    @property
+    def fingerprint(self) -> str:
+        """A hash of the numbers (kernels of equal tableaux are shared)."""
+        h = hashlib.sha1(self.name.encode())
+        for f in ("C", "A", "B", "P", "E", "E3", "A_X", "C_X"):
+            v = getattr(self, f)
+            h.update(b"-" if v is None else np.ascontiguousarray(v, dtype=float).tobytes())
+        h.update(f"{self.order},{self.error_order}".encode())
+        return h.hexdigest()[:16]
 
     @property
     def stages(self) -> int:
@@ -137,3 +253,12 @@ RK4 = Tableau("rk4", 4, np.array([0.0, 0.5, 0.5, 1.0]),
 #:
 #: :meta hide-value:
 TABLEAUX: dict[str, Tableau] = {t.name: t for t in (DP5, DOP853_TABLEAU, RK4)}
+
+
+def method_tableau(method: str | Tableau, owner: str = "EngineOptions.method") -> Tableau:
+    """A method given as a name of :data:`TABLEAUX` or as a :class:`Tableau` ("a name or an object")."""
+    if isinstance(method, Tableau):
+        return method
+    if isinstance(method, str) and method in TABLEAUX:
+        return TABLEAUX[method]
+    raise ParameterError(f"{owner} must be one of {sorted(TABLEAUX)} or a Tableau (got {method!r})")
