@@ -49,7 +49,10 @@ def test_rk4_convergence_order_is_4():
 
 
 @pytest.mark.parametrize("method, order, tolerances", [("dp5", 5, [1e-5, 1e-6, 1e-7, 1e-8, 1e-9]),
-                                                       ("dop853", 8, [1e-6, 1e-7, 1e-8, 1e-9, 1e-10])])
+                                                       ("dop853", 8, [1e-6, 1e-7, 1e-8, 1e-9, 1e-10]),
+                                                       # tsit5 runs steeper than 5 at loose tolerances (6.1 over
+                                                       # 1e-5..1e-9, 4.6 over 1e-7..1e-11): fit the whole range
+                                                       ("tsit5", 5, [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10])])
 def test_adaptive_methods_show_their_order(method, order, tolerances):
     """Error against work: a p-th order method has err ~ n_rhs^-p."""
     e = _errors(method, tolerances)
@@ -129,3 +132,22 @@ def test_a_users_tableau_runs_on_the_engine_at_its_order():
         assert r.ok and r.meta["engine"] == "numba kutta3"
         errs.append(np.abs(r.q - ref.q).max())
     assert 6.5 < errs[0] / errs[1] < 9.5, errs
+
+
+def test_tsit5_embedded_method_and_dense_output_have_their_orders():
+    """Tsit5: the embedded weights b - E over the stages and K_S are of order 4 and not 5; the dense output
+    b(theta) meets the order-4 conditions theta^|t| / gamma(t) at every theta."""
+    from nhtrack.solvers.tableaux import TSIT5, _density, _weights
+    S = TSIT5.stages
+    A = np.zeros((S + 1, S + 1))
+    A[:S, :S] = TSIT5.A
+    A[S, :S] = TSIT5.B                                         # K_S = f(t + h, y_new): FSAL
+    bhat = np.r_[TSIT5.B, 0.0] - TSIT5.E
+    assert max(order_residual(A, bhat, n) for n in range(1, 5)) < 1e-13 and order_residual(A, bhat, 5) > 1e-3
+    worst = 0.0
+    for th in np.linspace(0.05, 1.0, 20):
+        bt = TSIT5.P @ th ** np.arange(1, TSIT5.P.shape[1] + 1)
+        for n in range(1, 5):
+            for t in rooted_trees(n):
+                worst = max(worst, abs(bt @ _weights(t, A) - th ** n / _density(t)) * _density(t))
+    assert worst < 1e-12

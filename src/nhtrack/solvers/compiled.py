@@ -42,10 +42,10 @@ class EngineOptions:
 
     Parameters
     ----------
-    method : {"dp5", "dop853", "rk4"} or Tableau
+    method : {"dp5", "dop853", "rk4", "tsit5"} or Tableau
         A method of :data:`nhtrack.solvers.tableaux.TABLEAUX`: adaptive
-        Dormand-Prince 5(4) (SciPy RK45's error control), adaptive DOP853, or
-        fixed-step RK4; or a :class:`~nhtrack.solvers.tableaux.Tableau` of
+        Dormand-Prince 5(4) (SciPy RK45's error control), adaptive DOP853,
+        fixed-step RK4, or adaptive Tsitouras 5(4); or a :class:`~nhtrack.solvers.tableaux.Tableau` of
         your own (it checks itself when built; its kernels compile anew).
     rtol, atol : float
         Tolerances of the adaptive methods.

@@ -9,7 +9,12 @@ same numbers:
 * ``dp5``: Dormand-Prince 5(4), SciPy RK45's error control, 4th-order dense output;
 * ``dop853``: Dormand-Prince 8(5,3), SciPy DOP853's combined error norm, 7th-order
   dense output from three extra stages;
-* ``rk4``: classical fixed-step RK4 with a cubic Hermite dense output.
+* ``rk4``: classical fixed-step RK4 with a cubic Hermite dense output;
+* ``tsit5``: Tsitouras 5(4), FSAL, with its own 4th-order dense output.
+
+Each :class:`Tableau` checks itself when built: its nodes, its order
+conditions (by rooted trees) up to its order, its error weights and its
+dense output; a user's tableau runs on the engine as ``EngineOptions(method=Tableau(...))``.
 
 Every dense output is stored in one form, ``y(t + x h) = y + h sum_p x^(p+1) sum_k P[k, p] K_k``
 over the stages ``K_0 .. K_S`` (``K_S = f(t + h, y_new)``) and the extra stages.
@@ -33,7 +38,7 @@ from scipy.integrate import DOP853, RK45
 
 from ..errors import ParameterError
 
-__all__ = ["Tableau", "TABLEAUX", "DP5", "DOP853_TABLEAU", "RK4", "rooted_trees", "order_residual", "method_tableau",
+__all__ = ["Tableau", "TABLEAUX", "DP5", "DOP853_TABLEAU", "RK4", "TSIT5", "rooted_trees", "order_residual", "method_tableau",
            "CHECK_TOL"]
 
 #: how far a tableau's numbers may miss a condition: ``|b . g(t) - 1/gamma(t)| gamma(t)`` for the order
@@ -249,10 +254,37 @@ RK4 = Tableau("rk4", 4, np.array([0.0, 0.5, 0.5, 1.0]),
               np.array([[0.0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1.0, 0]]), _RK4_B,
               _hermite_dense(_RK4_B))
 
+#: ``tsit5``: Tsitouras 5(4) (2011), FSAL, its 4th-order continuous extension as the dense output; the
+#: order conditions of the weights (5), of the embedded method (4) and of the extension at every point (4)
+#: hold to 1e-13 (tests/test_tableaux.py)
+#:
+#: :meta hide-value:
+TSIT5 = Tableau(
+    "tsit5", 5, np.array([0.0, 0.161, 0.327, 0.9, 0.9800255409045097, 1.0]),
+    np.array([[0.0, 0, 0, 0, 0, 0],
+              [0.161, 0, 0, 0, 0, 0],
+              [-0.008480655492356989, 0.335480655492357, 0, 0, 0, 0],
+              [2.897153057105493, -6.359448489975075, 4.3622954328695815, 0, 0, 0],
+              [5.325864828439257, -11.748883564062828, 7.4955393428898365, -0.09249506636175525, 0, 0],
+              [5.86145544294642, -12.92096931784711, 8.159367898576159, -0.071584973281401, -0.028269050394068383,
+               0]]),
+    np.array([0.09646076681806523, 0.01, 0.4798896504144996, 1.379008574103742, -3.290069515436081,
+              2.324710524099774]),
+    np.array([[1.0, -2.763706197274826, 2.9132554618219126, -1.0530884977290216],
+              [0.0, 0.13169999999999998, -0.2234, 0.1017],
+              [0.0, 3.9302962368947516, -5.941033872131505, 2.490627285651253],
+              [0.0, -12.411077166933676, 30.33818863028232, -16.548102889244902],
+              [0.0, 37.50931341651104, -88.1789048947664, 47.37952196281928],
+              [0.0, -27.896526289197286, 65.09189467479366, -34.87065786149661],
+              [0.0, 1.5, -4.0, 2.5]]),
+    E=np.array([-0.00178001105222577714, -0.0008164344596567469, 0.007880878010261995, -0.1447110071732629,
+                0.5823571654525552, -0.45808210592918697, 0.015151515151515152]),
+    error_order=4)
+
 #: the methods by name (EngineOptions.method)
 #:
 #: :meta hide-value:
-TABLEAUX: dict[str, Tableau] = {t.name: t for t in (DP5, DOP853_TABLEAU, RK4)}
+TABLEAUX: dict[str, Tableau] = {t.name: t for t in (DP5, DOP853_TABLEAU, RK4, TSIT5)}
 
 
 def method_tableau(method: str | Tableau, owner: str = "EngineOptions.method") -> Tableau:
