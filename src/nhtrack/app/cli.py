@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
+import dataclasses
 import importlib
 import os
 import math
@@ -56,7 +57,7 @@ from ..results import DEFAULT_TRACKING_TOL, SimResult
 from ..solvers.compiled import EngineOptions
 from ..solvers.dae import IdasIntegrator
 from ..solvers.grid import MAX_SAMPLES, output_grid
-from ..solvers.sampled import MAX_PLANT_STEPS, SampledIntegrator, sample_indices
+from ..solvers.sampled import SampledIntegrator, check_work, sample_indices
 from ..solvers.scipy_ivp import DEFAULT_MAX_STEPS, ScipyIntegrator, SimulationInterrupted
 from ..solvers.simulate import simulate
 from ..status import Status
@@ -639,13 +640,10 @@ def _sampled(a: argparse.Namespace, plant, ctrl, ref):
         path = SampledIntegrator(a.sample_time, 4 if a.substeps is None else a.substeps)
     try:
         sample_indices(output_grid(_horizon(a), a.dt_out, max_samples=a.max_samples), a.sample_time)
-        if _horizon(a) / a.sample_time * path.substeps > MAX_PLANT_STEPS:
-            raise ParameterError(f"{_horizon(a) / a.sample_time:.3g} samples of {path.substeps} plant steps each "
-                                 f"exceed {MAX_PLANT_STEPS:,}: give a longer sample time or fewer --substeps")
+        check_work(_horizon(a) / a.sample_time, path.substeps)
     except ParameterError as exc:
         raise NhtrackError(f"--sample-time {a.sample_time:g}: {exc}") from None
-    law = _sil_law(a.sil, ctrl, ref, a.sample_time) if a.sil else None
-    return SampledIntegrator(path.sample_time, path.substeps, law=law)
+    return dataclasses.replace(path, law=_sil_law(a.sil, ctrl, ref, a.sample_time)) if a.sil else path
 
 
 def _sil_law(kind: str, ctrl, ref, dt: float):

@@ -44,11 +44,12 @@ def compiler() -> str:
 
 
 def compile_shared(sources: Sequence[Path], out: Path, real: str = "double", include: Sequence[Path] = (),
-                   flags: str = CFLAGS) -> Path:
-    """Compile ``sources`` into the shared object ``out`` (one-line error with the compiler's first lines)."""
+                   flags: str = CFLAGS, shared: bool = True) -> Path:
+    """Compile ``sources`` into the shared object ``out`` (``shared=False``: a program) with
+    ``-DNHTRACK_REAL=real``; a one-line error with the compiler's first lines."""
     if real not in REALS:
         raise ParameterError(f"real must be one of {', '.join(REALS)} (got {real!r})")
-    cmd = [*compiler().split(), *flags.split(), f"-DNHTRACK_REAL={real}", "-fPIC", "-shared",
+    cmd = [*compiler().split(), *flags.split(), f"-DNHTRACK_REAL={real}", *(("-fPIC", "-shared") if shared else ()),
            *(f"-I{p}" for p in include), *map(str, sources), "-o", str(out), "-lm"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import re
 import shutil
 import tempfile
 import uuid
@@ -127,6 +128,37 @@ def _model_description(lib: CLaw, guid: str) -> str:
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
+#: the FMI 2.0 functions the FMU has but does not support: (name, parameters, what they return)
+_STUBS = (
+    ("fmi2GetFMUstate", "fmi2Component comp, fmi2FMUstate *state", "fmi2Error"),
+    ("fmi2SetFMUstate", "fmi2Component comp, fmi2FMUstate state", "fmi2Error"),
+    ("fmi2FreeFMUstate", "fmi2Component comp, fmi2FMUstate *state", "fmi2Error"),
+    ("fmi2SerializedFMUstateSize", "fmi2Component comp, fmi2FMUstate state, size_t *size", "fmi2Error"),
+    ("fmi2SerializeFMUstate", "fmi2Component comp, fmi2FMUstate state, fmi2Byte bytes[], size_t size", "fmi2Error"),
+    ("fmi2DeSerializeFMUstate", "fmi2Component comp, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state",
+     "fmi2Error"),
+    ("fmi2GetDirectionalDerivative", "fmi2Component comp, const fmi2ValueReference u[], size_t nu, "
+     "const fmi2ValueReference z[], size_t nz, const fmi2Real du[], fmi2Real dz[]", "fmi2Error"),
+    ("fmi2SetRealInputDerivatives", "fmi2Component comp, const fmi2ValueReference vr[], size_t n, "
+     "const fmi2Integer order[], const fmi2Real value[]", "fmi2Error"),
+    ("fmi2GetRealOutputDerivatives", "fmi2Component comp, const fmi2ValueReference vr[], size_t n, "
+     "const fmi2Integer order[], fmi2Real value[]", "fmi2Error"),
+    ("fmi2CancelStep", "fmi2Component comp", "fmi2Error"),
+    *((f"fmi2Get{kind}Status", f"fmi2Component comp, const fmi2StatusKind s, {ctype} *value", "fmi2Discard")
+      for kind, ctype in (("", "fmi2Status"), ("Real", "fmi2Real"), ("Integer", "fmi2Integer"),
+                          ("Boolean", "fmi2Boolean"), ("String", "fmi2String"))),
+)
+
+
+def _stubs() -> str:
+    """The C of :data:`_STUBS`: each ignores its arguments and returns its status."""
+    out = []
+    for name, params, result in _STUBS:
+        names = [re.sub(r"\W", "", p.split()[-1].split("[")[0]) for p in params.split(",")]
+        unused = " ".join(f"UNUSED({n});" for n in names)
+        out.append(f"fmi2Status {name}({params})\n{{\n    {unused}\n    return {result};\n}}")
+    return "\n\n".join(out)
+
 
 def _wrapper(lib: CLaw) -> str:
     reals = variables(lib)
@@ -134,7 +166,7 @@ def _wrapper(lib: CLaw) -> str:
     n_params = sum(v["causality"] == "parameter" for v in reals)
     n_inputs = sum(v["causality"] == "input" for v in reals)
     law_outputs = [vr for vr, v in enumerate(reals) if v.get("law")]
-    text = _WRAPPER.replace("@P@", lib.prefix).replace("@CASES@", get_cases)
+    text = _WRAPPER.replace("@P@", lib.prefix).replace("@CASES@", get_cases).replace("@STUBS@", _stubs())
     text = text.replace("@NREAL@", str(len(reals))).replace("@NPARAM@", str(n_params))
     text = text.replace("@NINPUT@", str(n_inputs)).replace("@FIRST_LAW@", str(law_outputs[0]))
     text = text.replace("@LAST_LAW@", str(law_outputs[-1])).replace("@HASREF@", str(int(lib.reference is not None)))
@@ -499,48 +531,7 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
     return n ? fmi2Error : fmi2OK;
 }
 
-fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) { UNUSED(comp); UNUSED(state); return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) { UNUSED(comp); UNUSED(state); return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) { UNUSED(comp); UNUSED(state); return fmi2Error; }
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state, size_t *size)
-{
-    UNUSED(comp); UNUSED(state); UNUSED(size);
-    return fmi2Error;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
-{
-    UNUSED(comp); UNUSED(state); UNUSED(bytes); UNUSED(size);
-    return fmi2Error;
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
-{
-    UNUSED(comp); UNUSED(bytes); UNUSED(size); UNUSED(state);
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference u[], size_t nu,
-                                        const fmi2ValueReference z[], size_t nz, const fmi2Real du[], fmi2Real dz[])
-{
-    UNUSED(comp); UNUSED(u); UNUSED(nu); UNUSED(z); UNUSED(nz); UNUSED(du); UNUSED(dz);
-    return fmi2Error;
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
-                                       const fmi2Integer order[], const fmi2Real value[])
-{
-    UNUSED(comp); UNUSED(vr); UNUSED(n); UNUSED(order); UNUSED(value);
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
-                                        const fmi2Integer order[], fmi2Real value[])
-{
-    UNUSED(comp); UNUSED(vr); UNUSED(n); UNUSED(order); UNUSED(value);
-    return fmi2Error;
-}
+@STUBS@
 
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
@@ -566,37 +557,5 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     }
     c->sampled = 0;
     return fmi2OK;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component comp) { UNUSED(comp); return fmi2Error; }
-
-fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value)
-{
-    UNUSED(comp); UNUSED(s); UNUSED(value);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value)
-{
-    UNUSED(comp); UNUSED(s); UNUSED(value);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value)
-{
-    UNUSED(comp); UNUSED(s); UNUSED(value);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    UNUSED(comp); UNUSED(s); UNUSED(value);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value)
-{
-    UNUSED(comp); UNUSED(s); UNUSED(value);
-    return fmi2Discard;
 }
 """

@@ -331,7 +331,6 @@ def _rk_lines(lib: Any) -> str:
 
 
 def source(lib: Any) -> str:
-    c = lib.controller
     meas = [f.name for f in lib.measurement_field().children]
     outs = [f.name for f in lib.output_field().children]
     nu = lib.sizes["NU"]
@@ -358,7 +357,6 @@ def source(lib: Any) -> str:
                       f.name for f in lib.reference_field().children)),
                   WRITE_OUT="\n".join([f"    out->{n} = u[{i}];" for i, n in enumerate(outs[:nu])]
                                       + [f"    out->{n} = diag[{i}];" for i, n in enumerate(outs[nu:])]))
-    del c
     return _fill(_SOURCE, values)
 
 

@@ -76,12 +76,7 @@ def build_checks(folder: Path, lib: CLaw, golden: bool) -> list[str]:
             compile_shared([src], Path(tmp) / f"lib_{real}.so", real)
             done.append(f"compiled with {CFLAGS} -DNHTRACK_REAL={real}")
         if golden:
-            exe = Path(tmp) / "test_golden"
-            cmd = [*compiler().split(), *CFLAGS.split(), "-o", str(exe), str(folder / "test_golden.c"), str(src),
-                   "-lm"]
-            built = subprocess.run(cmd, capture_output=True, text=True)
-            if built.returncode:
-                raise ParameterError(f"the golden harness does not build: {built.stderr.strip().splitlines()[0]}")
+            exe = compile_shared([folder / "test_golden.c", src], Path(tmp) / "test_golden", shared=False)
             ran = subprocess.run([str(exe), str(folder / "golden.txt")], capture_output=True, text=True)
             if ran.returncode:
                 raise ParameterError(f"the golden check failed: {ran.stdout.strip() or ran.stderr.strip()}")

@@ -234,16 +234,15 @@ class ClosedLoop:
         """``outputs(t, y, cs, a, row)``: one row of :attr:`output_names`."""
         return self._loop_outputs
 
-    def python_functions(self) -> SimpleNamespace:
-        """``rhs``, ``guard``, ``jump``, ``outputs`` for the SciPy path, and ``sample``, ``held_rhs``,
-        ``output_row`` for a sampled law (:mod:`nhtrack.solvers.sampled`): the bound loop, with the sensor's
-        noise generator compiled when noise is on (its 64-bit hashing is slow in Python)."""
+    def python_functions(self, kinds: tuple[str, ...] = ("rhs", "guard", "jump", "outputs")) -> SimpleNamespace:
+        """The bound loop functions ``loop_KIND`` for the Python paths: by default ``rhs``, ``guard``, ``jump``,
+        ``outputs`` (the SciPy path); a sampled law (:mod:`nhtrack.solvers.sampled`) asks for ``sample``,
+        ``held_rhs``, ``sampled_row``. The sensor's noise generator is compiled when noise is on (its 64-bit
+        hashing is slow in Python)."""
         names = self._names
         if self.noise:
             names = dict(names, sense=jit(names["sense"]))
-        fns = {k: bind_used(getattr(hot, f"loop_{k}"), names)
-               for k in ("rhs", "guard", "jump", "outputs", "sample", "held_rhs")}
-        return SimpleNamespace(**fns, output_row=bind_used(hot.output_row, names))
+        return SimpleNamespace(**{k: bind_used(getattr(hot, f"loop_{k}"), names) for k in kinds})
 
     def initial_cs(self, a=None) -> tuple[float, ...]:
         return tuple(float(v) for v in self._loop_initial_cs(self.args if a is None else a))

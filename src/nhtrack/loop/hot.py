@@ -67,7 +67,7 @@ terminal_guard: Any = Slot("terminal_guard")
 terminal_jump: Any = Slot("terminal_jump")
 
 
-__all__ = ["loop_rhs", "loop_current", "loop_sample", "loop_held_rhs", "output_row", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
+__all__ = ["loop_rhs", "loop_current", "loop_sample", "loop_held_rhs", "loop_sampled_row", "loop_guard", "loop_jump", "loop_outputs", "loop_initial_cs", "loop_error_states",
            "loop_thrust_limit", "loop_resolved", "EPS", "RESOLUTION_CAP", "RESOLUTION_CAP_M", "SETTLE_RATE"]
 
 #: the spacing of doubles at 1.0
@@ -167,17 +167,22 @@ def loop_thrust_limit(a):
 def loop_outputs(t, y, cs, a, row):
     """One output row: ``e1`` (true), commanded ``u``, applied ``u``, plant outputs, controller diagnostics
     and signals, the true measurement."""
-    m = sense(t, plant_measure(y, a.plant), a.options)
+    x_true = plant_measure(y, a.plant)
+    m = sense(t, x_true, a.options)
     r = reference_eval(t, a.reference)
     u, _dxc, diag = controller_law(t, m, r, controller_states(y), cs, a.controller)
-    output_row(t, y, u, diag, a, row)
+    output_row(t, y, x_true, r, u, diag, a, row)
 
 
-def output_row(t, y, u, diag, a, row):
-    """:func:`loop_outputs` for the commanded ``u`` and the diagnostics ``diag`` of the law (the sampled loop
-    gives those it held)."""
-    x_true = plant_measure(y, a.plant)
-    r = reference_eval(t, a.reference)
+def loop_sampled_row(t, y, u, diag, a, row):
+    """One output row of a sampled law: :func:`loop_outputs` with the command ``u`` and the diagnostics
+    ``diag`` the law held."""
+    output_row(t, y, plant_measure(y, a.plant), reference_eval(t, a.reference), u, diag, a, row)
+
+
+def output_row(t, y, x_true, r, u, diag, a, row):
+    """The row of :func:`loop_outputs` from the true measurement, the reference values, the commanded
+    ``u`` and the law's diagnostics."""
     ua, _dxa = actuate(u, actuator_states(y), a.options)
     po = plant_outputs(y, ua, a.plant)
     row[0] = x_true[0] - r[0]

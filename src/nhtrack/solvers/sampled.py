@@ -52,7 +52,7 @@ from ..validate import integer, positive
 from .scipy_ivp import SimulationInterrupted
 from .tableaux import RK4, Tableau
 
-__all__ = ["SampledIntegrator", "SampledLaw", "sample_indices", "law_tableau", "STATUS_CODES", "STEP_ERRORS", "OK",
+__all__ = ["SampledIntegrator", "SampledLaw", "sample_indices", "check_work", "law_tableau", "STATUS_CODES", "STEP_ERRORS", "OK", "rk_step",
            "ERR_INPUT", "ERR_NONFINITE"]
 
 #: the status codes every function returns (0 is success), the C library's and this module's
@@ -64,7 +64,8 @@ STATUS_CODES = (("OK", 0, "done"),
                 ("ERR_NONFINITE", 5, "the law gives a non-finite value here (its state is left unchanged)"))
 
 
-OK, ERR_INPUT, ERR_NONFINITE = 0, 4, 5
+_CODES = {name: code for name, code, _ in STATUS_CODES}
+OK, ERR_INPUT, ERR_NONFINITE = _CODES["OK"], _CODES["ERR_INPUT"], _CODES["ERR_NONFINITE"]
 #: what a failed step means, by its status
 STEP_ERRORS = {code: why for _, code, why in STATUS_CODES if code}
 
@@ -133,17 +134,28 @@ class SampledLaw:
         return OK, tuple(float(v) for v in u), tuple(float(v) for v in diag)
 
     def _advance(self, t: float, m: tuple, r: tuple, cs: tuple, dxc: Sequence[float]) -> tuple:
-        """The continuous states after one sample: the tableau's stages (the C step's order of operations)."""
-        xc, dt, tb = self.xc, self.dt, self.tableau
-        if not xc:
+        """The continuous states after one sample, ``m``, ``r`` and ``cs`` held (the C step's order of
+        operations)."""
+        if not self.xc:
             return ()
-        k = [tuple(dxc)]
-        for i in range(1, tb.stages):
-            coef = [(float(tb.A[i, j]), j) for j in range(i) if tb.A[i, j] != 0]
-            xs = tuple(x + dt * _combine(coef, k, n) for n, x in enumerate(xc))
-            k.append(tuple(self.controller.hot_law(t + float(tb.C[i]) * dt, m, r, xs, cs, self.p)[1]))
-        coef = [(float(tb.B[j]), j) for j in range(tb.stages) if tb.B[j] != 0]
-        return tuple(float(x + dt * _combine(coef, k, n)) for n, x in enumerate(xc))
+
+        def rates(ts, xs):
+            return self.controller.hot_law(ts, m, r, xs, cs, self.p)[1]
+
+        return rk_step(rates, t, self.xc, self.dt, self.tableau, dxc)
+
+
+def rk_step(f: Any, t: float, y: Sequence[float], h: float, tb: Tableau, k0: Sequence[float]) -> tuple:
+    """One step of the explicit tableau ``tb`` from ``(t, y)``, with ``k0 = f(t, y)`` given: the stages
+    ``f(t + c_i h, y + h sum a_ij k_j)``, then ``y + h sum b_j k_j``; the nonzero coefficients only, left to
+    right, as the exported C step writes it."""
+    k = [tuple(k0)]
+    for i in range(1, tb.stages):
+        coef = [(float(tb.A[i, j]), j) for j in range(i) if tb.A[i, j] != 0]
+        ys = tuple(x + h * _combine(coef, k, n) for n, x in enumerate(y))
+        k.append(tuple(f(t + float(tb.C[i]) * h, ys)))
+    coef = [(float(tb.B[j]), j) for j in range(tb.stages) if tb.B[j] != 0]
+    return tuple(float(x + h * _combine(coef, k, n)) for n, x in enumerate(y))
 
 
 def _combine(coef: list[tuple[float, int]], k: list[tuple], n: int) -> float:
@@ -158,6 +170,13 @@ def _combine(coef: list[tuple[float, int]], k: list[tuple], n: int) -> float:
 #: the most plant steps per sample, and in a run (samples times substeps: about an hour of Python)
 MAX_SUBSTEPS = 1000
 MAX_PLANT_STEPS = 20_000_000
+
+
+def check_work(samples: float, substeps: int) -> None:
+    """Refuse (one line) a sampled run of more than :data:`MAX_PLANT_STEPS` plant steps."""
+    if samples * substeps > MAX_PLANT_STEPS:
+        raise ParameterError(f"{samples:.3g} samples of {substeps} plant steps each exceed {MAX_PLANT_STEPS:,}: give "
+                             "a longer sample time or fewer substeps (--substeps)")
 
 
 def sample_indices(grid: np.ndarray, dt: float) -> np.ndarray:
@@ -211,9 +230,7 @@ class SampledIntegrator:
         if loop.plant.is_dae:
             raise ParameterError("a sampled law drives an ODE plant; the DAE plant runs on IDAS only")
         ks = sample_indices(np.asarray(grid, dtype=float), self.sample_time)
-        if ks[-1] * self.substeps > MAX_PLANT_STEPS:
-            raise ParameterError(f"the sampled run would take {int(ks[-1]):,} samples of {self.substeps} plant steps "
-                                 f"each, more than {MAX_PLANT_STEPS:,}: give a longer sample time or fewer substeps")
+        check_work(float(ks[-1]), self.substeps)
         law = self.law if self.law is not None else SampledLaw(loop.controller, loop.reference, self.sample_time)
         return _SampledRun(loop, law, self, ks, grid).run(loop.initial_state(x0), divergence_bound, meta)
 
@@ -223,7 +240,7 @@ class _SampledRun:
 
     def __init__(self, loop: Any, law: Any, options: SampledIntegrator, ks: np.ndarray, grid: np.ndarray) -> None:
         self.loop, self.law, self.options, self.ks, self.grid = loop, law, options, ks, grid
-        self.fns, self.a = loop.python_functions(), loop.args
+        self.fns, self.a = loop.python_functions(("sample", "held_rhs", "sampled_row")), loop.args
         n = grid.size
         self.X = np.empty((n, loop.n_state))
         self.CS = np.zeros((n, loop.n_discrete))
@@ -274,7 +291,7 @@ class _SampledRun:
         self.X[j] = y
         self.X[j, nc0:nc0 + len(xc)] = xc
         self.CS[j] = self.law.cs
-        self.fns.output_row(t, list(self.X[j]), u, diag, self.a, self.row)
+        self.fns.sampled_row(t, list(self.X[j]), u, diag, self.a, self.row)
         self.OUT[j] = self.row
         self.j += 1
 
@@ -282,13 +299,13 @@ class _SampledRun:
         """``y`` one sample later under the held ``u``: ``substeps`` steps of the tableau."""
         tb, n = RK4, self.options.substeps
         h = self.options.sample_time / n
-        f, a = self.fns.held_rhs, self.a
+        held, a = self.fns.held_rhs, self.a
+
+        def f(ts, ys):
+            return held(ts, ys, u, a)
+
         for i in range(n):
             ts = t + i * h
-            k = [f(ts, y, u, a)]
-            for s in range(1, tb.stages):
-                ys = [yv + h * sum(float(tb.A[s, l]) * k[l][c] for l in range(s)) for c, yv in enumerate(y)]
-                k.append(f(ts + float(tb.C[s]) * h, ys, u, a))
-            y = [yv + h * sum(float(tb.B[l]) * k[l][c] for l in range(tb.stages)) for c, yv in enumerate(y)]
+            y = rk_step(f, ts, y, h, tb, f(ts, y))
             self.n_rhs += tb.stages
-        return y
+        return list(y)
