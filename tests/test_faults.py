@@ -357,7 +357,8 @@ def test_a_real_ctrl_c_mid_run_writes_the_rows_and_says_so_once(tmp_path):
 
 def test_a_study_on_a_local_cluster_leaves_no_worker_when_killed(tmp_path):
     spec = tmp_path / "s.toml"
-    spec.write_text(STUDY.replace("n = 40", "n = 2000").replace("chunk = 20", "chunk = 100"))
+    # 20,000 runs: with warm kernels 2,000 could finish inside the 7 s before the kill (seen once in CI)
+    spec.write_text(STUDY.replace("n = 40", "n = 20000").replace("chunk = 20", "chunk = 100"))
     code, _ = nhtrack(["study", str(spec), "--out", str(tmp_path / "s.parquet"), "--local-cluster", "2",
                        "--no-progress"], kill_after=7.0)
     assert code == -signal.SIGKILL
