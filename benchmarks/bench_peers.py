@@ -293,9 +293,10 @@ def kernel_alone(lp, method, rtol):
     """nhtrack's kernel alone, arrays allocated once (what the result's building adds is the difference)."""
     opt = EngineOptions(method, rtol, rtol / 5)
     k = kernels(lp, method)
-    rec, y0 = lp.records()[0], lp.initial_state(np.zeros(5))
+    A, y0 = lp.record_row, lp.initial_state(np.zeros(5))
     X, CS, info = np.empty((GRID.size, 5)), np.zeros((GRID.size, 2)), np.zeros(6)
-    return lambda: k.integrate(y0, rec, GRID, opt.rtol, opt.atol, opt.h_max, opt.max_steps, opt.bound, X, CS, info)
+    return lambda: k.integrate_row(y0, A, 0, GRID, opt.rtol, opt.atol, opt.h_max, opt.max_steps, opt.bound, X, CS,
+                                   info)
 
 
 def interleaved(fns: dict, repeat: int, calls: int, base: str) -> dict:

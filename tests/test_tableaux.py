@@ -52,12 +52,15 @@ def test_rk4_convergence_order_is_4():
                                                        ("dop853", 8, [1e-6, 1e-7, 1e-8, 1e-9, 1e-10]),
                                                        # tsit5 runs steeper than 5 at loose tolerances (6.1 over
                                                        # 1e-5..1e-9, 4.6 over 1e-7..1e-11): fit the whole range
-                                                       ("tsit5", 5, [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10])])
+                                                       ("tsit5", 5, [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10]),
+                                                       # vern7 too: 8.0-8.5 over 1e-8..1e-11 (9.6 at 1e-5..1e-7)
+                                                       ("vern7", 7, [1e-8, 1e-9, 1e-10, 1e-11])])
 def test_adaptive_methods_show_their_order(method, order, tolerances):
-    """Error against work: a p-th order method has err ~ n_rhs^-p."""
+    """Error against work: a p-th order method has err ~ n_rhs^-p (within -0.8 and +0.7; vern7 +1.6)."""
     e = _errors(method, tolerances)
     slope = np.polyfit(np.log(e[:, 1]), np.log(e[:, 0]), 1)[0]
-    assert -(order + 0.8) < slope < -(order - 0.7), (slope, e)
+    steeper = 1.6 if method == "vern7" else 0.8
+    assert -(order + steeper) < slope < -(order - 0.7), (slope, e)
 
 
 @pytest.mark.parametrize("method, scipy_name", [("dp5", "RK45"), ("dop853", "DOP853")])
@@ -134,20 +137,33 @@ def test_a_users_tableau_runs_on_the_engine_at_its_order():
     assert 6.5 < errs[0] / errs[1] < 9.5, errs
 
 
-def test_tsit5_embedded_method_and_dense_output_have_their_orders():
-    """Tsit5: the embedded weights b - E over the stages and K_S are of order 4 and not 5; the dense output
-    b(theta) meets the order-4 conditions theta^|t| / gamma(t) at every theta."""
-    from nhtrack.solvers.tableaux import TSIT5, _density, _weights
-    S = TSIT5.stages
-    A = np.zeros((S + 1, S + 1))
-    A[:S, :S] = TSIT5.A
-    A[S, :S] = TSIT5.B                                         # K_S = f(t + h, y_new): FSAL
-    bhat = np.r_[TSIT5.B, 0.0] - TSIT5.E
-    assert max(order_residual(A, bhat, n) for n in range(1, 5)) < 1e-13 and order_residual(A, bhat, 5) > 1e-3
+def _all_stages(tab):
+    """The tableau's stages, K_S = f(t + h, y_new) (the weights B) and the extra stages, as one A."""
+    S, X = tab.stages, tab.n_extra
+    A = np.zeros((S + 1 + X, S + 1 + X))
+    A[:S, :S] = tab.A[:, :S]
+    A[S, :S] = tab.B
+    if X:
+        A[S + 1:, :tab.A_X.shape[1]] = tab.A_X
+    return A
+
+
+@pytest.mark.parametrize("name, embedded, dense", [("tsit5", 4, 4), ("vern7", 6, 7)])
+def test_embedded_method_and_dense_output_have_their_orders(name, embedded, dense):
+    """The embedded weights b - E are of their order and not the next; the dense output b(theta) meets the
+    conditions theta^|t| / gamma(t) of its order at every theta (over every stage, K_S and the extra ones)."""
+    from nhtrack.solvers.tableaux import _density, _weights
+    tab = TABLEAUX[name]
+    A = _all_stages(tab)
+    nk = A.shape[0]
+    bhat = np.r_[tab.B, np.zeros(nk - tab.stages)] - np.r_[tab.E, np.zeros(nk - tab.E.size)]
+    assert max(order_residual(A, bhat, n) for n in range(1, embedded + 1)) < 1e-13
+    assert order_residual(A, bhat, embedded + 1) > 1e-3
     worst = 0.0
     for th in np.linspace(0.05, 1.0, 20):
-        bt = TSIT5.P @ th ** np.arange(1, TSIT5.P.shape[1] + 1)
-        for n in range(1, 5):
+        bt = tab.P @ th ** np.arange(1, tab.P.shape[1] + 1)
+        for n in range(1, dense + 1):
             for t in rooted_trees(n):
                 worst = max(worst, abs(bt @ _weights(t, A) - th ** n / _density(t)) * _density(t))
-    assert worst < 1e-12
+    assert worst < 2e-12                         # (vern7: 8.4e-13, gamma up to 5040 scales it)
+

@@ -26,7 +26,7 @@ from .references import (CallableReference, CircleReference, ExpressionReference
                          PointReference, SplineReference, SquareReference, differentiate)
 from .registry import CONTROLLERS, PLANTS, REFERENCES, register_controller, register_plant, register_reference
 from .results import BatchResult, SimResult, Status
-from .solvers.compiled import EngineOptions, simulate_batch, simulate_fast
+from .solvers.compiled import EngineOptions, Runner, simulate_batch, simulate_fast
 from .solvers.dae import IdasIntegrator
 from .solvers.scipy_ivp import ScipyIntegrator, SimulationInterrupted
 from .solvers.sampled import SampledIntegrator, SampledLaw
@@ -39,7 +39,7 @@ __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerm
            "KanayamaController", "SamsonController", "DFLController", "BacksteppingController", "NMPCController",
            "PointReference", "CircleReference", "LemniscateReference", "SquareReference", "SplineReference", "CallableReference",
            "NumbaReference", "ExpressionReference", "differentiate", "ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "PlantOptions",
-           "ExpressionCurrent", "FunctionCurrent", "compose", "ClosedLoop", "simulate", "run", "simulate_fast", "simulate_batch", "EngineOptions",
+           "ExpressionCurrent", "FunctionCurrent", "compose", "ClosedLoop", "simulate", "run", "simulate_fast", "simulate_batch", "EngineOptions", "Runner",
            "ScipyIntegrator", "IdasIntegrator", "SampledIntegrator", "SampledLaw", "SimResult", "BatchResult", "Status", "SimulationInterrupted",
            "CONTROLLERS", "PLANTS", "REFERENCES", "register_controller", "register_plant", "register_reference",
            "NhtrackError", "ParameterError", "ConfigError", "InvalidReferenceError", "SimulationError",

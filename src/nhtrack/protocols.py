@@ -78,6 +78,9 @@ class Plant(Protocol):
        fields of ``hot_params()`` (:func:`plant_parameters`).
     7. A DAE plant (``is_dae = True``) runs on IDAS only and implements
        :class:`DAEPlant` besides.
+    8. Optional: ``initial_states(X0)``, :meth:`initial_state` of every row of
+       a 2-D float array at once (a batch's starts), the same rows and errors;
+       without it a batch calls ``initial_state`` row by row.
     """
 
     name: str

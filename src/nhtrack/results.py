@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Iterator, Mapping, MutableMapping
+from collections.abc import Callable, Iterator, Mapping, MutableMapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, NamedTuple
@@ -59,17 +59,46 @@ class Series(MutableMapping):
     ``layout`` maps a name to its columns of ``rows`` (an index, a slice or a
     list); ``own`` holds series of their own (and whatever is assigned).
     Building it costs nothing per series, which matters for a 0.2 ms run.
+
+    ``rows`` may be ``None`` with ``fill`` given: the rows are then computed by
+    ``fill()`` when a series of the layout is first read (the engine's lazy
+    outputs), and ``on_fill(rows)`` is told once they are.
     """
 
-    __slots__ = ("_rows", "_layout", "_own")
+    __slots__ = ("_rows", "_layout", "_own", "_fill", "_on_fill")
 
-    def __init__(self, rows: np.ndarray, layout: Mapping[str, Any], own: dict[str, np.ndarray]) -> None:
-        self._rows, self._layout, self._own = rows, layout, own
+    def __init__(self, rows: np.ndarray | None, layout: Mapping[str, Any], own: dict[str, np.ndarray],
+                 fill: Callable[[], np.ndarray] | None = None,
+                 on_fill: Callable[[np.ndarray], None] | None = None) -> None:
+        if rows is None and fill is None:
+            raise ValueError("Series needs its rows or a fill() that computes them")
+        self._rows, self._layout, self._own, self._fill, self._on_fill = rows, layout, own, fill, on_fill
+
+    @property
+    def pending(self) -> bool:
+        """The rows are not computed yet."""
+        return self._rows is None
+
+    def when_filled(self, callback: Callable[[np.ndarray], None]) -> None:
+        """Tell ``callback(rows)`` once the rows are computed (now, if they are)."""
+        if self._rows is None:
+            self._on_fill = callback
+        else:
+            callback(self._rows)
+
+    def rows(self) -> np.ndarray:
+        """The output rows (computed now if they are pending)."""
+        if self._rows is None:
+            self._rows = self._fill()
+            on_fill, self._fill, self._on_fill = self._on_fill, None, None
+            if on_fill is not None:
+                on_fill(self._rows)
+        return self._rows
 
     def __getitem__(self, name: str) -> np.ndarray:
         own = self._own
         if name not in own:
-            own[name] = self._rows[:, self._layout[name]]
+            own[name] = self.rows()[:, self._layout[name]]
         return own[name]
 
     def __setitem__(self, name: str, value: np.ndarray) -> None:
@@ -90,9 +119,21 @@ class Series(MutableMapping):
     def __repr__(self) -> str:
         return f"Series({sorted(self)})"
 
+    def __getstate__(self) -> tuple:
+        return self.rows(), self._layout, self._own
+
+    def __setstate__(self, state: tuple) -> None:
+        self._rows, self._layout, self._own = state
+        self._fill = self._on_fill = None
+
+    def truncate(self, n: int) -> None:
+        """Keep the first ``n`` samples of every series, in place (a lazy result cut when its rows are read)."""
+        self._rows = self.rows()[:n]
+        self._own = {k: v[:n] for k, v in self._own.items()}
+
     def head(self, n: int) -> Series:
         """The first ``n`` samples of every series."""
-        return Series(self._rows[:n], self._layout, {k: v[:n] for k, v in self._own.items()})
+        return Series(self.rows()[:n], self._layout, {k: v[:n] for k, v in self._own.items()})
 
 
 def _first_non_finite(series: dict[str, np.ndarray], n: int, columns: dict[str, tuple[str, ...]]):
@@ -102,7 +143,10 @@ def _first_non_finite(series: dict[str, np.ndarray], n: int, columns: dict[str, 
         return None
     first = None
     for key, a in series.items():
-        ok = np.isfinite(np.asarray(a, dtype=float).reshape(n, -1))
+        a = np.asarray(a, dtype=float)
+        if math.isfinite(a.sum()):                  # (a NaN or an inf anywhere makes the sum one)
+            continue
+        ok = np.isfinite(a.reshape(n, -1))
         if ok.all():
             continue
         row = int(np.argmin(ok.all(axis=1)))
@@ -110,6 +154,23 @@ def _first_non_finite(series: dict[str, np.ndarray], n: int, columns: dict[str, 
             name = columns[key][int(np.argmin(ok[row]))] if key in columns else key
             first = (row, name)
     return first
+
+
+def _cut_fields(fields: dict[str, Any], bad_at: int, bad_name: str) -> dict[str, Any]:
+    """A result's fields cut before sample ``bad_at``, where series ``bad_name`` is not finite: a failure status
+    (``DIVERGED`` for the state, else ``SINGULAR``) unless the run had one, with the message and ``t_stop``."""
+    t = fields["t"]
+    out = dict(fields, t=t[:bad_at], x=fields["x"][:bad_at])
+    if "signals" in fields:
+        signals = fields["signals"]
+        out["signals"] = (signals.head(bad_at) if isinstance(signals, Series)
+                          else {k: v[:bad_at] for k, v in signals.items()})
+    if out.get("status", Status.OK) == Status.OK:
+        state = bad_name in ("x", "q", "v") or bad_name.startswith("m:")
+        what = "the state" if state else "the control law"
+        out.update(status=Status.DIVERGED if state else Status.SINGULAR, t_stop=float(t[bad_at]),
+                   message=f"{what} gave a non-finite {bad_name.removeprefix('out:')} at t={float(t[bad_at]):.6g}")
+    return out
 
 
 def _metric_args(owner: str, t_transient: Any, tol: Any) -> tuple[float, float]:
@@ -221,21 +282,29 @@ class SimResult:
         """
         t = fields["t"]
         series = sources if sources is not None else {"x": fields["x"], **fields.get("signals", {})}
-        n = t.size
-        first = _first_non_finite(series, n, source_columns or {})
+        first = _first_non_finite(series, t.size, source_columns or {})
         if first is not None:
-            bad_at, bad_name = first
-            signals = fields.get("signals", {})
-            signals = (signals.head(bad_at) if isinstance(signals, Series)
-                       else {k: v[:bad_at] for k, v in signals.items()})
-            fields = dict(fields, t=t[:bad_at], x=fields["x"][:bad_at], signals=signals)
-            if fields.get("status", Status.OK) == Status.OK:
-                state = bad_name in ("x", "q", "v") or bad_name.startswith("m:")
-                what = "the state" if state else "the control law"
-                name = bad_name.removeprefix("out:")
-                fields.update(status=Status.DIVERGED if state else Status.SINGULAR, t_stop=float(t[bad_at]),
-                              message=f"{what} gave a non-finite {name} at t={float(t[bad_at]):.6g}")
+            fields = _cut_fields(fields, *first)
         return cls(**fields)
+
+    def with_lazy_outputs(self, columns: tuple[str, ...]) -> None:
+        """Check the output rows when the lazy :class:`Series` computes them (on the first read of a series
+        other than ``x``): where a row is not finite the result is cut there as :meth:`finite` cuts it, with
+        status ``SINGULAR`` (``columns`` name the rows' columns for the message)."""
+        def check(rows: np.ndarray) -> None:
+            first = _first_non_finite({"out": rows[:self.t.size]}, self.t.size, {"out": columns})
+            if first is not None:
+                names = ("t", "x", "status", "t_stop", "message")
+                for k, v in _cut_fields({k: getattr(self, k) for k in names}, *first).items():
+                    setattr(self, k, v)
+                self.signals.truncate(first[0])              # in place: the series being read is cut too
+        self.signals.when_filled(check)
+
+    @property
+    def outputs_pending(self) -> bool:
+        """The output rows are not computed yet (a lazy result of :func:`nhtrack.simulate_fast` whose series
+        other than ``x`` were not read)."""
+        return isinstance(self.signals, Series) and self.signals.pending
 
     @property
     def ok(self) -> bool:
@@ -480,7 +549,7 @@ class BatchResult:
         """Run ``i``'s output rows (:attr:`ClosedLoop.output_names`), from the compiled outputs kernel."""
         n = int(self.n_done[i])
         OUT = np.empty((n, len(self.loop.output_names)))
-        self.kernels.outputs(self.X[i], self.CS[i], self.t, n, self.args[i], OUT)
+        self.kernels.outputs_row(self.X[i], self.CS[i], self.t, n, self.args, i, OUT)
         return OUT
 
     def e1_norm(self) -> np.ndarray:

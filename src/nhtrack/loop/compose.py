@@ -41,6 +41,7 @@ import numpy as np
 from ..backend import bind, bind_used, digest, jit, rebind
 from ..errors import ParameterError
 from ..protocols import Controller, DAEPlant, Plant, Reference, StartsFromMeasurement, TerminalPolicy, check
+from ..results import Series, SimResult
 from ..status import RESOLUTION
 from ..structs import compound, records
 from . import actuators, hot
@@ -301,6 +302,12 @@ class ClosedLoop:
         rec.flags.writeable = False
         return rec
 
+    @functools.cached_property
+    def record_row(self) -> np.ndarray:
+        """:attr:`record` as the writable one-row array the single-run kernels take (copying a nested record
+        costs 16 us; the kernels never write it: do not either)."""
+        return self.records(n=1)
+
     def initial_state(self, x0) -> np.ndarray:
         """The loop's state: the plant's start, the controller's (from the first measurement for a
         :class:`~nhtrack.protocols.StartsFromMeasurement`), then zero actuator states."""
@@ -313,6 +320,21 @@ class ClosedLoop:
         else:
             xc = np.asarray(self.controller.initial_state(), dtype=float)
         return np.concatenate([x, xc, np.zeros(self.sizes["NA"])])
+
+    def initial_states(self, X0: np.ndarray) -> np.ndarray:
+        """:meth:`initial_state` of every row of ``X0`` (N, n): at once where the plant has ``initial_states``
+        (Plant rule 8) and the controller starts from fixed states, row by row otherwise."""
+        plant_rows = getattr(self.plant, "initial_states", None)
+        if plant_rows is None or isinstance(self.controller, StartsFromMeasurement):
+            return np.array([self.initial_state(r) for r in X0])
+        X = plant_rows(X0)
+        parts = [X]
+        if self.sizes["NC"]:
+            xc = np.asarray(self.controller.initial_state(), dtype=float)
+            parts.append(np.broadcast_to(xc, (X.shape[0], xc.size)))
+        if self.sizes["NA"]:
+            parts.append(np.zeros((X.shape[0], self.sizes["NA"])))
+        return np.concatenate(parts, axis=1) if len(parts) > 1 else X
 
     # -- the compiled engine ----------------------------------------------------------------------
     def kernel_names(self) -> dict[str, Any]:
@@ -348,22 +370,32 @@ class ClosedLoop:
         return self.output_names.index(name) if name and name in self.output_names else -1
 
     # -- results ----------------------------------------------------------------------------------
-    def result(self, t, X, CS, OUT, **run) -> Any:
+    def result(self, t, X, CS, OUT, fill=None, **run) -> Any:
         """A :class:`~nhtrack.results.SimResult` from stored states, discrete states and output rows.
 
         Every series is a view of ``X`` or ``OUT`` (the controller's signals are
         output columns, computed by the compiled outputs kernel or its Python
         twin), so the finiteness scan runs over these two arrays alone.
+
+        ``OUT`` may be ``None`` with ``fill()`` computing it: the result's outputs are then lazy
+        (:meth:`~nhtrack.results.SimResult.with_lazy_outputs`).
         """
-        from ..results import SimResult
-        run["meta"] = dict(run.get("meta") or {})
-        run["meta"].setdefault("u_max", float(self.options.u_max))     # what sat_fraction counts above
-        run["meta"].setdefault("heading_cosine", getattr(self.controller, "heading_cosine", ""))  # visited_pi
-        return SimResult.finite(t=t, x=X, signals=self.signals(X, CS, OUT), state_names=self.state_names,
-                                sources={"x": X, "out": OUT}, source_columns={"out": self.output_names}, **run)
+        run["meta"] = {**self._result_meta, **(run.get("meta") or {})}
+        sources = {"x": X} if OUT is None else {"x": X, "out": OUT}
+        res = SimResult.finite(t=t, x=X, signals=self.signals(X, CS, OUT, fill), state_names=self.state_names,
+                               sources=sources, source_columns={"out": self.output_names}, **run)
+        if OUT is None:
+            res.with_lazy_outputs(self.output_names)
+        return res
 
     #: series names the loop gives; a controller's diagnostics and signals may not take them
     RESERVED = frozenset({"q", "v", "e1", "ubar", "ubar_applied", "mode", "eta2", "lam", "constraint_error"})
+
+    @functools.cached_property
+    def _result_meta(self) -> dict[str, Any]:
+        """What a result's ``meta`` says of the loop: the thrust limit ``sat_fraction`` counts above, the
+        heading cosine ``visited_pi`` reads."""
+        return {"u_max": float(self.options.u_max), "heading_cosine": getattr(self.controller, "heading_cosine", "")}
 
     @functools.cached_property
     def _series_layout(self) -> dict[str, Any]:
@@ -389,14 +421,14 @@ class ClosedLoop:
         lay.update({f"out:{n}": col[n] for n in names if not n.startswith("m:")})
         return lay
 
-    def signals(self, X: np.ndarray, CS: np.ndarray, OUT: np.ndarray) -> Any:
-        """The named series of a run: states seen as (q, v), outputs, the controller's diagnostics and signals."""
-        from ..results import Series
+    def signals(self, X: np.ndarray, CS: np.ndarray, OUT: np.ndarray | None, fill=None) -> Any:
+        """The named series of a run: states seen as (q, v), outputs, the controller's diagnostics and signals
+        (``OUT`` computed by ``fill()`` when first read, if it is ``None``)."""
         layout = self._series_layout
         zero = np.zeros(X.shape[0])
         own = {k: zero for k in ("eta2", "lam", "constraint_error") if k not in layout}
         own["mode"] = (CS[:, 0] if CS.shape[1] else zero).astype(np.int64)
-        return Series(OUT, layout, own)
+        return Series(OUT, layout, own, fill)
 
     def replace(self, **changes: Any) -> ClosedLoop:
         return dataclasses.replace(self, **changes)

@@ -29,7 +29,7 @@ from ..status import Status
 from .grid import check_grid, output_grid
 from .tableaux import Tableau, method_tableau
 
-__all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "simulate_batch", "MAX_BATCH_BYTES",
+__all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "Runner", "simulate_batch", "MAX_BATCH_BYTES",
            "SERIAL_RUNS"]
 
 #: default largest memory of a batch's stored samples (states and discrete states) [bytes]
@@ -126,8 +126,10 @@ class Kernels:
     """The engine compiled for one loop and one method (each compiled at its first call)."""
 
     integrate: Any
+    integrate_row: Any
     integrate_batch: Any
     outputs: Any
+    outputs_row: Any
     metrics_batch: Any
     run_metrics: Any
 
@@ -138,7 +140,7 @@ class Kernels:
             self.integrate_batch(Y0, A, grid, *steps, X, CS, INFO, NDONE)
             return
         for i in range(Y0.shape[0]):
-            NDONE[i] = self.integrate(Y0[i], A[i], grid, *steps, X[i], CS[i], INFO[i])
+            NDONE[i] = self.integrate_row(Y0[i], A, i, grid, *steps, X[i], CS[i], INFO[i])
 
     def metrics(self, X, CS, NDONE, STATUS, grid, A, t_transient, tol, OUT) -> None:
         """Every run's metrics, in parallel or (as :meth:`batch`) one after the other."""
@@ -160,32 +162,81 @@ def kernels(loop: ClosedLoop, method: str | Tableau = "dp5") -> Kernels:
     if key not in cache:
         names = dict(loop.kernel_names(), **tab.constants(),
                      RESOLVES=loop.resolves and tab.adaptive)     # a fixed step does not collapse
-        cache[key] = Kernels(jit(bind_used(engine.integrate, names)),
-                                jit(bind_used(engine.integrate_batch, names), parallel=True),
-                                jit(bind_used(engine.outputs, names)),
-                                jit(bind_used(engine.metrics_batch, names), parallel=True),
-                                jit(bind_used(engine.run_metrics, names)))
+        cache[key] = Kernels(jit(bind_used(engine.integrate, names)), jit(bind_used(engine.integrate_row, names)),
+                             jit(bind_used(engine.integrate_batch, names), parallel=True),
+                             jit(bind_used(engine.outputs, names)), jit(bind_used(engine.outputs_row, names)),
+                             jit(bind_used(engine.metrics_batch, names), parallel=True),
+                             jit(bind_used(engine.run_metrics, names)))
     return cache[key]
 
 
 def run_compiled(loop: ClosedLoop, x0, grid: np.ndarray, options: EngineOptions = EngineOptions(),
-                 a: Any = None) -> SimResult:
-    """One run of ``loop`` on the compiled engine, as a :class:`SimResult`."""
-    k = kernels(loop, options.method)
-    y0 = loop.initial_state(x0)
+                 a: Any = None, lazy: bool = False) -> SimResult:
+    """One run of ``loop`` on the compiled engine, as a :class:`SimResult`; ``lazy``: its output rows are
+    computed when a series other than ``x`` is first read (:meth:`SimResult.with_lazy_outputs`)."""
+    A = loop.record_row if a is None else loop.records([a])
+    return _run(loop, kernels(loop, options.method), loop.initial_state(x0), A, grid, options, lazy)
+
+
+def _run(loop: ClosedLoop, k: Kernels, y0: np.ndarray, A: np.ndarray, grid: np.ndarray, options: EngineOptions,
+         lazy: bool) -> SimResult:
+    """One run with the parameters of the one-row record array ``A``."""
     M = grid.size
     X = np.empty((M, y0.size))
     CS = np.zeros((M, loop.n_discrete))
     info = np.zeros(len(INFO_FIELDS))
-    rec = (loop.record if a is None else loop.records([a]))[0]
-    n = int(k.integrate(y0, rec, grid, options.rtol, options.atol, options.h_max, int(options.max_steps),
-                        options.bound, X, CS, info))
-    OUT = np.empty((n, len(loop.output_names)))
-    k.outputs(X, CS, grid, n, rec, OUT)
+    n = int(k.integrate_row(y0, A, 0, grid, options.rtol, options.atol, options.h_max, int(options.max_steps),
+                            options.bound, X, CS, info))
+
+    def outputs() -> np.ndarray:
+        OUT = np.empty((n, len(loop.output_names)))
+        k.outputs_row(X, CS, grid, n, A, 0, OUT)
+        return OUT
     st = Status(int(info[0]))
-    return loop.result(grid[:n].copy(), X[:n], CS[:n], OUT, status=st, message=status_message(st, float(info[1])),
-                       t_stop=float(info[1]), n_steps=int(info[2]), n_rhs=int(info[3]),
-                       meta={"plant": loop.plant.name, "engine": f"numba {options.tableau.name}"})
+    return loop.result(grid[:n].copy(), X[:n], CS[:n], None if lazy else outputs(), fill=outputs, status=st,
+                       message=status_message(st, float(info[1])), t_stop=float(info[1]), n_steps=int(info[2]),
+                       n_rhs=int(info[3]), meta={"plant": loop.plant.name, "engine": f"numba {options.tableau.name}"})
+
+
+class Runner:
+    """A loop composed once and run many times on the compiled engine: ``Runner(loop, t_final)(x0)``.
+
+    The kernels, the output grid and the loop's record are looked up once; each call is
+    :func:`simulate_fast` on ``loop`` (bitwise the same result, lazy outputs) without them.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    t_final, dt_out, t_eval :
+        The output grid, as in :func:`simulate_fast`.
+    options : EngineOptions
+
+    Examples
+    --------
+    >>> from nhtrack import CircleReference, GeometricController, ReducedPlant, compose
+    >>> run = Runner(compose(ReducedPlant(), GeometricController(), CircleReference()), 20.0, dt_out=0.1)
+    >>> [bool(abs(run([0, 0, h, 0, 0]).e1[-1]).max() < 1e-6) for h in (0.0, 1.0, 3.0)]
+    [True, True, True]
+    """
+
+    def __init__(self, loop: ClosedLoop, t_final: float | None = None, *, dt_out: float = 0.01, t_eval=None,
+                 options: EngineOptions = EngineOptions()) -> None:
+        if not isinstance(loop, ClosedLoop):
+            raise ParameterError(f"Runner needs a ClosedLoop (nhtrack.compose(plant, controller, reference)); "
+                                 f"got {type(loop).__name__}")
+        if t_final is None and t_eval is None:
+            raise ParameterError("Runner needs t_final (or t_eval)")
+        if not isinstance(options, EngineOptions):
+            raise ParameterError(f"Runner options must be EngineOptions (got {type(options).__name__})")
+        self.loop, self.options = loop, options
+        self.grid = _grid(t_final, dt_out, t_eval)
+        self.kernels = kernels(loop, options.method)
+
+    def __call__(self, x0, args: Any = None) -> SimResult:
+        """One run from ``x0`` (the plant's form), with the loop's parameters or the row ``args``
+        (``loop.args_for(...)``)."""
+        A = self.loop.record_row if args is None else self.loop.records([args])
+        return _run(self.loop, self.kernels, self.loop.initial_state(x0), A, self.grid, self.options, True)
 
 
 def simulate_fast(plant, controller, reference, x0, t_final: float, *, dt_out: float = 0.01, t_eval=None,
@@ -194,9 +245,16 @@ def simulate_fast(plant, controller, reference, x0, t_final: float, *, dt_out: f
 
     ``plant_options`` adds thrust and deflection limits, actuator lag, seeded
     measurement noise and a current (:class:`~nhtrack.loop.options.PlantOptions`).
+
+    The result's outputs (every series but ``x``: the law's diagnostics, ``e1``, ``q``, ...) are computed
+    when one is first read, bitwise those :func:`nhtrack.simulate` computes at once; a run whose outputs are
+    never read costs the integration alone. Where they are not finite at a sample (the law singular
+    exactly at an output time), reading one cuts the result there with status ``SINGULAR``, as
+    :func:`nhtrack.simulate` would have at once (:attr:`SimResult.outputs_pending` tells whether they
+    are computed).
     """
     loop = compose(plant, controller, reference, plant_options)
-    return run_compiled(loop, x0, _grid(t_final, dt_out, t_eval), options)
+    return run_compiled(loop, x0, _grid(t_final, dt_out, t_eval), options, lazy=True)
 
 
 def _check_size(N: int, M: int, nx: int, ncs: int, max_bytes: int) -> None:
@@ -244,7 +302,7 @@ def _initial_states(loop: ClosedLoop, x0) -> np.ndarray:
         raise ParameterError(f"x0 must be numbers, one row per run (got {type(x0).__name__})") from None
     if rows.ndim != 2 or rows.shape[0] < 1:
         raise ParameterError(f"x0 must be a 2-D array, one row per run (got shape {rows.shape})")
-    return np.array([loop.initial_state(r) for r in rows])
+    return np.ascontiguousarray(loop.initial_states(rows))
 
 
 def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: Any = None, dt_out: float = 0.01,

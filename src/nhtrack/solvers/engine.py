@@ -78,7 +78,7 @@ loop_thrust_limit: Any = Slot("loop_thrust_limit")
 loop_unpack: Any = Slot("loop_unpack")
 
 
-__all__ = ["integrate", "integrate_batch", "outputs", "INFO_FIELDS", "METRIC_COLUMNS", "COS_NEAR_PI",
+__all__ = ["integrate", "integrate_row", "integrate_batch", "outputs", "outputs_row", "INFO_FIELDS", "METRIC_COLUMNS", "COS_NEAR_PI",
            "metrics_batch"]
 
 #: columns of a run's info array
@@ -462,10 +462,21 @@ def integrate(y0, rec, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
     return k
 
 
+def integrate_row(y0, A, i, grid, rtol, atol, h_max, max_steps, bound, X, CS, info):
+    """:func:`integrate` with the record ``A[i]`` (from Python a record array is passed ten times faster
+    than a record: 0.3 against 3.7 us)."""
+    return integrate(y0, A[i], grid, rtol, atol, h_max, max_steps, bound, X, CS, info)
+
+
 def integrate_batch(Y0, A, grid, rtol, atol, h_max, max_steps, bound, X, CS, INFO, NDONE):
     """Every run, in parallel over runs; run ``i`` reads the record ``A[i]``."""
     for i in prange(Y0.shape[0]):
         NDONE[i] = integrate(Y0[i], A[i], grid, rtol, atol, h_max, max_steps, bound, X[i], CS[i], INFO[i])
+
+
+def outputs_row(X, CS, grid, n, A, i, OUT):
+    """:func:`outputs` with the record ``A[i]`` (as :func:`integrate_row`)."""
+    outputs(X, CS, grid, n, A[i], OUT)
 
 
 def outputs(X, CS, grid, n, rec, OUT):
@@ -586,4 +597,5 @@ for _f in (dense_eval, store, initial_step, evaluate, all_finite, row_finite, rm
 # A batch calls the very machine code of a single run: each run is bitwise the single run (and a small batch,
 # which calls them one after the other, the parallel batch).
 integrate.inline = False
+outputs.inline = False
 run_metrics.inline = False

@@ -23,6 +23,8 @@ Examples
 """
 from __future__ import annotations
 
+import math
+
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -38,7 +40,7 @@ from ...validate import finite, vector
 from . import model
 from .params import AUVHot, AUVParams
 
-__all__ = ["ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "AUVModel", "AUVBodyHot", "as_state"]
+__all__ = ["ReducedPlant", "ConstrainedPlant", "UnconstrainedPlant", "DAEPlant", "AUVModel", "AUVBodyHot", "as_state", "as_states"]
 
 #: the constrained plant's parameters: the AUV's and the Baumgarte gain gamma
 AUVBodyHot = struct("AUVBodyHot", AUVHot._fields + ("baumgarte",))
@@ -51,9 +53,19 @@ def as_state(x0, n: int, what: str) -> np.ndarray:
     a = vector(x0, what)
     if a.size != n:
         raise ParameterError(f"{what}: needs {n} numbers (got {a.size})")
-    if not np.all(np.isfinite(a)):
+    if not math.isfinite(a.sum()) and not np.all(np.isfinite(a)):    # (the sum: the quick look)
         raise ParameterError(f"{what}: must be finite (got {a.tolist()})")
     return a
+
+
+def as_states(X0: np.ndarray, n: int, what: str) -> np.ndarray:
+    """The rows of ``X0`` (N, n) as starts, checked at once: :func:`as_state` of each, the first bad row named."""
+    if X0.shape[1] != n:
+        raise ParameterError(f"{what}: needs {n} numbers per run (got {X0.shape[1]})")
+    if not math.isfinite(X0.sum()) and not np.all(np.isfinite(X0)):
+        i = int(np.argmin(np.isfinite(X0).all(axis=1)))
+        raise ParameterError(f"{what}: run {i} must be finite (got {X0[i].tolist()})")
+    return np.array(X0, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -134,6 +146,10 @@ class ReducedPlant(_AUVPlant):
     def initial_state(self, x0) -> np.ndarray:
         return as_state(x0, 5, "x0 for the reduced plant (q1,q2,q3,v1,v2)")
 
+    def initial_states(self, X0: np.ndarray) -> np.ndarray:
+        """:meth:`initial_state` of every row of ``X0`` at once (Plant rule 8)."""
+        return as_states(X0, 5, "x0 for the reduced plant (q1,q2,q3,v1,v2)")
+
 
 @dataclass(frozen=True)
 class _BodyPlant(_AUVPlant):
@@ -147,6 +163,12 @@ class _BodyPlant(_AUVPlant):
         if a.size == 5:
             a = np.array([a[0], a[1], a[2], a[3], 0.0, a[4]])
         return as_state(a if a.size == 6 else x0, 6, f"x0 for the {self.name} plant (q1,q2,q3,v1,v2[,...])")
+
+    def initial_states(self, X0: np.ndarray) -> np.ndarray:
+        """:meth:`initial_state` of every row of ``X0`` at once (Plant rule 8): rows of 5 are on the constraint."""
+        if X0.shape[1] == 5:
+            X0 = np.insert(X0, 4, 0.0, axis=1)
+        return as_states(X0, 6, f"x0 for the {self.name} plant (q1,q2,q3,v1,v2[,...])")
 
 
 @dataclass(frozen=True)
