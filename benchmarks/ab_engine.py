@@ -36,7 +36,8 @@ def load(path: str, name: str):
 def cases():
     circle = compose(ReducedPlant(), GeometricController(), CircleReference())
     point = compose(ReducedPlant(), GeometricController(terminal=TerminalHold(0.05)), PointReference((5.0, -5.0)))
-    return (("circle dp5", circle, "dp5"), ("circle dop853", circle, "dop853"), ("circle rk4 h=0.01", circle, "rk4"),
+    return (("circle dp5", circle, "dp5"), ("circle dop853", circle, "dop853"), ("circle vern7", circle, "vern7"),
+            ("circle tsit5", circle, "tsit5"), ("circle rk4 h=0.01", circle, "rk4"),
             ("point with the hold, dp5", point, "dp5"))
 
 

@@ -43,7 +43,8 @@ from nhtrack.solvers.grid import output_grid
 T, DT = 20.0, 0.01
 GRID = np.linspace(0.0, T, int(round(T / DT)) + 1)
 RTOL, ATOL = 1e-6, 1e-8                     # every runner at the same tolerances
-BATCH_OPT = EngineOptions(rtol=5e-7, atol=1e-7)   # chosen by measured error <= 1e-6 on random headings
+#: the batch's tolerances by bench_peers.py's ladder rule (error <= 1e-6 on 16 of the 10,000 runs, vern7)
+BATCH_OPT = EngineOptions("vern7", rtol=10 ** -5.25, atol=10 ** -5.25 / 5)
 
 
 def median_time(fn, repeat):

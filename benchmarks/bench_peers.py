@@ -35,8 +35,18 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from nhtrack import (CircleReference, EngineOptions, GeometricController, ReducedPlant, ScipyIntegrator, compose,
-                     simulate, simulate_batch, simulate_fast)
+import nhtrack
+from nhtrack import (
+    CircleReference,
+    EngineOptions,
+    GeometricController,
+    ReducedPlant,
+    ScipyIntegrator,
+    compose,
+    simulate,
+    simulate_batch,
+    simulate_fast,
+)
 from nhtrack.solvers.compiled import kernels
 from nhtrack.solvers.grid import output_grid
 from nhtrack.solvers.tableaux import TABLEAUX
@@ -278,6 +288,17 @@ def single_runners():
             return simulate_fast(pl, ctrl, rf, x0, T, dt_out=DT_OUT, options=EngineOptions(m, rtol, rtol / 5))
         out[f"nhtrack simulate_fast {m}"] = (lambda rtol, run=run: run(rtol).x, lambda rtol, run=run: run(rtol).n_rhs,
                                              run)
+    if hasattr(nhtrack, "Runner"):                       # 0.8: a loop composed once, run many times
+        for m in ("vern7", "tsit5"):
+            runner = {}
+
+            def run(rtol, m=m, runner=runner):
+                key = rtol
+                if key not in runner:
+                    runner[key] = nhtrack.Runner(lp, T, dt_out=DT_OUT, options=EngineOptions(m, rtol, rtol / 5))
+                return runner[key](x0)
+            out[f"nhtrack Runner {m}"] = (lambda rtol, run=run: run(rtol).x, lambda rtol, run=run: run(rtol).n_rhs,
+                                          run)
     counting = peers(counting=True)
     for name, run in peers().items():
         def evals(rtol, c=counting[name]):
@@ -289,12 +310,17 @@ def single_runners():
     return lp, out
 
 
-def kernel_alone(lp, method, rtol):
+def kernel_alone(lp, method, rtol, h=None, out=None):
     """nhtrack's kernel alone, arrays allocated once (what the result's building adds is the difference)."""
-    opt = EngineOptions(method, rtol, rtol / 5)
+    opt = EngineOptions(method, rtol, rtol / 5, h=h)
     k = kernels(lp, method)
-    A, y0 = lp.record_row, lp.initial_state(np.zeros(5))
-    X, CS, info = np.empty((GRID.size, 5)), np.zeros((GRID.size, 2)), np.zeros(6)
+    y0 = lp.initial_state(np.zeros(5))
+    X, CS, info = out or (np.empty((GRID.size, 5)), np.zeros((GRID.size, 2)), np.zeros(6))
+    if not hasattr(k, "integrate_row"):                   # nhtrack 0.7 (the "before" of docs/engine-peers.md)
+        rec = lp.records()[0]
+        return lambda: k.integrate(y0, rec, GRID, opt.rtol, opt.atol, opt.h_max, opt.max_steps, opt.bound, X, CS,
+                                   info)
+    A = lp.record_row
     return lambda: k.integrate_row(y0, A, 0, GRID, opt.rtol, opt.atol, opt.h_max, opt.max_steps, opt.bound, X, CS,
                                    info)
 
@@ -318,7 +344,7 @@ def single_table(a) -> None:
     lp, runners = single_runners()
     tuned, fns = {}, {}
     for name, (states, evals, call) in runners.items():
-        rtol, err = tune(lambda r: max_q_error(states(r), ref))
+        rtol, err = tune(lambda r, states=states: max_q_error(states(r), ref))
         tuned[name] = (rtol, err, evals(rtol))
         fns[name] = (lambda c=call, r=rtol: c(r))
     best = min((n for n in tuned if n.startswith("nhtrack")), key=lambda n: tuned[n][2])
@@ -358,7 +384,6 @@ def batch_table(a) -> None:
     counting = peers(counting=True)
     for name, run in peers().items():
         batch = peer_batch(run)
-        X = np.empty((a.batch, GRID.size, 5))
         def err(rtol, batch=batch):
             Xs = np.empty((sample.size, GRID.size, 5))
             batch(GRID, x0[sample], P[sample], rtol, rtol / 5, Xs)
@@ -369,7 +394,8 @@ def batch_table(a) -> None:
         peer_batch(counting[name])(GRID, x0[sample], P[sample], rtol, rtol / 5, np.empty((sample.size, GRID.size, 5)))
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
         tuned[name] = (rtol, e, COUNT[0] / sample.size)
-        fns[name] = (lambda batch=batch, rtol=rtol, X=X: batch(GRID, x0, P, rtol, rtol / 5, X))
+        fns[name] = (lambda batch=batch, rtol=rtol: batch(GRID, x0, P, rtol, rtol / 5,
+                                                          np.empty((a.batch, GRID.size, 5))))   # a result per call
     for threads in (1, 2) if os.cpu_count() >= 2 else (1,):
         numba.set_num_threads(threads)
         res = interleaved(fns, a.batch_repeat, 1, "nhtrack dp5")
@@ -386,6 +412,57 @@ def batch_table(a) -> None:
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
 
+@njit
+def port_rk4(grid, y0, p, h_max, X):
+    """The classical RK4 on :func:`port_rhs` with steps of at most ``h_max`` landing on every sample (the
+    engine's fixed-step rule), states stored at the samples: the per-evaluation cost of a hand-written loop."""
+    n = y0.size
+    y, yt = y0.copy(), np.empty(n)
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    X[0] = y
+    t = grid[0]
+    for k in range(1, grid.size):
+        m = max(1, int(math.ceil((grid[k] - t) / h_max - 1e-9)))
+        h = (grid[k] - t) / m
+        for _ in range(m):
+            port_rhs(t, y, p, k1)
+            for i in range(n):
+                yt[i] = y[i] + 0.5 * h * k1[i]
+            port_rhs(t + 0.5 * h, yt, p, k2)
+            for i in range(n):
+                yt[i] = y[i] + 0.5 * h * k2[i]
+            port_rhs(t + 0.5 * h, yt, p, k3)
+            for i in range(n):
+                yt[i] = y[i] + h * k3[i]
+            port_rhs(t + h, yt, p, k4)
+            for i in range(n):
+                y[i] = y[i] + h * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0
+            t = t + h
+        t = grid[k]
+        X[k] = y
+    return X
+
+
+def rk4_table(a) -> None:
+    """ns per evaluation at RK4, h = 0.01 (8,000 evaluations a run): the engine's kernel against the port."""
+    lp = loop()
+    X, CS, info = np.empty((GRID.size, 5)), np.zeros((GRID.size, 2)), np.zeros(6)
+    y0, p, Xp = lp.initial_state(np.zeros(5)), port_parameters(), np.empty((GRID.size, 5))
+    fns = {"nhtrack engine kernel, rk4": kernel_alone(lp, "rk4", 0.5, h=0.01, out=(X, CS, info)),
+           "njit RK4 loop on the port": lambda: port_rk4(GRID, y0, p, 0.01, Xp)}
+    for f in fns.values():
+        f()
+    evals = int(info[3])
+    res = interleaved(fns, a.repeat, a.calls, "njit RK4 loop on the port")
+    print(f"\n## Per evaluation: RK4, h = 0.01, the circle's 20 s ({evals} evaluations; states equal to "
+          f"{np.abs(X - Xp).max():.1e})\n")
+    print("| runner | median [ms] | ns per evaluation | time / the port's (median, range) |")
+    print("|---|---|---|---|")
+    for name in fns:
+        tm, r, lo, hi = res[name]
+        print(f"| {name} | {tm * 1e3:.3f} | {tm / evals * 1e9:.1f} | {r:.2f} ({lo:.2f}-{hi:.2f}) |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=15, help="interleaved rounds of single runs")
@@ -393,13 +470,16 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=10_000, help="runs in the batch")
     ap.add_argument("--batch-repeat", type=int, default=5, help="interleaved rounds of batches")
     ap.add_argument("--quick", action="store_true", help="3 rounds, a 1000-run batch")
+    ap.add_argument("--no-batch", action="store_true", help="the single runs only")
     a = ap.parse_args()
     if a.quick:
         a.repeat, a.batch, a.batch_repeat = 3, 1000, 3
     print(f"load average before: {os.getloadavg()}; {os.cpu_count()} cores; numba {numba.__version__}")
     print(f"port vs nhtrack's right-hand side at 1000 random states: max relative difference {check_port():.1e}")
     single_table(a)
-    batch_table(a)
+    rk4_table(a)
+    if not a.no_batch:
+        batch_table(a)
     print(f"\nload average after: {os.getloadavg()}")
 
 

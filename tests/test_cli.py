@@ -370,7 +370,7 @@ def test_the_console_script_is_the_cli_of_this_package():
     import nhtrack
     import nhtrack.app.cli
     assert meta["scripts"]["nhtrack"] == "nhtrack_cli:program" and nhtrack.app.cli.main is main
-    assert meta["version"] == nhtrack.__version__ == "0.7.0"
+    assert meta["version"] == nhtrack.__version__ == "0.8.0"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")]))}
     outs = []
     for argv in (["-m", "nhtrack", "list"], ["-m", "nhtrack.app.cli", "list"], ["-m", "nhtrack", "--version"]):
@@ -378,7 +378,7 @@ def test_the_console_script_is_the_cli_of_this_package():
         assert proc.returncode == 0, proc.stderr
         outs.append(proc.stdout)
     assert outs[0] == outs[1] and "geometric" in _listed(outs[0])["controllers"]
-    assert outs[2].strip() == "nhtrack 0.7.0"
+    assert outs[2].strip() == "nhtrack 0.8.0"
 
 
 def test_main_called_from_python_leaves_the_callers_ctrl_c_alone(tmp_path):

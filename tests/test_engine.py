@@ -61,7 +61,7 @@ def _order(method, steps):
         if method == "rk4":
             opt = EngineOptions(method="rk4", h=h)
         else:
-            opt = EngineOptions(rtol=h, atol=h * 1e-2)
+            opt = EngineOptions(method, rtol=h, atol=h * 1e-2)
         r = simulate_fast(ReducedPlant(), GeometricController(), CircleReference(), [0] * 5, 4.0, dt_out=0.5,
                           options=opt)
         errs.append((np.abs(r.q - ref.q).max(), r.n_rhs))

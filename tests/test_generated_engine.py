@@ -32,7 +32,7 @@ def test_generated_models_on_the_engine_match_scipy(compiled, name):
     for ref in (CircleReference(), LemniscateReference()):
         a = simulate(plant, ctrl, ref, [0.5, -0.2, 0.3, 0, 0], 15.0, dt_out=0.05, integrator=TIGHT)
         b = simulate(plant, ctrl, ref, [0.5, -0.2, 0.3, 0, 0], 15.0, dt_out=0.05, integrator=FINE)
-        assert a.ok and b.ok and b.meta["engine"] == "numba dp5"
+        assert a.ok and b.ok and b.meta["engine"] == "numba vern7"    # the default method
         assert np.abs(a.x - b.x).max() <= 1e-8
         assert np.abs(a.q - b.q).max() <= 1e-8 and np.abs(a.ubar - b.ubar).max() <= 1e-6
 

@@ -33,7 +33,7 @@ from .solvers.sampled import SampledIntegrator, SampledLaw
 from .solvers.simulate import run, simulate
 from .vehicles.auv import AUVParams, ConstrainedPlant, DAEPlant, ReducedPlant, UnconstrainedPlant
 
-__version__ = "0.7.0"
+__version__ = "0.8.0"
 
 __all__ = ["AUVParams", "Gains", "DEFAULT_GAINS", "GeometricController", "NoTerminal", "TerminalHold",
            "KanayamaController", "SamsonController", "DFLController", "BacksteppingController", "NMPCController",

@@ -512,7 +512,7 @@ class BatchResult:
     n_done: np.ndarray
     loop: Any
     args: np.ndarray
-    method: str = "dp5"
+    method: str = "vern7"
     #: the compiled engine that ran them (:func:`nhtrack.solvers.compiled.kernels`): its outputs and metrics
     kernels: Any = None
 

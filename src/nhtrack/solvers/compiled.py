@@ -42,11 +42,13 @@ class EngineOptions:
 
     Parameters
     ----------
-    method : {"dp5", "dop853", "rk4", "tsit5"} or Tableau
+    method : {"vern7", "dp5", "dop853", "rk4", "tsit5"} or Tableau
         A method of :data:`nhtrack.solvers.tableaux.TABLEAUX`: adaptive
-        Dormand-Prince 5(4) (SciPy RK45's error control), adaptive DOP853,
-        fixed-step RK4, or adaptive Tsitouras 5(4); or a :class:`~nhtrack.solvers.tableaux.Tableau` of
-        your own (it checks itself when built; its kernels compile anew).
+        Verner 7(6) (the default: the fewest evaluations at error 1e-6 and below on the circle's
+        batches, benchmarks/bench_peers.py), Dormand-Prince 5(4) (SciPy RK45's error control),
+        adaptive DOP853, fixed-step RK4, or adaptive Tsitouras 5(4); or a
+        :class:`~nhtrack.solvers.tableaux.Tableau` of your own (it checks itself when built; its
+        kernels compile anew).
     rtol, atol : float
         Tolerances of the adaptive methods.
     h : float
@@ -57,7 +59,7 @@ class EngineOptions:
         Divergence bound on ``max |y_i|``.
     """
 
-    method: str = "dp5"
+    method: str = "vern7"
     rtol: float = 1e-8
     atol: float = 1e-10
     h: float | None = None
@@ -151,7 +153,7 @@ class Kernels:
             self.run_metrics(X[i], CS[i], NDONE[i], STATUS[i], grid, A[i], t_transient, tol, OUT[i])
 
 
-def kernels(loop: ClosedLoop, method: str | Tableau = "dp5") -> Kernels:
+def kernels(loop: ClosedLoop, method: str | Tableau = "vern7") -> Kernels:
     """The engine for ``loop`` and ``method`` (a name of :data:`nhtrack.solvers.tableaux.TABLEAUX`, or a
     :class:`~nhtrack.solvers.tableaux.Tableau`): the kernels of :mod:`nhtrack.solvers.engine` with the loop's
     names (:meth:`ClosedLoop.kernel_names`) and the method's tableau bound, compiled once per process and
