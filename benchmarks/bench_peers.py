@@ -471,13 +471,15 @@ def main() -> None:
     ap.add_argument("--batch-repeat", type=int, default=5, help="interleaved rounds of batches")
     ap.add_argument("--quick", action="store_true", help="3 rounds, a 1000-run batch")
     ap.add_argument("--no-batch", action="store_true", help="the single runs only")
+    ap.add_argument("--no-single", action="store_true", help="the batches only")
     a = ap.parse_args()
     if a.quick:
         a.repeat, a.batch, a.batch_repeat = 3, 1000, 3
     print(f"load average before: {os.getloadavg()}; {os.cpu_count()} cores; numba {numba.__version__}")
     print(f"port vs nhtrack's right-hand side at 1000 random states: max relative difference {check_port():.1e}")
-    single_table(a)
-    rk4_table(a)
+    if not a.no_single:
+        single_table(a)
+        rk4_table(a)
     if not a.no_batch:
         batch_table(a)
     print(f"\nload average after: {os.getloadavg()}")

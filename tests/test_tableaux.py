@@ -167,3 +167,22 @@ def test_embedded_method_and_dense_output_have_their_orders(name, embedded, dens
                 worst = max(worst, abs(bt @ _weights(t, A) - th ** n / _density(t)) * _density(t))
     assert worst < 2e-12                         # (vern7: 8.4e-13, gamma up to 5040 scales it)
 
+
+
+@pytest.mark.parametrize("change, says", [
+    (dict(name=3), "name must be a non-empty string"),
+    (dict(order=True), "order must be a whole number"),
+    (dict(E=np.array([np.nan] * 4), error_order=2), "finite"),
+    (dict(E=np.array([0.1, -0.1, 0.0, 0.0]), E3=np.array([1.0, 2.0]), error_order=2), "E3 must weigh what E weighs"),
+    (dict(E=np.array([0.1, -0.1, 0.0, 0.0]), error_order=1.0), "whole error_order"),
+    (dict(A=[[0.0, "a"], [1.0]]), "A must be an array of numbers"),
+])
+def test_a_tableau_refuses_bad_fields_in_one_line(change, says):
+    with pytest.raises(ParameterError) as e:
+        kutta3(**change)
+    assert says in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_tableaus_numbers_are_read_only_once_checked():
+    with pytest.raises(ValueError):
+        TABLEAUX["vern7"].B[0] = 1.0

@@ -227,6 +227,11 @@ def _integral_metrics(t: np.ndarray, e: np.ndarray, cmd: np.ndarray, cmd2: np.nd
             "tv_u": _running_sum(np.sqrt(_row_squares(np.diff(cmd, axis=0))))}
 
 
+#: the fields of a result that a lazy result's outputs may change (they cut it where they are not finite): reading
+#: one computes the outputs first; ``x`` and the counters do not wait
+_CUT_BY_OUTPUTS = frozenset({"t", "status", "message", "t_stop", "events"})
+
+
 @dataclass
 class SimResult:
     """Named time series of one closed-loop run, on the output grid.
@@ -254,11 +259,23 @@ class SimResult:
     n_rhs: int = 0
     meta: dict[str, Any] = field(default_factory=dict)
 
+    def __getattribute__(self, name: str) -> Any:
+        if name in _CUT_BY_OUTPUTS:                     # a lazy result computes its outputs first (it may be cut)
+            signals = object.__getattribute__(self, "__dict__").get("signals")
+            if isinstance(signals, Series) and signals.pending:
+                signals.rows()
+        return object.__getattribute__(self, name)
+
     def __getattr__(self, name: str) -> Any:
         signals = self.__dict__.get("signals")
         if signals is not None and name in signals:
             return signals[name]
         raise AttributeError(f"SimResult has no series {name!r}; it has {sorted(signals or ())}")
+
+    def __getstate__(self) -> dict[str, Any]:
+        if isinstance(self.signals, Series):
+            self.signals.rows()                          # (lazy outputs: computed, and the result cut, first)
+        return self.__dict__
 
     @property
     def ubar_applied(self) -> np.ndarray | None:
@@ -288,9 +305,10 @@ class SimResult:
         return cls(**fields)
 
     def with_lazy_outputs(self, columns: tuple[str, ...]) -> None:
-        """Check the output rows when the lazy :class:`Series` computes them (on the first read of a series
-        other than ``x``): where a row is not finite the result is cut there as :meth:`finite` cuts it, with
-        status ``SINGULAR`` (``columns`` name the rows' columns for the message)."""
+        """Check the output rows when the lazy :class:`Series` computes them: on the first read of a series
+        other than ``x``, or of ``t``, ``status``, ``message``, ``t_stop`` or ``events`` (what a cut changes),
+        or when the result is pickled or copied. Where a row is not finite the result is cut there as
+        :meth:`finite` cuts it, with status ``SINGULAR`` (``columns`` name the rows' columns for the message)."""
         def check(rows: np.ndarray) -> None:
             first = _first_non_finite({"out": rows[:self.t.size]}, self.t.size, {"out": columns})
             if first is not None:
@@ -302,8 +320,8 @@ class SimResult:
 
     @property
     def outputs_pending(self) -> bool:
-        """The output rows are not computed yet (a lazy result of :func:`nhtrack.simulate_fast` whose series
-        other than ``x`` were not read)."""
+        """The output rows are not computed yet (a lazy result of :func:`nhtrack.simulate_fast` of which only
+        ``x`` was read)."""
         return isinstance(self.signals, Series) and self.signals.pending
 
     @property
@@ -465,7 +483,10 @@ class SimResult:
 
     def to_pandas(self):
         """A :class:`pandas.DataFrame` indexed by t (needs pandas): the CSV columns and the other scalar series."""
-        import pandas as pd
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError('SimResult.to_pandas needs pandas: pip install "nhtrack[pandas]"') from None
         cols = self.columns()
         df = pd.DataFrame({k: v for k, v in cols.items() if k != "t"}, index=pd.Index(self.t, name="t"))
         for k, v in self.signals.items():

@@ -29,7 +29,7 @@ from ..status import Status
 from .grid import check_grid, output_grid
 from .tableaux import Tableau, method_tableau
 
-__all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "Runner", "simulate_batch", "MAX_BATCH_BYTES",
+__all__ = ["EngineOptions", "Kernels", "kernels", "simulate_fast", "run_compiled", "Runner", "one_record", "simulate_batch", "MAX_BATCH_BYTES",
            "SERIAL_RUNS"]
 
 #: default largest memory of a batch's stored samples (states and discrete states) [bytes]
@@ -176,8 +176,29 @@ def run_compiled(loop: ClosedLoop, x0, grid: np.ndarray, options: EngineOptions 
                  a: Any = None, lazy: bool = False) -> SimResult:
     """One run of ``loop`` on the compiled engine, as a :class:`SimResult`; ``lazy``: its output rows are
     computed when a series other than ``x`` is first read (:meth:`SimResult.with_lazy_outputs`)."""
-    A = loop.record_row if a is None else loop.records([a])
+    _check_engine_options(options, "run_compiled")
+    A = loop.record_row if a is None else one_record(loop, a, "run_compiled")
     return _run(loop, kernels(loop, options.method), loop.initial_state(x0), A, grid, options, lazy)
+
+
+def one_record(loop: ClosedLoop, args: Any, owner: str) -> np.ndarray:
+    """``args`` (a row of ``loop.args_for(...)``, or a one-row ``loop.records(...)``) as the one-row record array
+    the single-run kernels take, its options checked as a batch's are; a one-line error otherwise."""
+    if isinstance(args, loop.Args):
+        A = loop.records([args])
+    elif isinstance(args, np.ndarray) and args.dtype == loop.Args.dtype and args.size == 1:
+        A = np.array(args.reshape(1))
+    else:
+        raise ParameterError(f"{owner}: args must be a row of loop.args_for(...) or a one-row loop.records(...) of "
+                             f"this loop (got {type(args).__name__})")
+    _check_options(loop, A["options"])
+    return A
+
+
+def _check_engine_options(options: Any, owner: str) -> None:
+    if not isinstance(options, EngineOptions):
+        raise ParameterError(f"{owner}: options must be EngineOptions(...) (got {type(options).__name__}); "
+                             "the method goes in EngineOptions(method=...)")
 
 
 def _run(loop: ClosedLoop, k: Kernels, y0: np.ndarray, A: np.ndarray, grid: np.ndarray, options: EngineOptions,
@@ -189,10 +210,11 @@ def _run(loop: ClosedLoop, k: Kernels, y0: np.ndarray, A: np.ndarray, grid: np.n
     info = np.zeros(len(INFO_FIELDS))
     n = int(k.integrate_row(y0, A, 0, grid, options.rtol, options.atol, options.h_max, int(options.max_steps),
                             options.bound, X, CS, info))
+    Xo = X[:n].copy() if lazy else X                     # the states the outputs read (a user may edit res.x)
 
     def outputs() -> np.ndarray:
         OUT = np.empty((n, len(loop.output_names)))
-        k.outputs_row(X, CS, grid, n, A, 0, OUT)
+        k.outputs_row(Xo, CS, grid, n, A, 0, OUT)
         return OUT
     st = Status(int(info[0]))
     return loop.result(grid[:n].copy(), X[:n], CS[:n], None if lazy else outputs(), fill=outputs, status=st,
@@ -228,16 +250,15 @@ class Runner:
                                  f"got {type(loop).__name__}")
         if t_final is None and t_eval is None:
             raise ParameterError("Runner needs t_final (or t_eval)")
-        if not isinstance(options, EngineOptions):
-            raise ParameterError(f"Runner options must be EngineOptions (got {type(options).__name__})")
+        _check_engine_options(options, "Runner")
         self.loop, self.options = loop, options
-        self.grid = _grid(t_final, dt_out, t_eval)
+        self.grid = np.array(_grid(t_final, dt_out, t_eval))     # its own: a t_eval edited later changes nothing
         self.kernels = kernels(loop, options.method)
 
     def __call__(self, x0, args: Any = None) -> SimResult:
         """One run from ``x0`` (the plant's form), with the loop's parameters or the row ``args``
         (``loop.args_for(...)``)."""
-        A = self.loop.record_row if args is None else self.loop.records([args])
+        A = self.loop.record_row if args is None else one_record(self.loop, args, "Runner")
         return _run(self.loop, self.kernels, self.loop.initial_state(x0), A, self.grid, self.options, True)
 
 
@@ -255,6 +276,7 @@ def simulate_fast(plant, controller, reference, x0, t_final: float, *, dt_out: f
     :func:`nhtrack.simulate` would have at once (:attr:`SimResult.outputs_pending` tells whether they
     are computed).
     """
+    _check_engine_options(options, "simulate_fast")
     loop = compose(plant, controller, reference, plant_options)
     return run_compiled(loop, x0, _grid(t_final, dt_out, t_eval), options, lazy=True)
 
@@ -337,6 +359,7 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     if not isinstance(loop, ClosedLoop):
         raise ParameterError(f"simulate_batch needs a ClosedLoop (nhtrack.compose(plant, controller, reference)); "
                              f"got {type(loop).__name__}")
+    _check_engine_options(options, "simulate_batch")
     Y0 = _initial_states(loop, x0)
     N = Y0.shape[0]
     if args is None:
@@ -344,6 +367,10 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     elif isinstance(args, np.ndarray) and args.dtype == loop.Args.dtype:
         A = np.ascontiguousarray(np.broadcast_to(args, (N,)) if args.shape in ((), (1,)) else args)
     elif isinstance(args, (list, tuple)):
+        for i, row in enumerate(args):
+            if not isinstance(row, loop.Args):
+                raise ParameterError(f"args[{i}] must be a row of loop.args_for(...) of this loop (got "
+                                     f"{type(row).__name__})")
         A = loop.records(list(args))
     else:
         raise ParameterError("args must be loop.records(...) or a list of loop.args_for(...) rows")
@@ -360,4 +387,4 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     INFO = np.zeros((N, len(INFO_FIELDS)))
     NDONE = np.zeros(N, np.int64)
     k.batch(Y0, A, grid, options, X, CS, INFO, NDONE)
-    return BatchResult(grid, X, CS, INFO, NDONE, loop, A, options.tableau.name, k)
+    return BatchResult(grid.copy(), X, CS, INFO, NDONE, loop, A, options.tableau.name, k)   # (the grid is cached)

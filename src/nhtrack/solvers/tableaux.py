@@ -85,6 +85,11 @@ def _weights(t: tuple, A: np.ndarray) -> np.ndarray:
     return out
 
 
+def _whole(n: object) -> bool:
+    """A whole number (an int or a NumPy integer, not a bool)."""
+    return isinstance(n, (int, np.integer)) and not isinstance(n, (bool, np.bool_))
+
+
 def order_residual(A: np.ndarray, b: np.ndarray, n: int) -> float:
     """The largest ``|b . g(t) - 1/gamma(t)| gamma(t)`` over the trees of ``n`` nodes: how far the weights
     ``b`` miss the order conditions of order ``n``."""
@@ -113,10 +118,18 @@ class Tableau:
     C_X: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ParameterError(f"Tableau name must be a non-empty string (got {self.name!r})")
         for f in ("C", "A", "B", "P", "E", "E3", "A_X", "C_X"):
             v = getattr(self, f)
             if v is not None:
-                object.__setattr__(self, f, np.array(v, dtype=float))
+                try:
+                    a = np.array(v, dtype=float)
+                except (TypeError, ValueError):
+                    raise ParameterError(f"Tableau {self.name!r}: {f} must be an array of numbers, rows of one "
+                                         f"length (got {type(v).__name__})") from None
+                a.flags.writeable = False                # (checked once, compiled in: not edited after)
+                object.__setattr__(self, f, a)
         problem = self._problem()
         if problem:
             raise ParameterError(f"Tableau {self.name!r}: {problem}")
@@ -126,7 +139,8 @@ class Tableau:
         S, A, tol = self.B.size, self.A, CHECK_TOL
         if self.B.ndim != 1 or self.C.shape != (S,) or A.ndim != 2 or A.shape[0] != S or A.shape[1] < S - 1:
             return f"C ({self.C.shape}), A ({A.shape}) and B ({self.B.shape}) must be S, S x (S-1 or more), S"
-        if not all(np.all(np.isfinite(getattr(self, f))) for f in ("C", "A", "B", "P")):
+        if not all(np.all(np.isfinite(v)) for f in ("C", "A", "B", "P", "E", "E3", "A_X", "C_X")
+                   if (v := getattr(self, f)) is not None):
             return "its numbers must be finite"
         Asq = np.zeros((S, S))
         Asq[:, :min(S, A.shape[1])] = A[:, :S]
@@ -134,7 +148,7 @@ class Tableau:
             return "A must be strictly lower triangular (an explicit method)"
         if np.abs(Asq.sum(axis=1) - self.C).max() > tol:
             return f"the rows of A must sum to C (off by {np.abs(Asq.sum(axis=1) - self.C).max():.2g})"
-        if not isinstance(self.order, int) or not 1 <= self.order <= 8:
+        if not _whole(self.order) or not 1 <= self.order <= 8:
             return f"order must be a whole number from 1 to 8 (got {self.order!r})"
         for n in range(1, self.order + 1):
             worst = order_residual(Asq, self.B, n)
@@ -159,8 +173,11 @@ class Tableau:
     def _error_problem(self, S: int) -> str:
         if self.E is None:
             return ""
-        if self.E.ndim != 1 or not S <= self.E.size <= S + 1 or not 1 <= self.error_order < self.order:
-            return f"E must weigh the {S} stages (and K_S), with 1 <= error_order < order"
+        if (self.E.ndim != 1 or not S <= self.E.size <= S + 1 or not _whole(self.error_order)
+                or not 1 <= self.error_order < self.order):
+            return f"E must weigh the {S} stages (and K_S), with a whole error_order, 1 <= error_order < order"
+        if self.E3 is not None and self.E3.shape != self.E.shape:
+            return f"E3 must weigh what E weighs ({self.E.size} numbers, got {self.E3.shape})"
         if abs(self.E.sum()) > CHECK_TOL:
             return f"the error weights E must sum to 0 (a difference of two consistent methods; got {self.E.sum():.2g})"
         return ""

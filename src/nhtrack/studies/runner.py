@@ -143,7 +143,10 @@ class StudyResult:
 
     def to_pandas(self):
         """A :class:`pandas.DataFrame` indexed by run (needs pandas)."""
-        import pandas as pd
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError('to_pandas needs pandas: pip install "nhtrack[pandas]"') from None
         return pd.DataFrame({k: v for k, v in self.table.items()}).set_index("run")
 
     def summary(self) -> str:
