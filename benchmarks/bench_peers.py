@@ -15,8 +15,9 @@ the errors of the next two tighter rungs are all <= TARGET (1e-6). In a batch th
 over a sample of its runs.
 
 **Timing.** Every runner once per round, the rounds interleaved (--repeat rounds of --calls calls each);
-the ratio of each runner to nhtrack's ``simulate_fast`` is taken per round and its median printed, with
-the medians of the times. Evaluations are counted by a counting twin of each callback (not timed).
+the ratio of each runner to the fastest peer's time (CyRK Vern7; without CyRK nhtrack's dp5) is taken per
+round and its median and range printed, with the medians of the times. Evaluations are counted by a
+counting twin of each callback (not timed).
 A batch of 10,000 runs (random heading, +-20 % gains, seed 1) runs in numba ``prange`` for every runner,
 on 1 and on 2 threads.
 
@@ -56,6 +57,8 @@ GRID = output_grid(T, DT_OUT)
 LADDER = [10.0 ** (-j / 4) for j in range(8, 41)]            # rtol 1e-2 .. 1e-10; atol = rtol / 5
 ENGINE_METHODS = [m for m in ("dp5", "tsit5", "vern7", "dop853") if m in TABLEAUX]
 CYRK_METHODS = ("RK45", "DOP853", "Tsit5", "Vern7")
+#: the fastest peer (measured): every ratio is to its time in the same round
+PEER = "CyRK Vern7"
 
 # -- the port: parameters in one float array --
 PAR = ("k11", "k12", "k21", "k22", "k2", "k3", "k4", "d_u", "d_r", "inv_m11", "inv_m33", "alpha1", "alpha3",
@@ -351,7 +354,7 @@ def single_table(a) -> None:
     m = best.split()[-1]
     fns[f"nhtrack kernel alone {m}"] = kernel_alone(lp, m, tuned[best][0])
     tuned[f"nhtrack kernel alone {m}"] = tuned[best]
-    base = "nhtrack simulate_fast dp5"
+    base = PEER if PEER in fns else "nhtrack simulate_fast dp5"
     res = interleaved(fns, a.repeat, a.calls, base)
     print(f"\n## Single run: circle, 20 s, 201 samples, error <= {TARGET:g} by the ladder rule "
           f"({a.repeat} rounds x {a.calls} calls)\n")
@@ -398,11 +401,12 @@ def batch_table(a) -> None:
                                                           np.empty((a.batch, GRID.size, 5))))   # a result per call
     for threads in (1, 2) if os.cpu_count() >= 2 else (1,):
         numba.set_num_threads(threads)
-        res = interleaved(fns, a.batch_repeat, 1, "nhtrack dp5")
+        base = PEER if PEER in fns else "nhtrack dp5"
+        res = interleaved(fns, a.batch_repeat, 1, base)
         print(f"\n## Batch: {a.batch} perturbed circles (random heading, +-20 % gains, seed 1), 20 s, 201 samples, "
               f"{threads} thread(s), error <= {TARGET:g} on {sample.size} runs by the ladder rule\n")
         print("| runner | rtol | error | median [s] | per run [us] | RHS evaluations per run (sample) | "
-              "time / nhtrack dp5 (median, range) |")
+              f"time / {base} (median, range) |")
         print("|---|---|---|---|---|---|---|")
         for name in sorted(fns, key=lambda n: res[n][0]):
             rtol, e, nfev = tuned[name]
