@@ -211,3 +211,13 @@ def test_a_batchs_args_list_names_the_row_that_is_not_one():
     loop = compose(ReducedPlant(), GeometricController(), CircleReference())
     with pytest.raises(ParameterError, match=r"args\[1\] must be a row of loop.args_for"):
         simulate_batch(loop, np.zeros((2, 5)), 1.0, args=[loop.args_for(), "x"])
+
+
+@pytest.mark.parametrize("x0", [["0"] * 5, [True] * 5, [1j] * 5, [None] * 5])
+def test_a_start_must_be_real_numbers(x0):
+    loop = compose(ReducedPlant(), GeometricController(), CircleReference())
+    for call in (lambda: simulate_fast(ReducedPlant(), GeometricController(), CircleReference(), x0, 1.0),
+                 lambda: simulate_batch(loop, [x0, x0], 1.0), lambda: Runner(loop, 1.0)(x0)):
+        with pytest.raises(ParameterError) as e:
+            call()
+        assert "must be real numbers" in str(e.value) and "\n" not in str(e.value)

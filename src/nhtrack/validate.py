@@ -90,13 +90,28 @@ def parse_floats(text: str, n: int, name: str) -> tuple[float, ...]:
     return tuple(out)
 
 
+def real_array(value: Any, what: str) -> np.ndarray:
+    """``value`` as an array of floats, or a one-line error naming ``what``: only real numbers (integers and
+    floats), not strings, booleans, complex numbers or None, which NumPy would convert or mangle."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raw = np.asarray(None)
+    if raw.dtype.kind not in "iuf":
+        raise ParameterError(f"{what}: must be real numbers (got {_short(value)})")
+    return raw.astype(float)
+
+
+def _short(value: Any) -> str:
+    """``repr(value)`` on one line, at most 80 characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def vector(value: Any, what: str) -> np.ndarray:
     """``value`` as a flat array of floats (a list or a 1-D array), or a one-line error naming ``what``: a
     nested list, a 2-D array or a scalar is refused, not flattened."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what}: not numeric (got {value!r})") from None
+    a = real_array(value, what)
     if a.ndim != 1:
         raise ParameterError(f"{what}: must be a flat list of numbers (got {a.ndim}-D, shape {a.shape})")
     return a

@@ -22,7 +22,7 @@ from ..errors import ParameterError
 from ..loop.compose import ClosedLoop, compose
 from ..loop.options import MAX_SEED
 from ..results import BatchResult, SimResult, status_message
-from ..validate import integer, is_real
+from ..validate import integer, is_real, real_array
 from . import engine
 from .engine import INFO_FIELDS
 from ..status import Status
@@ -320,10 +320,7 @@ def _check_options(loop: ClosedLoop, O: np.ndarray) -> None:
 
 
 def _initial_states(loop: ClosedLoop, x0) -> np.ndarray:
-    try:
-        rows = np.asarray(x0, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"x0 must be numbers, one row per run (got {type(x0).__name__})") from None
+    rows = real_array(x0, "x0 (one row of numbers per run)")
     if rows.ndim != 2 or rows.shape[0] < 1:
         raise ParameterError(f"x0 must be a 2-D array, one row per run (got shape {rows.shape})")
     return np.ascontiguousarray(loop.initial_states(rows))
