@@ -61,6 +61,7 @@ plant = "{plant}"
 controller = "{law}"
 
 [engine]
+method = "dp5"                 # the method of the findings in docs/robust.md §7 (0.8 defaults to vern7)
 rtol = 1e-7
 atol = 1e-9
 """

@@ -66,7 +66,8 @@ def test_an_edited_nhtrack_module_is_recompiled(tmp_path):
     assert again == first and first["mode"] == 1
     terminal = pkg / "control" / "terminal.py"
     text = terminal.read_text()
-    edited = text.replace("    return sqrt(e1x * e1x + e1y * e1y) - tol", "    return sqrt(e1x * e1x + e1y * e1y) - 10.0 * tol")
+    edited = text.replace("    return max(sqrt(e1x * e1x + e1y * e1y) - p.tol,",
+                          "    return max(sqrt(e1x * e1x + e1y * e1y) - 10.0 * p.tol,")
     assert edited != text
     terminal.write_text(edited)
     after = run()
