@@ -356,16 +356,22 @@ def single_table(a) -> None:
     tuned[f"nhtrack kernel alone {m}"] = tuned[best]
     base = PEER if PEER in fns else "nhtrack simulate_fast dp5"
     res = interleaved(fns, a.repeat, a.calls, base)
-    print(f"\n## Single run: circle, 20 s, 201 samples, error <= {TARGET:g} by the ladder rule "
-          f"({a.repeat} rounds x {a.calls} calls)\n")
-    print(f"| runner | rtol (atol = rtol/5) | error | median [ms] | RHS evaluations | ns per evaluation | "
-          f"time / {base} (median, range) |")
-    print("|---|---|---|---|---|---|---|")
-    for name in sorted(fns, key=lambda n: res[n][0]):
-        rtol, err, nfev = tuned[name]
+    print_table(f"Single run: circle, 20 s, 201 samples, error <= {TARGET:g} by the ladder rule ({a.repeat} rounds "
+                f"x {a.calls} calls)", ("rtol (atol = rtol/5)", "error", "median [ms]", "RHS evaluations",
+                                        "ns per evaluation"), res, base,
+                lambda name, tm: (f"{tuned[name][0]:.2g}", f"{tuned[name][1]:.2g}", f"{tm * 1e3:.3f}",
+                                  f"{tuned[name][2]}", f"{tm / tuned[name][2] * 1e9:.0f}"))
+
+
+def print_table(heading: str, columns: tuple[str, ...], res: dict, base: str, cells) -> None:
+    """A Markdown table of the runners of ``res`` (from :func:`interleaved`) by median time: ``cells(name,
+    median)`` gives a row's ``columns``, then the ratio to ``base`` (median and range over the rounds)."""
+    print(f"\n## {heading}\n")
+    print("| runner | " + " | ".join(columns) + f" | time / {base} (median, range) |")
+    print("|---" * (len(columns) + 2) + "|")
+    for name in sorted(res, key=lambda n: res[n][0]):
         tm, r, lo, hi = res[name]
-        print(f"| {name} | {rtol:.2g} | {err:.2g} | {tm * 1e3:.3f} | {nfev} | {tm / nfev * 1e9:.0f} | "
-              f"{r:.2f} ({lo:.2f}-{hi:.2f}) |")
+        print(f"| {name} | " + " | ".join(cells(name, tm)) + f" | {r:.2f} ({lo:.2f}-{hi:.2f}) |")
 
 
 def batch_table(a) -> None:
@@ -403,16 +409,11 @@ def batch_table(a) -> None:
         numba.set_num_threads(threads)
         base = PEER if PEER in fns else "nhtrack dp5"
         res = interleaved(fns, a.batch_repeat, 1, base)
-        print(f"\n## Batch: {a.batch} perturbed circles (random heading, +-20 % gains, seed 1), 20 s, 201 samples, "
-              f"{threads} thread(s), error <= {TARGET:g} on {sample.size} runs by the ladder rule\n")
-        print("| runner | rtol | error | median [s] | per run [us] | RHS evaluations per run (sample) | "
-              f"time / {base} (median, range) |")
-        print("|---|---|---|---|---|---|---|")
-        for name in sorted(fns, key=lambda n: res[n][0]):
-            rtol, e, nfev = tuned[name]
-            tm, r, lo, hi = res[name]
-            print(f"| {name} | {rtol:.2g} | {e:.2g} | {tm:.3f} | {tm / a.batch * 1e6:.1f} | {nfev:.0f} | "
-                  f"{r:.2f} ({lo:.2f}-{hi:.2f}) |")
+        print_table(f"Batch: {a.batch} perturbed circles (random heading, +-20 % gains, seed 1), 20 s, 201 samples, "
+                    f"{threads} thread(s), error <= {TARGET:g} on {sample.size} runs by the ladder rule",
+                    ("rtol", "error", "median [s]", "per run [us]", "RHS evaluations per run (sample)"), res, base,
+                    lambda name, tm: (f"{tuned[name][0]:.2g}", f"{tuned[name][1]:.2g}", f"{tm:.3f}",
+                                      f"{tm / a.batch * 1e6:.1f}", f"{tuned[name][2]:.0f}"))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
 
@@ -457,14 +458,11 @@ def rk4_table(a) -> None:
     for f in fns.values():
         f()
     evals = int(info[3])
-    res = interleaved(fns, a.repeat, a.calls, "njit RK4 loop on the port")
-    print(f"\n## Per evaluation: RK4, h = 0.01, the circle's 20 s ({evals} evaluations; states equal to "
-          f"{np.abs(X - Xp).max():.1e})\n")
-    print("| runner | median [ms] | ns per evaluation | time / the port's (median, range) |")
-    print("|---|---|---|---|")
-    for name in fns:
-        tm, r, lo, hi = res[name]
-        print(f"| {name} | {tm * 1e3:.3f} | {tm / evals * 1e9:.1f} | {r:.2f} ({lo:.2f}-{hi:.2f}) |")
+    base = "njit RK4 loop on the port"
+    print_table(f"Per evaluation: RK4, h = 0.01, the circle's 20 s ({evals} evaluations; states equal to "
+                f"{np.abs(X - Xp).max():.1e})", ("median [ms]", "ns per evaluation"),
+                interleaved(fns, a.repeat, a.calls, base), base,
+                lambda name, tm: (f"{tm * 1e3:.3f}", f"{tm / evals * 1e9:.1f}"))
 
 
 def main() -> None:

@@ -17,7 +17,7 @@ import numpy as np
 from .errors import ParameterError
 from .fileio import atomic_path
 from .status import STATUS_TEXT, SUCCESS, Status
-from .validate import finite, is_real, positive
+from .validate import all_finite, finite, is_real, positive
 
 __all__ = ["Status", "SimResult", "BatchResult", "Series", "CSV_COLUMNS", "TrackingVerdict", "DEFAULT_TRACKING_TOL"]
 
@@ -144,7 +144,7 @@ def _first_non_finite(series: dict[str, np.ndarray], n: int, columns: dict[str, 
     first = None
     for key, a in series.items():
         a = np.asarray(a, dtype=float)
-        if math.isfinite(a.sum()):                  # (a NaN or an inf anywhere makes the sum one)
+        if all_finite(a):
             continue
         ok = np.isfinite(a.reshape(n, -1))
         if ok.all():

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["is_real", "finite", "positive", "integer", "integer_in", "parse_floats", "vector"]
+__all__ = ["is_real", "finite", "positive", "integer", "integer_in", "parse_floats", "vector", "real_array", "all_finite"]
 
 
 def is_real(value: Any) -> bool:
@@ -88,6 +88,12 @@ def parse_floats(text: str, n: int, name: str) -> tuple[float, ...]:
             raise ParameterError(f"{name}: {s!r} is not finite")
         out.append(x)
     return tuple(out)
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Every entry of the float array ``a`` is finite: its sum first (a NaN or an inf anywhere makes the sum one),
+    the entries only when the sum is not finite (an overflow of finite entries)."""
+    return math.isfinite(a.sum()) or bool(np.all(np.isfinite(a)))
 
 
 def real_array(value: Any, what: str) -> np.ndarray:

@@ -130,7 +130,6 @@ class Kernels:
     integrate: Any
     integrate_row: Any
     integrate_batch: Any
-    outputs: Any
     outputs_row: Any
     metrics_batch: Any
     run_metrics: Any
@@ -166,7 +165,7 @@ def kernels(loop: ClosedLoop, method: str | Tableau = "vern7") -> Kernels:
                      RESOLVES=loop.resolves and tab.adaptive)     # a fixed step does not collapse
         cache[key] = Kernels(jit(bind_used(engine.integrate, names)), jit(bind_used(engine.integrate_row, names)),
                              jit(bind_used(engine.integrate_batch, names), parallel=True),
-                             jit(bind_used(engine.outputs, names)), jit(bind_used(engine.outputs_row, names)),
+                             jit(bind_used(engine.outputs_row, names)),
                              jit(bind_used(engine.metrics_batch, names), parallel=True),
                              jit(bind_used(engine.run_metrics, names)))
     return cache[key]
@@ -193,6 +192,17 @@ def one_record(loop: ClosedLoop, args: Any, owner: str) -> np.ndarray:
                              f"this loop (got {type(args).__name__})")
     _check_options(loop, A["options"])
     return A
+
+
+def _check_loop(loop: Any, owner: str) -> None:
+    if not isinstance(loop, ClosedLoop):
+        raise ParameterError(f"{owner} needs a ClosedLoop (nhtrack.compose(plant, controller, reference)); "
+                             f"got {type(loop).__name__}")
+
+
+def _check_horizon(t_final: Any, t_eval: Any, owner: str) -> None:
+    if t_final is None and t_eval is None:
+        raise ParameterError(f"{owner} needs t_final (or t_eval)")
 
 
 def _check_engine_options(options: Any, owner: str) -> None:
@@ -245,11 +255,8 @@ class Runner:
 
     def __init__(self, loop: ClosedLoop, t_final: float | None = None, *, dt_out: float = 0.01, t_eval=None,
                  options: EngineOptions = EngineOptions()) -> None:
-        if not isinstance(loop, ClosedLoop):
-            raise ParameterError(f"Runner needs a ClosedLoop (nhtrack.compose(plant, controller, reference)); "
-                                 f"got {type(loop).__name__}")
-        if t_final is None and t_eval is None:
-            raise ParameterError("Runner needs t_final (or t_eval)")
+        _check_loop(loop, "Runner")
+        _check_horizon(t_final, t_eval, "Runner")
         _check_engine_options(options, "Runner")
         self.loop, self.options = loop, options
         self.grid = np.array(_grid(t_final, dt_out, t_eval))     # its own: a t_eval edited later changes nothing
@@ -353,9 +360,7 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     BatchResult
         Never raises per run: each run has its status.
     """
-    if not isinstance(loop, ClosedLoop):
-        raise ParameterError(f"simulate_batch needs a ClosedLoop (nhtrack.compose(plant, controller, reference)); "
-                             f"got {type(loop).__name__}")
+    _check_loop(loop, "simulate_batch")
     _check_engine_options(options, "simulate_batch")
     Y0 = _initial_states(loop, x0)
     N = Y0.shape[0]
@@ -374,9 +379,8 @@ def simulate_batch(loop: ClosedLoop, x0, t_final: float | None = None, *, args: 
     if A.shape != (N,):
         raise ParameterError(f"args has {A.shape[0] if A.ndim else 1} rows for N = {N} runs")
     _check_options(loop, A["options"])
-    grid = _grid(t_final, dt_out, t_eval) if t_eval is not None or t_final is not None else None
-    if grid is None:
-        raise ParameterError("simulate_batch needs t_final (or t_eval)")
+    _check_horizon(t_final, t_eval, "simulate_batch")
+    grid = _grid(t_final, dt_out, t_eval)
     _check_size(N, grid.size, Y0.shape[1], loop.n_discrete, max_bytes)
     k = kernels(loop, options.method)
     X = np.zeros((N, grid.size, Y0.shape[1]))

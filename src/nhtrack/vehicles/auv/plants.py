@@ -23,7 +23,6 @@ Examples
 """
 from __future__ import annotations
 
-import math
 
 import dataclasses
 from collections.abc import Mapping
@@ -36,7 +35,7 @@ from ...backend import rebind
 from ...errors import ParameterError
 from ...protocols import Plant, VehicleModel
 from ...structs import struct
-from ...validate import finite, vector
+from ...validate import all_finite, finite, vector
 from . import model
 from .params import AUVHot, AUVParams
 
@@ -53,7 +52,7 @@ def as_state(x0, n: int, what: str) -> np.ndarray:
     a = vector(x0, what)
     if a.size != n:
         raise ParameterError(f"{what}: needs {n} numbers (got {a.size})")
-    if not math.isfinite(a.sum()) and not np.all(np.isfinite(a)):    # (the sum: the quick look)
+    if not all_finite(a):
         raise ParameterError(f"{what}: must be finite (got {a.tolist()})")
     return a
 
@@ -62,7 +61,7 @@ def as_states(X0: np.ndarray, n: int, what: str) -> np.ndarray:
     """The rows of ``X0`` (N, n) as starts, checked at once: :func:`as_state` of each, the first bad row named."""
     if X0.shape[1] != n:
         raise ParameterError(f"{what}: needs {n} numbers per run (got {X0.shape[1]})")
-    if not math.isfinite(X0.sum()) and not np.all(np.isfinite(X0)):
+    if not all_finite(X0):
         i = int(np.argmin(np.isfinite(X0).all(axis=1)))
         raise ParameterError(f"{what}: run {i} must be finite (got {X0[i].tolist()})")
     return np.array(X0, dtype=float)
